@@ -1,0 +1,332 @@
+//! Constrained force and on-link position fit (paper Eq. 6-7).
+//!
+//! The contact point p_c(s) = a + s (b - a) is affine in s, so its Jacobian is too:
+//! J(s) = J_a + s (J_b - J_a). The normal equations of the least-squares problem in f are then
+//! a quadratic in s with 3x3 coefficients, accumulated once per window; each evaluation of the
+//! 1-D cost over s is a 3x3 solve, independent of the window length.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::dynamics::{self, Data};
+use crate::error::{check_finite, Error, Result};
+use crate::model::Model;
+use crate::spatial::Vec3;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FitOptions {
+    /// Force bound ||f|| <= f_max (N).
+    pub f_max: f64,
+    /// Tikhonov weight on ||f||^2.
+    pub reg: f64,
+    /// Points of the uniform grid over s in [0, 1] before the Brent refinement.
+    pub grid: usize,
+    /// Absolute tolerance on s for the Brent search.
+    pub s_tol: f64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self { f_max: 150.0, reg: 1e-6, grid: 21, s_tol: 1e-10 }
+    }
+}
+
+impl FitOptions {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.f_max.is_finite() && self.f_max > 0.0) {
+            return Err(Error::Config("f_max must be > 0".into()));
+        }
+        if !(self.reg.is_finite() && self.reg >= 0.0) {
+            return Err(Error::Config("reg must be >= 0".into()));
+        }
+        if self.grid < 2 {
+            return Err(Error::Config("grid must have at least 2 points".into()));
+        }
+        if !(self.s_tol.is_finite() && self.s_tol > 0.0) {
+            return Err(Error::Config("s_tol must be > 0".into()));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactFit {
+    pub link: usize,
+    /// Normalized position along the link's centreline, 0 = base, 1 = tip.
+    pub s: f64,
+    /// Contact force in the world frame (N).
+    pub f: Vec3,
+    /// 1/2 sum_r ||tau_ext[r] - J(s)^T f||^2 over the window (Nm^2).
+    pub cost: f64,
+    /// Contact point in the world frame at the window's last sample.
+    pub point: Vec3,
+}
+
+/// The window reduced to the quadratic-in-s normal equations.
+#[derive(Clone, Copy, Debug, Default)]
+struct Normal {
+    p0: Matrix3<f64>,
+    p1: Matrix3<f64>,
+    p2: Matrix3<f64>,
+    b0: Vector3<f64>,
+    b1: Vector3<f64>,
+    c: f64,
+}
+
+impl Normal {
+    #[inline]
+    fn force_and_cost(&self, s: f64, opts: &FitOptions) -> (Vec3, f64) {
+        let p = self.p0 + (self.p1 + self.p1.transpose()) * s + self.p2 * (s * s);
+        let b = self.b0 + self.b1 * s;
+        let reg = p + Matrix3::identity() * opts.reg;
+        let mut f = reg.try_inverse().map_or_else(Vector3::zeros, |inv| inv * b);
+        if !f.iter().all(|x| x.is_finite()) {
+            f = Vector3::zeros();
+        }
+        let norm = f.norm();
+        if norm > opts.f_max {
+            f *= opts.f_max / norm;
+        }
+        let cost = 0.5 * (self.c - 2.0 * f.dot(&b) + f.dot(&(p * f)));
+        (f, cost.max(0.0))
+    }
+}
+
+/// Reusable buffers for the Jacobians at the two segment ends.
+#[derive(Clone, Debug)]
+pub struct FitWorkspace {
+    ja: Vec<f64>,
+    jb: Vec<f64>,
+}
+
+impl FitWorkspace {
+    pub fn new(model: &Model) -> Self {
+        Self { ja: vec![0.0; 3 * model.dof()], jb: vec![0.0; 3 * model.dof()] }
+    }
+}
+
+/// Window given as an iterator of (q, tau_ext) rows.
+fn accumulate<'a>(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut FitWorkspace,
+    link: usize,
+    rows: impl Iterator<Item = (&'a [f64], &'a [f64])>,
+) -> (Normal, usize) {
+    let n = model.dof();
+    let seg = model.contact[link];
+    let mut acc = Normal::default();
+    let mut count = 0;
+    for (q, tau) in rows {
+        dynamics::forward_kinematics(model, data, q);
+        dynamics::point_jacobian_into(model, data, link, &seg.a, &mut ws.ja);
+        dynamics::point_jacobian_into(model, data, link, &seg.b, &mut ws.jb);
+        let mut ja_t = Vector3::zeros();
+        let mut d_t = Vector3::zeros();
+        for j in 0..n {
+            let ja = Vector3::new(ws.ja[j], ws.ja[n + j], ws.ja[2 * n + j]);
+            let jb = Vector3::new(ws.jb[j], ws.jb[n + j], ws.jb[2 * n + j]);
+            let d = jb - ja;
+            acc.p0 += ja * ja.transpose();
+            acc.p1 += ja * d.transpose();
+            acc.p2 += d * d.transpose();
+            ja_t += ja * tau[j];
+            d_t += d * tau[j];
+            acc.c += tau[j] * tau[j];
+        }
+        acc.b0 += ja_t;
+        acc.b1 += d_t;
+        count += 1;
+    }
+    (acc, count)
+}
+
+/// Brent's derivative-free minimization on [lo, hi] (golden section with parabolic steps).
+fn brent(mut lo: f64, mut hi: f64, tol: f64, mut f: impl FnMut(f64) -> f64) -> (f64, f64) {
+    const GOLD: f64 = 0.381_966_011_250_105_1;
+    let mut x = lo + GOLD * (hi - lo);
+    let (mut w, mut v) = (x, x);
+    let mut fx = f(x);
+    let (mut fw, mut fv) = (fx, fx);
+    let (mut d, mut e) = (0.0_f64, 0.0_f64);
+    for _ in 0..100 {
+        let m = 0.5 * (lo + hi);
+        let tol1 = tol + 1e-12 * x.abs();
+        let tol2 = 2.0 * tol1;
+        if (x - m).abs() <= tol2 - 0.5 * (hi - lo) {
+            break;
+        }
+        let mut golden = true;
+        if e.abs() > tol1 {
+            let r = (x - w) * (fx - fv);
+            let mut q = (x - v) * (fx - fw);
+            let mut p = (x - v) * q - (x - w) * r;
+            q = 2.0 * (q - r);
+            if q > 0.0 {
+                p = -p;
+            }
+            q = q.abs();
+            if p.abs() < (0.5 * q * e).abs() && p > q * (lo - x) && p < q * (hi - x) {
+                e = d;
+                d = p / q;
+                let u = x + d;
+                if (u - lo) < tol2 || (hi - u) < tol2 {
+                    d = if x < m { tol1 } else { -tol1 };
+                }
+                golden = false;
+            }
+        }
+        if golden {
+            e = if x < m { hi - x } else { lo - x };
+            d = GOLD * e;
+        }
+        let u = if d.abs() >= tol1 { x + d } else { x + tol1.copysign(d) };
+        let fu = f(u);
+        if fu <= fx {
+            if u < x {
+                hi = x;
+            } else {
+                lo = x;
+            }
+            v = w;
+            fv = fw;
+            w = x;
+            fw = fx;
+            x = u;
+            fx = fu;
+        } else {
+            if u < x {
+                lo = u;
+            } else {
+                hi = u;
+            }
+            if fu <= fw || w == x {
+                v = w;
+                fv = fw;
+                w = u;
+                fw = fu;
+            } else if fu <= fv || v == x || v == w {
+                v = u;
+                fv = fu;
+            }
+        }
+    }
+    (x, fx)
+}
+
+fn solve(normal: &Normal, opts: &FitOptions) -> (f64, Vec3, f64) {
+    let g = opts.grid;
+    let mut best = (0usize, f64::INFINITY);
+    for k in 0..g {
+        let s = k as f64 / (g - 1) as f64;
+        let (_, c) = normal.force_and_cost(s, opts);
+        if c < best.1 {
+            best = (k, c);
+        }
+    }
+    let step = 1.0 / (g - 1) as f64;
+    let lo = (best.0 as f64 - 1.0).max(0.0) * step;
+    let hi = ((best.0 + 1) as f64 * step).min(1.0);
+    let (mut s, mut c) = brent(lo, hi, opts.s_tol, |s| normal.force_and_cost(s, opts).1);
+    // The bracket ends are feasible too, and Brent never evaluates them exactly.
+    for edge in [lo, hi] {
+        let ce = normal.force_and_cost(edge, opts).1;
+        if ce < c {
+            s = edge;
+            c = ce;
+        }
+    }
+    let (f, cost) = normal.force_and_cost(s, opts);
+    (s, f, cost)
+}
+
+/// Fits (s, f) on `link` over a window of samples. `q` and `tau_ext` are row-major (N, n).
+pub fn fit_contact_rows(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut FitWorkspace,
+    link: usize,
+    q: &[f64],
+    tau_ext: &[f64],
+    opts: &FitOptions,
+) -> Result<ContactFit> {
+    let n = model.dof();
+    check_window(model, link, q, tau_ext)?;
+    let rows = q.chunks_exact(n).zip(tau_ext.chunks_exact(n));
+    let (normal, _) = accumulate(model, data, ws, link, rows);
+    let last = &q[q.len() - n..];
+    Ok(finish(model, data, link, &normal, last, opts))
+}
+
+pub(crate) fn fit_contact_iter<'a>(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut FitWorkspace,
+    link: usize,
+    rows: impl Iterator<Item = (&'a [f64], &'a [f64])>,
+    last_q: &[f64],
+    opts: &FitOptions,
+) -> ContactFit {
+    let (normal, _) = accumulate(model, data, ws, link, rows);
+    finish(model, data, link, &normal, last_q, opts)
+}
+
+fn finish(model: &Model, data: &mut Data, link: usize, normal: &Normal, last_q: &[f64], opts: &FitOptions) -> ContactFit {
+    let (s, f, cost) = solve(normal, opts);
+    dynamics::forward_kinematics(model, data, last_q);
+    let point = data.o_m_i[link].act_point(&model.contact[link].point(s));
+    ContactFit { link, s, f, cost, point }
+}
+
+pub fn check_window(model: &Model, link: usize, q: &[f64], tau_ext: &[f64]) -> Result<()> {
+    let n = model.dof();
+    if link >= n {
+        return Err(Error::LinkIndex { index: link as i64, n });
+    }
+    if q.is_empty() {
+        return Err(Error::Input("empty window: need at least one sample".into()));
+    }
+    if q.len() % n != 0 || q.len() != tau_ext.len() {
+        return Err(Error::Input(format!(
+            "window shapes differ: Q has {} values, TAU_EXT {} (each row needs {n})",
+            q.len(),
+            tau_ext.len()
+        )));
+    }
+    check_finite("Q", q)?;
+    check_finite("TAU_EXT", tau_ext)?;
+    Ok(())
+}
+
+/// Fit-based link isolation: fits every link from `start` outward and keeps the lowest cost;
+/// a more distal link must lower the cost by the relative `margin` to win, because distal
+/// links have more free Jacobian columns and would otherwise win on noise alone.
+/// Returns the chosen fit and the cost per candidate (NaN for links not tried).
+pub fn isolate_contact_rows(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut FitWorkspace,
+    start: usize,
+    q: &[f64],
+    tau_ext: &[f64],
+    opts: &FitOptions,
+    margin: f64,
+    costs: &mut [f64],
+) -> Result<ContactFit> {
+    check_window(model, start, q, tau_ext)?;
+    let n = model.dof();
+    let last = &q[q.len() - n..];
+    let mut best: Option<ContactFit> = None;
+    for c in costs.iter_mut() {
+        *c = f64::NAN;
+    }
+    for link in start..n {
+        let rows = q.chunks_exact(n).zip(tau_ext.chunks_exact(n));
+        let fit = fit_contact_iter(model, data, ws, link, rows, last, opts);
+        costs[link] = fit.cost;
+        best = match best {
+            Some(b) if fit.cost >= b.cost * (1.0 - margin) => Some(b),
+            _ => Some(fit),
+        };
+    }
+    best.ok_or_else(|| Error::Input("no candidate link".into()))
+}

@@ -1,0 +1,17 @@
+//! tatic-core: the 1 kHz contact estimator of TATIC (paper Sec. III, Eq. 1-7) in pure Rust.
+//!
+//! The crate knows nothing of Python; `tatic-py` wraps it. Layout follows Pinocchio: an
+//! immutable [`model::Model`] built from a URDF and a reusable [`dynamics::Data`] workspace.
+
+pub mod dynamics;
+pub mod error;
+pub mod estimator;
+pub mod fit;
+pub mod model;
+pub mod robot_file;
+pub mod spatial;
+pub mod urdf;
+
+pub use dynamics::Data;
+pub use error::{Error, Result};
+pub use model::Model;

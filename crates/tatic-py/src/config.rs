@@ -1,0 +1,131 @@
+//! The estimator's config dict: every key has a default, so `{}` is valid, and an unknown key
+//! is an error rather than a silently ignored typo.
+
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyDictMethods};
+use tatic_core::estimator::{EstimatorConfig, Isolation, Observer};
+use tatic_core::model::Friction;
+
+use crate::convert::value_error;
+
+pub const KEYS: &[&str] = &[
+    "observer", "dt", "qdd_cutoff_hz", "momentum_gain", "friction", "W_tau", "ewma_alpha",
+    "threshold", "N_on", "N_off", "tau_th", "window", "F_max", "reg", "grid", "isolation",
+    "isolation_margin",
+];
+
+/// A scalar broadcast to n values, or a list of n values.
+fn per_joint(v: &Bound<'_, PyAny>, key: &str, n: usize) -> PyResult<Vec<f64>> {
+    if let Ok(x) = v.extract::<f64>() {
+        return Ok(vec![x; n]);
+    }
+    let xs: Vec<f64> = v.extract().map_err(|_| value_error(format!("config '{key}': expected a number or {n} numbers")))?;
+    if xs.len() != n {
+        return Err(value_error(format!("config '{key}': expected {n} values, got {}", xs.len())));
+    }
+    Ok(xs)
+}
+
+fn number(v: &Bound<'_, PyAny>, key: &str) -> PyResult<f64> {
+    v.extract().map_err(|_| value_error(format!("config '{key}': expected a number")))
+}
+
+fn count(v: &Bound<'_, PyAny>, key: &str) -> PyResult<usize> {
+    v.extract().map_err(|_| value_error(format!("config '{key}': expected a non-negative integer")))
+}
+
+pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<EstimatorConfig> {
+    let mut c = EstimatorConfig::defaults(n);
+    let Some(d) = config else { return Ok(c) };
+    for (k, v) in d.iter() {
+        let key: String = k.extract().map_err(|_| value_error("config keys must be strings"))?;
+        match key.as_str() {
+            "observer" => {
+                let s: String = v.extract().map_err(|_| value_error("config 'observer': expected a string"))?;
+                c.observer = match s.as_str() {
+                    "residual" => Observer::Residual,
+                    "momentum" => Observer::Momentum,
+                    _ => return Err(value_error(format!("config 'observer': '{s}' is not 'residual' or 'momentum'"))),
+                };
+            }
+            "dt" => c.dt = number(&v, &key)?,
+            "qdd_cutoff_hz" => c.qdd_cutoff_hz = number(&v, &key)?,
+            "momentum_gain" => c.momentum_gain = per_joint(&v, &key, n)?,
+            "friction" => {
+                c.friction = if v.is_none() {
+                    None
+                } else {
+                    let fd = v.cast::<PyDict>().map_err(|_| value_error("config 'friction': expected a dict or None"))?;
+                    let get = |name: &str| -> PyResult<Bound<'_, PyAny>> {
+                        fd.get_item(name)?.ok_or_else(|| value_error(format!("config 'friction': missing '{name}'")))
+                    };
+                    let cv = match fd.get_item("coulomb_velocity")? {
+                        Some(x) => number(&x, "friction.coulomb_velocity")?,
+                        None => 0.02,
+                    };
+                    Some(Friction {
+                        viscous: per_joint(&get("viscous")?, "friction.viscous", n)?,
+                        coulomb: per_joint(&get("coulomb")?, "friction.coulomb", n)?,
+                        coulomb_velocity: cv,
+                    })
+                };
+            }
+            "W_tau" => c.w_tau = per_joint(&v, &key, n)?,
+            "ewma_alpha" => c.ewma_alpha = number(&v, &key)?,
+            "threshold" => c.threshold = number(&v, &key)?,
+            "N_on" => c.n_on = count(&v, &key)?,
+            "N_off" => c.n_off = count(&v, &key)?,
+            "tau_th" => c.tau_th = per_joint(&v, &key, n)?,
+            "window" => c.window = count(&v, &key)?,
+            "F_max" => c.fit.f_max = number(&v, &key)?,
+            "reg" => c.fit.reg = number(&v, &key)?,
+            "grid" => c.fit.grid = count(&v, &key)?,
+            "isolation" => {
+                let s: String = v.extract().map_err(|_| value_error("config 'isolation': expected a string"))?;
+                c.isolation = match s.as_str() {
+                    "threshold" => Isolation::Threshold,
+                    "fit" => Isolation::Fit,
+                    _ => return Err(value_error(format!("config 'isolation': '{s}' is not 'threshold' or 'fit'"))),
+                };
+            }
+            "isolation_margin" => c.isolation_margin = number(&v, &key)?,
+            _ => {
+                return Err(value_error(format!("config: unknown key '{key}' (known: {})", KEYS.join(", "))));
+            }
+        }
+    }
+    Ok(c)
+}
+
+pub fn to_dict<'py>(py: Python<'py>, c: &EstimatorConfig, robot_friction: &Friction) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("observer", match c.observer {
+        Observer::Residual => "residual",
+        Observer::Momentum => "momentum",
+    })?;
+    d.set_item("dt", c.dt)?;
+    d.set_item("qdd_cutoff_hz", c.qdd_cutoff_hz)?;
+    d.set_item("momentum_gain", c.momentum_gain.clone())?;
+    let f = c.friction.as_ref().unwrap_or(robot_friction);
+    let fd = PyDict::new(py);
+    fd.set_item("viscous", f.viscous.clone())?;
+    fd.set_item("coulomb", f.coulomb.clone())?;
+    fd.set_item("coulomb_velocity", f.coulomb_velocity)?;
+    d.set_item("friction", fd)?;
+    d.set_item("W_tau", c.w_tau.clone())?;
+    d.set_item("ewma_alpha", c.ewma_alpha)?;
+    d.set_item("threshold", c.threshold)?;
+    d.set_item("N_on", c.n_on)?;
+    d.set_item("N_off", c.n_off)?;
+    d.set_item("tau_th", c.tau_th.clone())?;
+    d.set_item("window", c.window)?;
+    d.set_item("F_max", c.fit.f_max)?;
+    d.set_item("reg", c.fit.reg)?;
+    d.set_item("grid", c.fit.grid)?;
+    d.set_item("isolation", match c.isolation {
+        Isolation::Threshold => "threshold",
+        Isolation::Fit => "fit",
+    })?;
+    d.set_item("isolation_margin", c.isolation_margin)?;
+    Ok(d)
+}

@@ -1,0 +1,5 @@
+import sys
+
+from tatic.cli import main
+
+sys.exit(main())

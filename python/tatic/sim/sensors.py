@@ -1,0 +1,52 @@
+"""What the arm measures: quantized encoders, the firmware's filtered velocity, noisy torques.
+
+Applied after the physics (vectorised), which is exact here: the impedance loop feeds back the
+true state, and the torque the joints really apply is what the torque sensors see, so the
+recorded (q, qd, tau) are consistent with the motion whatever noise is added on top.
+Values and sources: docs/dataset.md, "Sensors".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tatic.sim.config import SensorConfig
+
+Array = NDArray[np.float64]
+
+
+def encoder_resolution(cfg: SensorConfig) -> float:
+    return 2.0 * np.pi / float(2**cfg.encoder_bits)
+
+
+def measure_position(q: Array, cfg: SensorConfig, rng: np.random.Generator) -> Array:
+    res = encoder_resolution(cfg)
+    noisy = q / res + cfg.encoder_noise_counts * rng.standard_normal(q.shape)
+    return np.round(noisy) * res
+
+
+def firmware_velocity(q_meas: Array, cfg: SensorConfig, dt: float,
+                      qd0: Array | None = None) -> Array:
+    """Backward difference of the encoder reading, then a causal first-order low-pass."""
+    n = q_meas.shape[0]
+    raw = np.empty_like(q_meas)
+    raw[0] = 0.0 if qd0 is None else qd0
+    raw[1:] = np.diff(q_meas, axis=0) / dt
+    a = 1.0 - np.exp(-2.0 * np.pi * cfg.velocity_cutoff_hz * dt)
+    out = np.empty_like(raw)
+    y = raw[0].copy()
+    for k in range(n):
+        y += a * (raw[k] - y)
+        out[k] = y
+    return out
+
+
+def measure_torque(tau: Array, cfg: SensorConfig, rng: np.random.Generator) -> tuple[Array,
+                                                                                    Array]:
+    """Returns (tau_meas, bias): white noise + a per-episode offset + a slow drift."""
+    n = tau.shape[0]
+    bias = np.asarray(cfg.torque_bias_std) * rng.standard_normal(7)
+    walk = np.cumsum(rng.standard_normal((n, 7)), axis=0) * (cfg.torque_drift_std / np.sqrt(n))
+    white = np.asarray(cfg.torque_noise_std) * rng.standard_normal((n, 7))
+    return tau + bias + walk + white, bias

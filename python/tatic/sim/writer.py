@@ -1,0 +1,69 @@
+"""Episode files: HDF5, self-describing, deterministic (same inputs -> same bytes).
+
+HDF5 stores creation/modification times in object headers by default; every group and
+dataset here is created with time tracking off, fixed chunk shapes and fixed attribute order,
+so a regenerated episode is byte-identical. Layout: docs/dataset.md, "Episode file".
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+SCHEMA = "tatic.episode/1"
+
+
+class DeterministicWriter:
+    def __init__(self, path: Path, compression: int) -> None:
+        self.path = path
+        self.tmp = path.with_name(path.name + ".part")
+        self.compression = compression
+        fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+        fapl.set_libver_bounds(h5py.h5f.LIBVER_V18, h5py.h5f.LIBVER_V18)
+        fcpl = h5py.h5p.create(h5py.h5p.FILE_CREATE)
+        fcpl.set_obj_track_times(False)
+        fid = h5py.h5f.create(str(self.tmp).encode(), h5py.h5f.ACC_TRUNC, fapl=fapl, fcpl=fcpl)
+        self.f = h5py.File(fid)
+
+    def group(self, name: str) -> h5py.Group:
+        if name in self.f:
+            return self.f[name]
+        gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
+        gcpl.set_obj_track_times(False)
+        h5py.h5g.create(self.f.id, name.encode(), gcpl=gcpl)
+        return self.f[name]
+
+    def array(self, group: str, name: str, data: Any, attrs: dict[str, Any] | None = None) -> None:
+        g = self.group(group) if group else self.f
+        arr = np.asarray(data)
+        kw: dict[str, Any] = {"track_times": False}
+        if arr.ndim >= 1 and arr.size >= 64:
+            # Chunk by rows of at most 4096 samples: a fixed function of the shape.
+            chunks = (min(arr.shape[0], 4096),) + arr.shape[1:]
+            kw.update(chunks=chunks, compression="gzip", compression_opts=self.compression,
+                      shuffle=True)
+        ds = g.create_dataset(name, data=arr, **kw)
+        for k, v in (attrs or {}).items():
+            ds.attrs[k] = v
+
+    def attrs(self, group: str, values: dict[str, Any]) -> None:
+        g = self.group(group) if group else self.f
+        for k, v in values.items():
+            if v is None:
+                continue
+            g.attrs[k] = v
+
+    def close(self) -> None:
+        self.f.close()
+        os.replace(self.tmp, self.path)
+
+    def abort(self) -> None:
+        try:
+            self.f.close()
+        finally:
+            if self.tmp.exists():
+                self.tmp.unlink()

@@ -1,0 +1,20 @@
+"""tatic_core: TATIC's 1 kHz contact estimator, in Rust (see the `.pyi` stub for the API)."""
+
+from .tatic_core import (  # noqa: F401
+    CONFIG_KEYS,
+    ContactEstimator,
+    Robot,
+    StepResult,
+    __version__,
+    fit_contact,
+    isolate_contact,
+)
+
+__all__ = [
+    "CONFIG_KEYS",
+    "ContactEstimator",
+    "Robot",
+    "StepResult",
+    "fit_contact",
+    "isolate_contact",
+]
