@@ -1,5 +1,11 @@
 //! The 1 kHz contact estimator (paper Eq. 3-5): external-torque estimate, EWMA + persistence
 //! detection, and link localization, with the force fit of Eq. 6-7 for fit-based isolation.
+//!
+//! Sign convention: the robot obeys M qdd + h = tau_meas + tau_ext with tau_ext = J_c^T f_c,
+//! where f_c is the force applied to the robot (the human's push). The paper's Eq. 1 and 3
+//! carry the opposite sign (Franka's convention: the torque the robot exerts on its
+//! environment); tatic reports the push itself so that a fitted force points the way the
+//! person pushed.
 
 use crate::dynamics::{self, Data};
 use crate::error::{check_finite, check_len, Error, Result};
@@ -9,7 +15,7 @@ use crate::model::{Friction, Model};
 /// How tau_ext is estimated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Observer {
-    /// Eq. 3: tau_meas - (M qdd + h), with qdd from a causal filter of differentiated qd.
+    /// Eq. 3, (M qdd + h) - tau_meas, with qdd from a causal filter of differentiated qd.
     Residual,
     /// Generalized-momentum observer (De Luca; Haddadin et al. 2017): no qdd needed.
     Momentum,
@@ -308,8 +314,10 @@ impl ContactEstimator {
                 let acc: &[f64] = qdd.unwrap_or(&self.qdd_filt);
                 dynamics::rnea(&self.model, &mut self.data, q, qd, acc, &mut self.scratch);
                 self.friction.torque_into(qd, &mut self.scratch2);
+                // Sign: tau_ext = J^T f with f the force applied TO the robot (see the module
+                // doc); the paper's Eq. 3 writes the negation (the torque the robot exerts).
                 for j in 0..n {
-                    self.tau_ext[j] = tau[j] - self.scratch[j] - self.scratch2[j];
+                    self.tau_ext[j] = self.scratch[j] + self.scratch2[j] - tau[j];
                 }
             }
             Observer::Momentum => {

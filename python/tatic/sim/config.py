@@ -69,7 +69,7 @@ class MismatchConfig:
 @dataclass(frozen=True)
 class SensorConfig:
     encoder_bits: int = 20  # counts per revolution = 2**bits, link-side absolute encoder
-    encoder_noise_counts: float = 0.5  # white read noise before quantization (std, counts)
+    encoder_noise_counts: float = 0.3  # white read noise before quantization (std, counts)
     velocity_cutoff_hz: float = 100.0  # robot firmware: backward difference + 1st-order LPF
     torque_noise_std: Vec7 = (0.07, 0.07, 0.07, 0.07, 0.04, 0.04, 0.04)  # Nm, white
     torque_bias_std: Vec7 = (0.10, 0.10, 0.10, 0.10, 0.05, 0.05, 0.05)  # Nm, per episode

@@ -177,7 +177,7 @@ class Human:
         dur = of.duration[0] + (of.duration[1] - of.duration[0]) * dur_level
         dur *= person.duration_scale * rng.uniform(0.9, 1.1)
         dur = float(np.clip(dur, *cfg.contact_duration))
-        n = int(round(dur / self.dt))
+        n = round(dur / self.dt)
         mag = (of.force[0] + (of.force[1] - of.force[0]) * level) * person.strength
         mag *= rng.uniform(0.85, 1.15)
 
@@ -298,3 +298,33 @@ class Human:
 def canonical_frames(ref: Reference, stride: int) -> Array:
     """E[t] (Eq. 8-11) at the semantic rate from the reference velocity."""
     return canonical.frames(ref.v_ref[::stride])
+
+
+def scripted_push(scene: Scene, ref: Reference, link: int, s: float, force: Array, k_on: int,
+                  duration_s: float, dt: float, ramp_s: float = 0.05,
+                  operator: str = "guide") -> HumanPlan:
+    """A deterministic push (no person, no noise) for tests and scenarios: constant world
+    force on `link` (0-based) at fraction s of its segment, on the surface the force enters."""
+    d = mujoco.MjData(scene.model)
+    d.qpos[:7] = ref.q_ref[k_on]
+    mujoco.mj_kinematics(scene.model, d)
+    b = scene.link_body[link]
+    pos, rot = d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
+    seg = scene.files.segments[ARM_LINKS[link]]
+    f = np.asarray(force, float)
+    fhat = _unit(f)
+    axis = _unit(rot @ (seg.b - seg.a))
+    perp = fhat - (fhat @ axis) * axis
+    if np.linalg.norm(perp) < 1e-6:
+        perp = _unit(np.cross(axis, np.array([0.0, 0.0, 1.0])))
+    point_w = pos + rot @ seg.point(s) - seg.radius * _unit(perp)
+    n = round(duration_s / dt)
+    env = envelope(n, dt, ramp_s, ramp_s)
+    e = np.eye(3)
+    return HumanPlan(
+        operator=operator, op_index=OPERATORS.index(operator), person=-1, link=link, s=s,
+        point_local=rot.T @ (point_w - pos), k_on=k_on, k_off=min(k_on + n, ref.t.size),
+        force=np.outer(env, f)[: max(0, min(n, ref.t.size - k_on))], direction=fhat,
+        direction_canonical=fhat, frame_onset=e, magnitude=None, safety_margin=None,
+        speed_scale=None, target=None, peak_force=float(np.linalg.norm(f)), taps=0,
+    )

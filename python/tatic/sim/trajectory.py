@@ -161,9 +161,9 @@ def plan_reference(scene: Scene, lay: Layout, cfg: TrajectoryConfig, dt: float,
     length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
     speed = rng.uniform(*cfg.mean_speed)
     t_motion = max(cfg.min_motion_s, length / speed)
-    n_pre = int(round(cfg.pre_roll_s / dt))
-    n_mot = int(round(t_motion / dt))
-    n_post = int(round(cfg.post_roll_s / dt))
+    n_pre = round(cfg.pre_roll_s / dt)
+    n_mot = round(t_motion / dt)
+    n_post = round(cfg.post_roll_s / dt)
     n = n_pre + n_mot + n_post
     t = np.arange(n) * dt
     tau = (np.arange(n) - n_pre) / n_mot

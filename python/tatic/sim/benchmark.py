@@ -1,0 +1,158 @@
+"""Benchmarks of the generator and of tatic_core's estimator on a generated split.
+
+    python -m tatic.sim.benchmark DATA_DIR [--out FILE.json] [--config JSON] [--max N]
+
+Reads episodes with h5py only, runs tatic_core on the measured signals, and scores against the
+ground truth. Numbers are from tatic's simulated benchmark, not from the paper's real arm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from tatic.sim.robot_files import ARM_LINKS, default_urdf, load_robot_files
+
+RELEASE_MARGIN_S = 0.3  # detections this long after release still belong to the contact
+FIT_WINDOW = 20  # samples, one semantic step
+
+
+def _sign_of(observer: str) -> float:
+    # tatic_core's residual (Eq. 3, tau_meas - (M qdd + h) = -J^T f_human) and its fit agree, so
+    # the fit returns the human's force; its momentum observer has the opposite sign (reported
+    # to the estimator's owner), so its fitted force is flipped here. See docs/sim-benchmarks.md.
+    return 1.0 if observer == "residual" else -1.0
+
+
+def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = None
+             ) -> dict[str, Any]:
+    import tatic_core as tc
+
+    robot = tc.Robot.from_urdf(str(default_urdf()))
+    segs = load_robot_files().segments
+    sign = _sign_of(str(est_config.get("observer", "residual")))
+    files = sorted((data / "episodes").glob("*.h5"))[:max_episodes]
+    per_link: dict[int, dict[str, list[float]]] = {j: {"delay": [], "missed": [], "iso": [],
+                                                       "iso_ep": [], "pos": [], "pos_axis": [],
+                                                       "ferr": [], "frel": []} for j in range(7)}
+    free_s = 0.0
+    false_alarms = 0
+    for path in files:
+        with h5py.File(path, "r") as f:
+            q, qd, tau = f["signals/q"][:], f["signals/qd"][:], f["signals/tau_meas"][:]
+            tr = f["truth"]
+            on, off, link = int(tr.attrs["onset"]), int(tr.attrs["offset"]), int(tr.attrs["link"])
+            s_true = float(tr.attrs["s"])
+            point, force = tr["point"][:].astype(float), tr["force"][:].astype(float)
+            dt = float(f.attrs["dt"])
+        out = tc.ContactEstimator(robot, est_config).process(q, qd, tau)
+        c = out["contact"].astype(bool)
+        n = c.size
+        rel = min(n, off + int(RELEASE_MARGIN_S / dt))
+        free = np.ones(n, bool)
+        free[on:rel] = False
+        free[:200] = False  # estimator filters start from rest; skip their first 0.2 s
+        rising = np.flatnonzero(c[1:] & ~c[:-1]) + 1
+        false_alarms += int(np.sum(free[rising])) + int(c[200] and free[200])
+        free_s += float(free.sum()) * dt
+        d = per_link[link]
+        hit = np.flatnonzero(c[on:off])
+        d["missed"].append(float(hit.size == 0))
+        if hit.size:
+            d["delay"].append(hit[0] * dt)
+            lk = out["link"][on + hit[0]:off]
+            lk = lk[lk >= 0]
+            if lk.size:
+                d["iso"].append(float(np.mean(lk == link)))
+                d["iso_ep"].append(float(np.bincount(lk, minlength=7).argmax() == link))
+        # Force/position on the true link over the contact's middle half, one window per 100 ms.
+        tau_ext = out["tau_ext"]
+        a, b = on + (off - on) // 4, off - (off - on) // 4
+        seg = segs[ARM_LINKS[link]]
+        for k in range(a + FIT_WINDOW, b, 100):
+            w = slice(k - FIT_WINDOW, k)
+            fit = tc.fit_contact(robot, link, q[w], tau_ext[w], f_max=100.0, reg=1e-3)
+            f_est = sign * np.asarray(fit["f"])
+            f_true = force[k - 1]
+            d["pos"].append(float(np.linalg.norm(np.asarray(fit["point"]) - point[k - 1])))
+            r, p = robot.link_pose(q[k - 1], link)
+            axis_pt = p + r @ seg.point(s_true)
+            d["pos_axis"].append(float(np.linalg.norm(np.asarray(fit["point"]) - axis_pt)))
+            d["ferr"].append(float(np.linalg.norm(f_est - f_true)))
+            d["frel"].append(float(np.linalg.norm(f_est - f_true) / max(np.linalg.norm(f_true),
+                                                                         1e-9)))
+    def summ(vals: list[float], fn: Any) -> float | None:
+        return float(fn(vals)) if vals else None
+
+    rows = {}
+    for j, d in per_link.items():
+        if not d["missed"]:
+            continue
+        rows[ARM_LINKS[j]] = {
+            "episodes": len(d["missed"]),
+            "missed": summ(d["missed"], np.mean),
+            "delay_median_ms": summ(d["delay"], lambda v: 1e3 * np.median(v)),
+            "delay_p95_ms": summ(d["delay"], lambda v: 1e3 * np.percentile(v, 95)),
+            "isolation_sample_acc": summ(d["iso"], np.mean),
+            "isolation_episode_acc": summ(d["iso_ep"], np.mean),
+            "position_err_cm_mean": summ(d["pos"], lambda v: 100 * np.mean(v)),
+            "position_err_axis_cm_mean": summ(d["pos_axis"], lambda v: 100 * np.mean(v)),
+            "force_err_N_mean": summ(d["ferr"], np.mean),
+            "force_err_pct_median": summ(d["frel"], lambda v: 100 * np.median(v)),
+        }
+    allv = {k: sum((d[k] for d in per_link.values()), []) for k in per_link[0]}
+    rows["all"] = {
+        "episodes": len(allv["missed"]),
+        "missed": summ(allv["missed"], np.mean),
+        "delay_median_ms": summ(allv["delay"], lambda v: 1e3 * np.median(v)),
+        "delay_p95_ms": summ(allv["delay"], lambda v: 1e3 * np.percentile(v, 95)),
+        "isolation_sample_acc": summ(allv["iso"], np.mean),
+        "isolation_episode_acc": summ(allv["iso_ep"], np.mean),
+        "position_err_cm_mean": summ(allv["pos"], lambda v: 100 * np.mean(v)),
+        "position_err_axis_cm_mean": summ(allv["pos_axis"], lambda v: 100 * np.mean(v)),
+        "force_err_N_mean": summ(allv["ferr"], np.mean),
+        "force_err_pct_median": summ(allv["frel"], lambda v: 100 * np.median(v)),
+    }
+    return {"data": str(data), "episodes": len(files), "estimator_config": est_config,
+            "false_alarms": false_alarms, "free_motion_min": free_s / 60.0,
+            "false_alarms_per_min": false_alarms / max(free_s / 60.0, 1e-9), "per_link": rows}
+
+
+def table(res: dict[str, Any]) -> str:
+    cols = [("episodes", "{:.0f}"), ("missed", "{:.3f}"), ("delay_median_ms", "{:.0f}"),
+            ("delay_p95_ms", "{:.0f}"), ("isolation_sample_acc", "{:.2f}"),
+            ("isolation_episode_acc", "{:.2f}"), ("position_err_cm_mean", "{:.1f}"),
+            ("position_err_axis_cm_mean", "{:.1f}"), ("force_err_N_mean", "{:.1f}"),
+            ("force_err_pct_median", "{:.0f}")]
+    head = "| link | " + " | ".join(c for c, _ in cols) + " |"
+    lines = [head, "|" + "---|" * (len(cols) + 1)]
+    for name, row in res["per_link"].items():
+        cells = ["-" if row[c] is None else fmt.format(row[c]) for c, fmt in cols]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append(f"\nfalse alarms: {res['false_alarms']} in {res['free_motion_min']:.1f} min of "
+                 f"free motion = {res['false_alarms_per_min']:.3f} / min")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m tatic.sim.benchmark")
+    ap.add_argument("data", type=Path)
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--config", default="{}", help="tatic_core estimator config as JSON")
+    ap.add_argument("--max", type=int, default=None)
+    a = ap.parse_args(argv)
+    res = evaluate(a.data, json.loads(a.config), a.max)
+    print(table(res))
+    if a.out:
+        a.out.write_text(json.dumps(res, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

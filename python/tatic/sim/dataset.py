@@ -1,0 +1,370 @@
+"""`tatic dataset generate`: the ID and OOD splits, seeded per trajectory and episode.
+
+Every episode's randomness comes from SeedSequence([seed, split, trajectory, episode]), so an
+episode is the same whichever worker, shard or machine makes it. Work is handed out one
+trajectory at a time (its layout and IK are shared by its episodes).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tatic.errors import TaticError
+from tatic.sim.config import OPERATORS, GeneratorConfig, config_to_dict
+from tatic.sim.episode import measure, simulate
+from tatic.sim.human import Human, HumanPlan, canonical_frames
+from tatic.sim.layout import Layout, place_operation_space, sample_layout
+from tatic.sim.planner_context import PlannerContext, sample_context
+from tatic.sim.robot_files import ARM_LINKS
+from tatic.sim.scene import Scene, build_scene
+from tatic.sim.trajectory import Reference, plan_reference
+from tatic.sim.writer import SCHEMA, DeterministicWriter
+
+MANIFEST_SCHEMA = "tatic.dataset/1"
+SPLIT_CODE = {"id": 1, "ood": 2}
+
+
+def _rng(*key: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(k) for k in key]))
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    split: str
+    trajectory: int
+    episode: int
+    operator: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.split}_t{self.trajectory:03d}_e{self.episode}"
+
+    @property
+    def file(self) -> str:
+        return f"episodes/{self.name}.h5"
+
+
+def parse_shard(text: str | None) -> tuple[int, int]:
+    if not text:
+        return 0, 1
+    try:
+        i_s, n_s = text.split("/")
+        i, n = int(i_s), int(n_s)
+    except ValueError:
+        raise TaticError(f"--shard must look like I/N (e.g. 0/4), got '{text}'") from None
+    if n < 1 or not 0 <= i < n:
+        raise TaticError(f"--shard I/N needs 0 <= I < N, got '{text}'")
+    return i, n
+
+
+def n_trajectories(cfg: GeneratorConfig, split: str) -> int:
+    return cfg.dataset.id_trajectories if split == "id" else cfg.dataset.ood_trajectories
+
+
+def operators_for_trajectory(cfg: GeneratorConfig, split: str, traj: int) -> list[str]:
+    e = cfg.dataset.episodes_per_trajectory
+    rng = _rng(cfg.dataset.seed, SPLIT_CODE[split], traj, 7)
+    if cfg.human.assignment == "balanced":
+        w = np.asarray(cfg.human.operator_weights)
+        active = [i for i in range(5) if w[i] > 0]
+        idx = [active[(traj * e + k) % len(active)] for k in range(e)]
+        rng.shuffle(idx)
+    else:
+        w = np.asarray(cfg.human.operator_weights, float)
+        idx = list(rng.choice(5, size=e, p=w / w.sum()))
+    return [OPERATORS[int(i)] for i in idx]
+
+
+def plan_split(cfg: GeneratorConfig, split: str) -> tuple[list[EpisodeSpec], dict[str, list[int]]]:
+    if split not in SPLIT_CODE:
+        raise TaticError(f"unknown split '{split}' (use id or ood)")
+    nt = n_trajectories(cfg, split)
+    specs = [EpisodeSpec(split, t, e, op) for t in range(nt)
+             for e, op in enumerate(operators_for_trajectory(cfg, split, t))]
+    if split == "ood":
+        parts = {"train": [], "val": [], "test": list(range(nt))}
+    else:
+        perm = _rng(cfg.dataset.seed, SPLIT_CODE[split], 99).permutation(nt)
+        n_tr = round(cfg.dataset.split[0] * nt)
+        n_va = round(cfg.dataset.split[1] * nt)
+        parts = {"train": sorted(int(x) for x in perm[:n_tr]),
+                 "val": sorted(int(x) for x in perm[n_tr:n_tr + n_va]),
+                 "test": sorted(int(x) for x in perm[n_tr + n_va:])}
+    return specs, parts
+
+
+# ----------------------------------------------------------------------------- worker side
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_state(cfg: GeneratorConfig) -> tuple[Scene, Human]:
+    if "scene" not in _WORKER:
+        scene = build_scene(cfg)
+        _WORKER["scene"] = scene
+        _WORKER["human"] = Human(scene, cfg.human, cfg.robot.timestep)
+    return _WORKER["scene"], _WORKER["human"]
+
+
+def make_trajectory(cfg: GeneratorConfig, scene: Scene, split: str,
+                    traj: int) -> tuple[Layout, Reference]:
+    rng = _rng(cfg.dataset.seed, SPLIT_CODE[split], traj, 1)
+    last: TaticError | None = None
+    for _ in range(50):
+        lay = sample_layout(cfg.layout, split, rng)
+        try:
+            ref, path = plan_reference(scene, lay, cfg.trajectory, cfg.robot.timestep, rng)
+        except TaticError as exc:  # unreachable draw: redraw, deterministically
+            last = exc
+            continue
+        lay = place_operation_space(lay, path, float(rng.uniform(*cfg.layout.hw_clearance)))
+        return lay, ref
+    raise TaticError(f"trajectory {split}/{traj}: no feasible layout ({last})")
+
+
+def run_episode(cfg: GeneratorConfig, scene: Scene, human: Human, spec: EpisodeSpec,
+                lay: Layout, ref: Reference) -> tuple[HumanPlan, PlannerContext, Any, Any, Any]:
+    rng = _rng(cfg.dataset.seed, SPLIT_CODE[spec.split], spec.trajectory, spec.episode, 2)
+    stride = cfg.dataset.semantic_stride
+    frames = canonical_frames(ref, stride)
+    plan = human.plan(spec.operator, ref, lay, frames, stride, rng)
+    ctx = sample_context(cfg.planner, spec.operator, lay.committed, rng)
+    rec = simulate(scene, ref, plan, lay)
+    meas = measure(rec, cfg.sensors, cfg.robot.timestep, rng)
+    return plan, ctx, rec, meas, frames
+
+
+def _nan(v: float | None) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layout,
+                  ref: Reference, plan: HumanPlan, ctx: PlannerContext, rec: Any, meas: Any,
+                  frames: np.ndarray, scene: Scene) -> dict[str, Any]:
+    n = ref.t.size
+    dt = cfg.robot.timestep
+    w = DeterministicWriter(path, cfg.dataset.compression)
+    try:
+        w.attrs("", {
+            "schema": SCHEMA, "name": spec.name, "split": spec.split,
+            "trajectory": spec.trajectory, "episode": spec.episode, "dt": dt, "samples": n,
+            "seed": cfg.dataset.seed, "operator": plan.operator, "operator_index": plan.op_index,
+            "person": plan.person, "link_names": json.dumps(list(ARM_LINKS)),
+            "operators": json.dumps(list(OPERATORS)),
+        })
+        w.array("", "t", ref.t)
+        w.array("signals", "q", meas.q, {"unit": "rad"})
+        w.array("signals", "qd", meas.qd, {"unit": "rad/s"})
+        w.array("signals", "tau_meas", meas.tau, {"unit": "N m"})
+        w.array("reference", "sigma", ref.sigma.astype(np.float32))
+        w.array("reference", "x_ref", ref.x_ref.astype(np.float32), {"unit": "m"})
+        w.array("reference", "quat_ref", ref.quat_ref.astype(np.float32),
+                {"convention": "w x y z"})
+        w.array("reference", "v_ref", ref.v_ref.astype(np.float32), {"unit": "m/s"})
+        w.array("reference", "q_ref", ref.q_ref.astype(np.float32))
+        w.array("reference", "qd_ref", ref.qd_ref.astype(np.float32))
+        w.attrs("reference", {"motion_start": ref.motion[0], "motion_end": ref.motion[1],
+                              "path_length": ref.length})
+        w.array("ee", "pos", rec.ee_pos.astype(np.float32), {"unit": "m"})
+        w.array("ee", "quat", rec.ee_quat.astype(np.float32), {"convention": "w x y z"})
+
+        contact = np.zeros(n, np.uint8)
+        contact[plan.k_on:plan.k_off] = 1
+        link = np.full(n, -1, np.int8)
+        link[plan.k_on:plan.k_off] = plan.link
+        fnorm = np.linalg.norm(rec.force, axis=1)
+        idx = (np.arange(n) // cfg.dataset.semantic_stride).clip(max=frames.shape[0] - 1)
+        f_can = np.einsum("nji,nj->ni", frames[idx], rec.force)
+        w.array("truth", "contact", contact)
+        w.array("truth", "force_active", (fnorm > 0.5).astype(np.uint8))
+        w.array("truth", "link", link)
+        w.array("truth", "point", rec.point.astype(np.float32),
+                {"unit": "m", "frame": "world"})
+        w.array("truth", "force", rec.force.astype(np.float32),
+                {"unit": "N", "frame": "world"})
+        w.array("truth", "force_canonical", f_can.astype(np.float32),
+                {"unit": "N", "frame": "canonical E[t]"})
+        w.array("truth", "point_local", plan.point_local, {"frame": "contact link"})
+        w.array("truth", "direction", plan.direction, {"frame": "world"})
+        w.array("truth", "direction_canonical", plan.direction_canonical)
+        w.array("truth", "frame_onset", plan.frame_onset)
+        w.array("truth", "torque_bias", meas.torque_bias)
+        w.attrs("truth", {
+            "operator": plan.operator, "operator_index": plan.op_index, "person": plan.person,
+            "link": plan.link, "link_name": ARM_LINKS[plan.link], "s": plan.s,
+            "onset": plan.k_on, "offset": plan.k_off,
+            "duration": (plan.k_off - plan.k_on) * dt,
+            "magnitude": _nan(plan.magnitude), "safety_margin": _nan(plan.safety_margin),
+            "speed_scale": _nan(plan.speed_scale),
+            "target": -1 if plan.target is None else plan.target,
+            "peak_force": plan.peak_force, "taps": plan.taps,
+        })
+        if cfg.dataset.store_truth_state:
+            w.array("truth", "q", rec.q.astype(np.float32))
+            w.array("truth", "qd", rec.qd.astype(np.float32))
+            w.array("truth", "tau_joint", rec.tau.astype(np.float32))
+        w.array("canonical", "E", frames)
+        w.array("canonical", "index", np.arange(frames.shape[0]) * cfg.dataset.semantic_stride)
+
+        w.array("layout", "components", lay.components)
+        w.array("layout", "component_yaw", lay.component_yaw)
+        w.array("layout", "goals", lay.goals())
+        w.array("layout", "hw_centre", lay.hw_centre)
+        w.array("layout", "hw_pole", lay.hw_pole)
+        w.array("layout", "translation", lay.translation)
+        w.attrs("layout", {"names": json.dumps(list(lay.names)), "start": lay.start,
+                           "candidates": list(lay.candidates), "committed": lay.committed,
+                           "hw_radius": lay.hw_radius, "yaw": lay.yaw})
+        w.attrs("planner", {"admissible": [int(a) for a in ctx.admissible],
+                            "costs": list(ctx.costs), "pi": list(ctx.pi),
+                            "ambiguity": ctx.ambiguity, "query": ctx.query,
+                            "committed": ctx.committed})
+        w.attrs("sim", {"mismatch": json.dumps(scene.mismatch)})
+        w.close()
+    except BaseException:
+        w.abort()
+        raise
+    return {"name": spec.name, "operator": plan.operator, "person": plan.person,
+            "link": plan.link, "duration": (plan.k_off - plan.k_on) * dt,
+            "samples": n, "bytes": path.stat().st_size, "query": ctx.query}
+
+
+def generate_trajectory(cfg: GeneratorConfig, specs: list[EpisodeSpec], out: str
+                        ) -> list[dict[str, Any]]:
+    scene, human = _worker_state(cfg)
+    lay, ref = make_trajectory(cfg, scene, specs[0].split, specs[0].trajectory)
+    results = []
+    for spec in specs:
+        t0 = time.perf_counter()
+        plan, ctx, rec, meas, frames = run_episode(cfg, scene, human, spec, lay, ref)
+        info = write_episode(Path(out) / spec.file, cfg, spec, lay, ref, plan, ctx, rec, meas,
+                             frames, scene)
+        info["wall_s"] = time.perf_counter() - t0
+        results.append(info)
+    return results
+
+
+# ----------------------------------------------------------------------------- driver side
+
+class Progress:
+    def __init__(self, total: int, label: str, enabled: bool) -> None:
+        self.total, self.label, self.enabled = total, label, enabled
+        self.done = 0
+        self.t0 = time.monotonic()
+        self.last = 0.0
+        self.tty = sys.stderr.isatty()
+
+    def update(self, k: int) -> None:
+        self.done += k
+        now = time.monotonic()
+        if not self.enabled or (now - self.last < (0.5 if self.tty else 10.0)
+                                and self.done < self.total):
+            return
+        self.last = now
+        el = now - self.t0
+        rate = self.done / el if el > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        eta_s = f"{eta:5.0f}s" if math.isfinite(eta) else "    ?"
+        msg = (f"[{self.label}] {self.done}/{self.total} episodes  {rate:5.2f} ep/s  "
+               f"ETA {eta_s}")
+        print(("\r" + msg) if self.tty else msg, end="" if self.tty else "\n", file=sys.stderr,
+              flush=True)
+        if self.tty and self.done >= self.total:
+            print(file=sys.stderr)
+
+
+def _prepare_out(out: Path) -> None:
+    try:
+        (out / "episodes").mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise TaticError(f"cannot write to output directory {out}: {exc.strerror}") from None
+
+
+def manifest(cfg: GeneratorConfig, split: str, specs: list[EpisodeSpec],
+             parts: dict[str, list[int]]) -> dict[str, Any]:
+    part_of = {t: p for p, ts in parts.items() for t in ts}
+    return {
+        "schema": MANIFEST_SCHEMA,
+        "episode_schema": SCHEMA,
+        "split": split,
+        "seed": cfg.dataset.seed,
+        "seeding": "numpy SeedSequence([seed, split_code, trajectory, episode, purpose]); "
+                   "split_code id=1 ood=2",
+        "operators": list(OPERATORS),
+        "link_names": list(ARM_LINKS),
+        "trajectories": n_trajectories(cfg, split),
+        "episodes_per_trajectory": cfg.dataset.episodes_per_trajectory,
+        "splits": parts,
+        "episodes": [{"name": s.name, "file": s.file, "trajectory": s.trajectory,
+                      "episode": s.episode, "operator": s.operator,
+                      "part": part_of.get(s.trajectory, "test")} for s in specs],
+        "generator_config": config_to_dict(cfg),
+    }
+
+
+def generate(cfg: GeneratorConfig, split: str, out: Path, episodes: int | None = None,
+             workers: int = 1, shard: tuple[int, int] = (0, 1),
+             progress: bool = True) -> dict[str, Any]:
+    specs, parts = plan_split(cfg, split)
+    if episodes is not None:
+        if episodes < 1:
+            raise TaticError("--episodes must be >= 1")
+        specs = specs[:episodes]
+    if workers < 1:
+        raise TaticError("--workers must be >= 1")
+    _prepare_out(out)
+    man = manifest(cfg, split, specs, parts)
+    (out / "manifest.json").write_text(json.dumps(man, indent=1, sort_keys=True) + "\n")
+
+    i, n = shard
+    by_traj: dict[int, list[EpisodeSpec]] = {}
+    for s in specs:
+        if s.trajectory % n == i:
+            by_traj.setdefault(s.trajectory, []).append(s)
+    total = sum(len(v) for v in by_traj.values())
+    prog = Progress(total, f"dataset {split}" + (f" shard {i}/{n}" if n > 1 else ""), progress)
+    results: list[dict[str, Any]] = []
+    t0 = time.perf_counter()
+    if workers == 1:
+        for group in by_traj.values():
+            r = generate_trajectory(cfg, group, str(out))
+            results.extend(r)
+            prog.update(len(r))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futs = [pool.submit(generate_trajectory, cfg, g, str(out)) for g in by_traj.values()]
+            for f in as_completed(futs):
+                r = f.result()
+                results.extend(r)
+                prog.update(len(r))
+    wall = time.perf_counter() - t0
+    results.sort(key=lambda r: r["name"])
+    sim_s = sum(r["samples"] for r in results) * cfg.robot.timestep
+    summary = {
+        "shard": f"{i}/{n}", "episodes": results, "wall_s": wall, "workers": workers,
+        "simulated_s": sim_s,
+        "realtime_factor_per_core": (sim_s / wall / workers) if wall > 0 else None,
+        "bytes": sum(r["bytes"] for r in results),
+    }
+    # Timings vary run to run, so they live beside the data, not in the manifest.
+    shard_dir = out / "shards"
+    shard_dir.mkdir(exist_ok=True)
+    (shard_dir / f"shard-{i}-of-{n}.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def default_workers() -> int:
+    return max(1, (os.cpu_count() or 1))

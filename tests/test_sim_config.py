@@ -1,0 +1,84 @@
+"""Config loading, CLI errors and the split plan (no simulation needed)."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from tatic.errors import TaticError
+from tatic.sim import dataset
+from tatic.sim.config import GeneratorConfig, OPERATORS, load_config
+
+
+def test_shipped_toml_mirrors_dataclass_defaults() -> None:
+    assert load_config() == GeneratorConfig()
+
+
+def test_partial_user_file_overrides_one_key(tmp_path: Path) -> None:
+    p = tmp_path / "c.toml"
+    p.write_text("[dataset]\nid_trajectories = 3\n[human.yield]\nforce = [1.0, 2.0]\n")
+    cfg = load_config(p)
+    assert cfg.dataset.id_trajectories == 3
+    assert cfg.human.yield_.force == (1.0, 2.0)
+    assert cfg.human.guide == GeneratorConfig().human.guide
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[dataset]\nidtrajectories = 3\n", "unknown key 'dataset.idtrajectories'"),
+    ("[robot]\nstiffness = [1.0]\n", "must have 7"),
+    ("[dataset]\nsplit = [0.5, 0.5, 0.5]\n", "sum"),
+    ("[human]\nassignment = 'x'\n", "balanced"),
+    ("[dataset\n", "not valid TOML"),
+])
+def test_config_errors_are_one_clear_line(tmp_path: Path, text: str, needle: str) -> None:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(TaticError) as exc:
+        load_config(p)
+    assert needle in str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_cli_reports_user_mistakes_with_exit_2(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    from tatic.cli import main
+
+    p = tmp_path / "bad.toml"
+    p.write_text("[nope]\nx = 1\n")
+    assert main(["dataset", "generate", "--split", "id", "--out", str(tmp_path / "o"),
+                 "--config", str(p)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown key 'nope'" in err[0]
+    assert main(["dataset", "generate", "--split", "id", "--out", str(tmp_path / "o"),
+                 "--shard", "3/2"]) == 2
+
+
+@pytest.mark.parametrize("text", ["1", "a/b", "2/2", "-1/3", "0/0"])
+def test_bad_shard_specs(text: str) -> None:
+    with pytest.raises(TaticError):
+        dataset.parse_shard(text)
+
+
+def test_default_plan_sizes_split_and_balance() -> None:
+    cfg = GeneratorConfig()
+    specs, parts = dataset.plan_split(cfg, "id")
+    assert len(specs) == 500 and len({s.trajectory for s in specs}) == 100
+    assert [len(parts[k]) for k in ("train", "val", "test")] == [70, 15, 15]
+    assert sorted(parts["train"] + parts["val"] + parts["test"]) == list(range(100))
+    assert Counter(s.operator for s in specs) == {op: 100 for op in OPERATORS}
+    ood, oparts = dataset.plan_split(cfg, "ood")
+    assert len(ood) == 250 and oparts["test"] == list(range(50))
+    assert Counter(s.operator for s in ood) == {op: 50 for op in OPERATORS}
+
+
+def test_shards_are_disjoint_and_cover_the_split() -> None:
+    cfg = GeneratorConfig()
+    specs, _ = dataset.plan_split(cfg, "id")
+    seen: set[str] = set()
+    for i in range(3):
+        mine = {s.name for s in specs if s.trajectory % 3 == i}
+        assert not (mine & seen)
+        seen |= mine
+    assert seen == {s.name for s in specs}

@@ -1,0 +1,121 @@
+"""`tatic dataset generate` end to end on a tiny config: files, determinism, workers, shards."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from tatic.cli import main
+from tatic.sim.config import GeneratorConfig, load_config
+
+SMALL = """
+[dataset]
+id_trajectories = 2
+ood_trajectories = 1
+episodes_per_trajectory = 2
+[trajectory]
+min_motion_s = 2.6
+pre_roll_s = 0.3
+post_roll_s = 0.2
+[human]
+contact_duration = [0.53, 1.2]
+"""
+
+
+@pytest.fixture(scope="module")
+def small_cfg(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("cfg") / "small.toml"
+    p.write_text(SMALL)
+    return p
+
+
+def _gen(out: Path, cfg: Path, *extra: str, split: str = "id") -> None:
+    assert main(["dataset", "generate", "--split", split, "--out", str(out), "--config",
+                 str(cfg), "--quiet", *extra]) == 0
+
+
+def _digests(out: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted((out / "episodes").glob("*.h5"))}
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory: pytest.TempPathFactory, small_cfg: Path) -> Path:
+    out = tmp_path_factory.mktemp("ds") / "a"
+    _gen(out, small_cfg)
+    return out
+
+
+def test_files_and_manifest(generated: Path) -> None:
+    man = json.loads((generated / "manifest.json").read_text())
+    assert man["schema"] == "tatic.dataset/1" and man["split"] == "id"
+    assert len(man["episodes"]) == 4
+    assert sorted(sum(man["splits"].values(), [])) == [0, 1]
+    assert man["generator_config"]["dataset"]["id_trajectories"] == 2
+    for ep in man["episodes"]:
+        assert (generated / ep["file"]).is_file()
+    assert not list(generated.rglob("*.part"))
+
+
+def test_episode_contents_are_consistent(generated: Path, small_cfg: Path) -> None:
+    cfg = load_config(small_cfg)
+    for path in sorted((generated / "episodes").glob("*.h5")):
+        with h5py.File(path, "r") as f:
+            n = f.attrs["samples"]
+            for key in ("signals/q", "signals/qd", "signals/tau_meas", "reference/q_ref",
+                        "ee/pos", "truth/force", "truth/point"):
+                assert f[key].shape[0] == n
+            tr = f["truth"]
+            on, off = tr.attrs["onset"], tr.attrs["offset"]
+            c = tr["contact"][:]
+            assert c[on:off].all() and c.sum() == off - on
+            lo, hi = cfg.human.contact_duration
+            assert lo - 1e-9 <= tr.attrs["duration"] <= hi + 1e-9
+            force = tr["force"][:]
+            assert np.all(force[:on] == 0) and np.all(force[off:] == 0)
+            assert np.all(np.isfinite(tr["point"][on:off]))
+            assert tr.attrs["operator"] == f.attrs["operator"]
+            assert 0 <= tr.attrs["link"] <= 6
+            # The measured position is the true one quantized at the encoder resolution.
+            res = 2 * np.pi / 2**cfg.sensors.encoder_bits
+            q = f["signals/q"][:]
+            np.testing.assert_allclose(q / res, np.round(q / res), atol=1e-6)
+            assert np.abs(q - tr["q"][:]).max() < 10 * res
+            # Canonical ground truth is the world direction seen in E at onset.
+            e = tr["frame_onset"][:]
+            np.testing.assert_allclose(e.T @ tr["direction"][:], tr["direction_canonical"][:],
+                                       atol=1e-6)
+            assert f["layout/goals"].shape == (2, 3)
+            assert "query" in f["planner"].attrs
+
+
+def test_same_config_and_seed_give_identical_bytes(generated: Path, small_cfg: Path,
+                                                   tmp_path: Path) -> None:
+    again = tmp_path / "b"
+    _gen(again, small_cfg, "--workers", "2")
+    assert _digests(again) == _digests(generated)
+    assert (again / "manifest.json").read_bytes() == (generated / "manifest.json").read_bytes()
+
+
+def test_shards_partition_the_split(generated: Path, small_cfg: Path, tmp_path: Path) -> None:
+    s0, s1 = tmp_path / "s0", tmp_path / "s1"
+    _gen(s0, small_cfg, "--shard", "0/2")
+    _gen(s1, small_cfg, "--shard", "1/2")
+    d0, d1 = _digests(s0), _digests(s1)
+    assert d0 and d1 and not (set(d0) & set(d1))
+    assert {**d0, **d1} == _digests(generated)
+
+
+def test_other_seed_differs_and_ood_generates(small_cfg: Path, tmp_path: Path) -> None:
+    _gen(tmp_path / "seed", small_cfg, "--seed", "5", "--episodes", "1")
+    _gen(tmp_path / "ood", small_cfg, "--episodes", "1", split="ood")
+    a = (tmp_path / "seed" / "episodes" / "id_t000_e0.h5").read_bytes()
+    with h5py.File(tmp_path / "ood" / "episodes" / "ood_t000_e0.h5", "r") as f:
+        yaw = abs(f["layout"].attrs["yaw"])
+        assert np.rad2deg(yaw) >= GeneratorConfig().layout.ood_yaw_deg[0] - 1e-9
+    assert len(a) > 0
