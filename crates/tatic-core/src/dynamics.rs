@@ -62,6 +62,15 @@ fn subspace(kind: JointKind, axis: &Vec3) -> Motion {
 fn joint_placement(model: &Model, i: usize, qi: f64) -> Se3 {
     let b = &model.bodies[i];
     match b.kind {
+        // Most arms (the Panda included) turn about their joint frame's z; composing with Rz
+        // directly skips the general Rodrigues product.
+        JointKind::Revolute if b.axis == Vec3::z() => {
+            let (s, c) = qi.sin_cos();
+            let r = &b.placement.rot;
+            let c0 = r.column(0) * c + r.column(1) * s;
+            let c1 = r.column(1) * c - r.column(0) * s;
+            Se3::new(nalgebra::Matrix3::from_columns(&[c0, c1, r.column(2).into_owned()]), b.placement.pos)
+        }
         JointKind::Revolute => Se3::new(b.placement.rot * axis_angle(&b.axis, qi), b.placement.pos),
         JointKind::Prismatic => Se3::new(b.placement.rot, b.placement.pos + b.placement.rot * b.axis * qi),
     }
@@ -251,5 +260,25 @@ pub fn frame_placement(data: &Data, frame: &crate::model::Frame) -> Se3 {
     match frame.body {
         Some(b) => data.o_m_i[b].compose(&frame.placement),
         None => frame.placement,
+    }
+}
+
+/// Everything the generalized-momentum observer needs, in one O(n) pass over world-frame
+/// quantities: p = M(q) qd and beta = g(q) - C(q, qd)^T qd. With H_i the spatial momentum of
+/// the subtree of body i and G_i its gravity wrench, p_i = S_i . H_i,
+/// (C^T qd)_i = -(S_i x v_i) . H_i and g_i = -S_i . G_i.
+pub fn momentum_terms(model: &Model, data: &mut Data, q: &[f64], qd: &[f64], p: &mut [f64], beta: &mut [f64]) {
+    let n = model.dof();
+    world_velocities(model, data, q, qd);
+    let mut h_sub = Force::ZERO;
+    let mut g_sub = Force::ZERO;
+    for i in (0..n).rev() {
+        let iw = model.bodies[i].inertia.to_parent(&data.o_m_i[i]);
+        h_sub += iw.mul(&data.v_world[i]);
+        g_sub += Force { n: iw.mc.cross(&model.gravity), f: model.gravity * iw.mass };
+        let s = &data.s_world[i];
+        p[i] = s.dot(&h_sub);
+        let ctq = -s.cross(&data.v_world[i]).dot(&h_sub);
+        beta[i] = -s.dot(&g_sub) - ctq;
     }
 }

@@ -321,41 +321,20 @@ impl ContactEstimator {
                 }
             }
             Observer::Momentum => {
-                // p = M qd; p_dot = tau - tau_f - beta + tau_ext with beta = g - C^T qd.
-                dynamics::crba(&self.model, &mut self.data, q);
-                let m = &self.data.mass_matrix;
-                for i in 0..n {
-                    let mut p = 0.0;
-                    for j in 0..n {
-                        p += m[(i, j)] * qd[j];
-                    }
-                    self.scratch[i] = p;
-                }
+                // p = M qd; p_dot = tau_meas - tau_f - beta + tau_ext with beta = g - C^T qd.
+                dynamics::momentum_terms(&self.model, &mut self.data, q, qd, &mut self.scratch, &mut self.scratch2);
                 if self.k == 0 {
                     self.p0.copy_from_slice(&self.scratch);
                     self.integral.iter_mut().for_each(|x| *x = 0.0);
                     self.tau_ext.iter_mut().for_each(|x| *x = 0.0);
                 }
-                let p = std::mem::take(&mut self.scratch);
-                dynamics::coriolis_transpose_times_velocity(&self.model, &mut self.data, q, qd, &mut self.scratch2);
-                let mut ctq = std::mem::take(&mut self.scratch2);
-                // ctq now holds C^T qd; reuse it after folding in gravity and friction.
-                let mut g = std::mem::take(&mut self.qdd_filt);
-                dynamics::gravity_torque(&self.model, &mut self.data, q, &mut g);
-                for j in 0..n {
-                    let beta = g[j] - ctq[j];
-                    ctq[j] = beta;
-                }
-                self.friction.torque_into(qd, &mut g);
+                self.friction.torque_into(qd, &mut self.qdd_filt);
                 for j in 0..n {
                     if self.k > 0 {
-                        self.integral[j] += (tau[j] - g[j] - ctq[j] + self.tau_ext[j]) * dt;
+                        self.integral[j] += (tau[j] - self.qdd_filt[j] - self.scratch2[j] + self.tau_ext[j]) * dt;
                     }
-                    self.tau_ext[j] = self.config.momentum_gain[j] * (p[j] - self.p0[j] - self.integral[j]);
+                    self.tau_ext[j] = self.config.momentum_gain[j] * (self.scratch[j] - self.p0[j] - self.integral[j]);
                 }
-                self.scratch = p;
-                self.scratch2 = ctq;
-                self.qdd_filt = g;
             }
         }
         self.qd_prev.copy_from_slice(qd);

@@ -88,3 +88,24 @@ fn coriolis_matrix_properties() {
         }
     }
 }
+
+#[test]
+fn momentum_terms_match_crba_gravity_and_coriolis() {
+    let model = model_from_urdf_str(common::ARM6, None).unwrap();
+    let n = model.dof();
+    let mut data = Data::new(&model);
+    let mut seed = 21;
+    for _ in 0..10 {
+        let (q, qd, _) = state(n, &mut seed);
+        let (mut p, mut beta, mut g, mut ctq) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        dynamics::momentum_terms(&model, &mut data, &q, &qd, &mut p, &mut beta);
+        dynamics::crba(&model, &mut data, &q);
+        let want_p = &data.mass_matrix * DVector::from_column_slice(&qd);
+        dynamics::gravity_torque(&model, &mut data, &q, &mut g);
+        dynamics::coriolis_transpose_times_velocity(&model, &mut data, &q, &qd, &mut ctq);
+        for i in 0..n {
+            assert!((p[i] - want_p[i]).abs() < 1e-10);
+            assert!((beta[i] - (g[i] - ctq[i])).abs() < 1e-10);
+        }
+    }
+}

@@ -9,6 +9,7 @@ ground truth. Numbers are from tatic's simulated benchmark, not from the paper's
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -23,22 +24,14 @@ RELEASE_MARGIN_S = 0.3  # detections this long after release still belong to the
 FIT_WINDOW = 20  # samples, one semantic step
 
 
-def _sign_of(observer: str) -> float:
-    # tatic_core's residual (Eq. 3, tau_meas - (M qdd + h) = -J^T f_human) and its fit agree, so
-    # the fit returns the human's force; its momentum observer has the opposite sign (reported
-    # to the estimator's owner), so its fitted force is flipped here. See docs/sim-benchmarks.md.
-    return 1.0 if observer == "residual" else -1.0
-
-
 def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = None
              ) -> dict[str, Any]:
     import tatic_core as tc
 
     robot = tc.Robot.from_urdf(str(default_urdf()))
     segs = load_robot_files().segments
-    sign = _sign_of(str(est_config.get("observer", "residual")))
     files = sorted((data / "episodes").glob("*.h5"))[:max_episodes]
-    per_link: dict[int, dict[str, list[float]]] = {j: {"delay": [], "missed": [], "iso": [],
+    per_link: dict[int, dict[str, list[float]]] = {j: {"delay": [], "delay5": [], "missed": [], "iso": [],
                                                        "iso_ep": [], "pos": [], "pos_axis": [],
                                                        "ferr": [], "frel": []} for j in range(7)}
     free_s = 0.0
@@ -66,6 +59,11 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
         d["missed"].append(float(hit.size == 0))
         if hit.size:
             d["delay"].append(hit[0] * dt)
+            # Delay counted from when the push first reaches 5 N: separates the detector
+            # from the human's ramp (a person takes 0.1-0.5 s to build up force).
+            k5 = np.flatnonzero(np.linalg.norm(force[on:off], axis=1) >= 5.0)
+            if k5.size:
+                d["delay5"].append(max(hit[0] - k5[0], 0) * dt)
             lk = out["link"][on + hit[0]:off]
             lk = lk[lk >= 0]
             if lk.size:
@@ -78,7 +76,8 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
         for k in range(a + FIT_WINDOW, b, 100):
             w = slice(k - FIT_WINDOW, k)
             fit = tc.fit_contact(robot, link, q[w], tau_ext[w], f_max=100.0, reg=1e-3)
-            f_est = sign * np.asarray(fit["f"])
+            # tatic_core estimates tau_ext = J^T f with f the force applied TO the robot.
+            f_est = np.asarray(fit["f"])
             f_true = force[k - 1]
             d["pos"].append(float(np.linalg.norm(np.asarray(fit["point"]) - point[k - 1])))
             r, p = robot.link_pose(q[k - 1], link)
@@ -99,6 +98,8 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             "missed": summ(d["missed"], np.mean),
             "delay_median_ms": summ(d["delay"], lambda v: 1e3 * np.median(v)),
             "delay_p95_ms": summ(d["delay"], lambda v: 1e3 * np.percentile(v, 95)),
+            "delay5_median_ms": summ(d["delay5"], lambda v: 1e3 * np.median(v)),
+            "delay5_p95_ms": summ(d["delay5"], lambda v: 1e3 * np.percentile(v, 95)),
             "isolation_sample_acc": summ(d["iso"], np.mean),
             "isolation_episode_acc": summ(d["iso_ep"], np.mean),
             "position_err_cm_mean": summ(d["pos"], lambda v: 100 * np.mean(v)),
@@ -106,12 +107,15 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             "force_err_N_mean": summ(d["ferr"], np.mean),
             "force_err_pct_median": summ(d["frel"], lambda v: 100 * np.median(v)),
         }
-    allv = {k: sum((d[k] for d in per_link.values()), []) for k in per_link[0]}
+    allv = {k: list(itertools.chain.from_iterable(d[k] for d in per_link.values()))
+            for k in per_link[0]}
     rows["all"] = {
         "episodes": len(allv["missed"]),
         "missed": summ(allv["missed"], np.mean),
         "delay_median_ms": summ(allv["delay"], lambda v: 1e3 * np.median(v)),
         "delay_p95_ms": summ(allv["delay"], lambda v: 1e3 * np.percentile(v, 95)),
+        "delay5_median_ms": summ(allv["delay5"], lambda v: 1e3 * np.median(v)),
+        "delay5_p95_ms": summ(allv["delay5"], lambda v: 1e3 * np.percentile(v, 95)),
         "isolation_sample_acc": summ(allv["iso"], np.mean),
         "isolation_episode_acc": summ(allv["iso_ep"], np.mean),
         "position_err_cm_mean": summ(allv["pos"], lambda v: 100 * np.mean(v)),
@@ -126,7 +130,8 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
 
 def table(res: dict[str, Any]) -> str:
     cols = [("episodes", "{:.0f}"), ("missed", "{:.3f}"), ("delay_median_ms", "{:.0f}"),
-            ("delay_p95_ms", "{:.0f}"), ("isolation_sample_acc", "{:.2f}"),
+            ("delay_p95_ms", "{:.0f}"), ("delay5_median_ms", "{:.0f}"),
+            ("delay5_p95_ms", "{:.0f}"), ("isolation_sample_acc", "{:.2f}"),
             ("isolation_episode_acc", "{:.2f}"), ("position_err_cm_mean", "{:.1f}"),
             ("position_err_axis_cm_mean", "{:.1f}"), ("force_err_N_mean", "{:.1f}"),
             ("force_err_pct_median", "{:.0f}")]

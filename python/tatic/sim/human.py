@@ -185,7 +185,9 @@ class Human:
         span = k1 - k0
         lo_k = k0 + int(0.08 * span)
         hi_k = max(lo_k + 1, k1 - n - int(0.04 * span))
-        if operator == "yield":
+        near_boundary = operator == "yield" or (operator == "guide"
+                                                and rng.uniform() < cfg.guide_near_boundary)
+        if near_boundary:
             link, k_on = self._yield_onset(ref, lay, allowed, lw, s, lo_k, hi_k, rng)
         else:
             link = allowed[int(rng.choice(len(allowed), p=lw / lw.sum()))]
@@ -205,9 +207,12 @@ class Human:
             fwd = np.deg2rad(rng.normal(0.0, 10.0))
             d = _unit(np.cos(psi) * side * e2 + np.sin(psi) * e3 + np.sin(fwd) * e1)
         elif operator == "yield":
-            esc = centre_w - lay.hw_centre
-            esc[2] *= 0.5  # people push away along the table more than upwards
-            d = _unit(esc)
+            # "Away from my space", felt as sideways to the robot's motion: the escape
+            # direction's part lateral to e1, vertical halved (people push along the table).
+            esc = _unit(centre_w - lay.hw_centre)
+            lat = esc - (esc @ e1) * e1
+            lat[2] *= 0.5
+            d = _unit(lat) if np.linalg.norm(lat) > 0.3 else _unit(esc)
         elif operator in ("slow", "stop"):
             d = _unit(-e1)
         else:
