@@ -96,11 +96,22 @@ impl Normal {
 pub struct FitWorkspace {
     ja: Vec<f64>,
     jb: Vec<f64>,
+    /// Per sample of the window: J_a^T, (J_b - J_a)^T as (n, 3) rows, and tau_ext. They grow
+    /// to the longest window seen and are then reused, so steady-state fitting allocates nothing.
+    rows_ja: Vec<Vector3<f64>>,
+    rows_d: Vec<Vector3<f64>>,
+    rows_tau: Vec<f64>,
 }
 
 impl FitWorkspace {
     pub fn new(model: &Model) -> Self {
-        Self { ja: vec![0.0; 3 * model.dof()], jb: vec![0.0; 3 * model.dof()] }
+        Self {
+            ja: vec![0.0; 3 * model.dof()],
+            jb: vec![0.0; 3 * model.dof()],
+            rows_ja: Vec::new(),
+            rows_d: Vec::new(),
+            rows_tau: Vec::new(),
+        }
     }
 }
 
@@ -116,6 +127,9 @@ fn accumulate<'a>(
     let seg = model.contact[link];
     let mut acc = Normal::default();
     let mut count = 0;
+    ws.rows_ja.clear();
+    ws.rows_d.clear();
+    ws.rows_tau.clear();
     for (q, tau) in rows {
         dynamics::forward_kinematics(model, data, q);
         dynamics::point_jacobian_into(model, data, link, &seg.a, &mut ws.ja);
@@ -132,6 +146,9 @@ fn accumulate<'a>(
             ja_t += ja * tau[j];
             d_t += d * tau[j];
             acc.c += tau[j] * tau[j];
+            ws.rows_ja.push(ja);
+            ws.rows_d.push(d);
+            ws.rows_tau.push(tau[j]);
         }
         acc.b0 += ja_t;
         acc.b1 += d_t;
@@ -254,7 +271,7 @@ pub fn fit_contact_rows(
     let rows = q.chunks_exact(n).zip(tau_ext.chunks_exact(n));
     let (normal, _) = accumulate(model, data, ws, link, rows);
     let last = &q[q.len() - n..];
-    Ok(finish(model, data, link, &normal, last, opts))
+    Ok(finish(model, data, ws, link, &normal, last, opts))
 }
 
 pub(crate) fn fit_contact_iter<'a>(
@@ -267,11 +284,60 @@ pub(crate) fn fit_contact_iter<'a>(
     opts: &FitOptions,
 ) -> ContactFit {
     let (normal, _) = accumulate(model, data, ws, link, rows);
-    finish(model, data, link, &normal, last_q, opts)
+    finish(model, data, ws, link, &normal, last_q, opts)
 }
 
-fn finish(model: &Model, data: &mut Data, link: usize, normal: &Normal, last_q: &[f64], opts: &FitOptions) -> ContactFit {
-    let (s, f, cost) = solve(normal, opts);
+/// 1/2 sum ||tau - (J_a + s D)^T f||^2 from the stored rows: exact, unlike the expanded
+/// quadratic form, whose cancellation limits s to about sqrt(machine epsilon).
+fn direct_cost(ws: &FitWorkspace, s: f64, f: &Vec3) -> f64 {
+    let mut c = 0.0;
+    for ((ja, d), tau) in ws.rows_ja.iter().zip(&ws.rows_d).zip(&ws.rows_tau) {
+        let r = tau - (ja + d * s).dot(f);
+        c += r * r;
+    }
+    0.5 * c
+}
+
+/// Gauss-Newton on (s, f) jointly from the grid/Brent solution, on the same Tikhonov
+/// objective (data cost + reg/2 ||f||^2); a step is kept only where it lowers that objective
+/// and stays feasible. Converges quadratically on consistent data. Returns the data cost.
+fn polish(ws: &FitWorkspace, s0: f64, f0: Vec3, opts: &FitOptions) -> (f64, Vec3, f64) {
+    let objective = |s: f64, f: &Vec3| direct_cost(ws, s, f) + 0.5 * opts.reg * f.norm_squared();
+    let mut best = (s0, f0, objective(s0, &f0));
+    for _ in 0..8 {
+        let (s, f, _) = best;
+        let mut jtj = nalgebra::Matrix4::<f64>::zeros();
+        let mut jtr = nalgebra::Vector4::<f64>::zeros();
+        for ((ja, d), tau) in ws.rows_ja.iter().zip(&ws.rows_d).zip(&ws.rows_tau) {
+            let a = ja + d * s;
+            let r = tau - a.dot(&f);
+            let g = nalgebra::Vector4::new(d.dot(&f), a.x, a.y, a.z);
+            jtj += g * g.transpose();
+            jtr += g * r;
+        }
+        for i in 1..4 {
+            jtj[(i, i)] += opts.reg;
+            jtr[i] -= opts.reg * f[i - 1];
+        }
+        let Some(step) = jtj.try_inverse().map(|inv| inv * jtr) else { break };
+        let s_new = (s + step[0]).clamp(0.0, 1.0);
+        let mut f_new = f + Vec3::new(step[1], step[2], step[3]);
+        let norm = f_new.norm();
+        if norm > opts.f_max {
+            f_new *= opts.f_max / norm;
+        }
+        let c_new = objective(s_new, &f_new);
+        if !(c_new < best.2) {
+            break;
+        }
+        best = (s_new, f_new, c_new);
+    }
+    (best.0, best.1, direct_cost(ws, best.0, &best.1))
+}
+
+fn finish(model: &Model, data: &mut Data, ws: &FitWorkspace, link: usize, normal: &Normal, last_q: &[f64], opts: &FitOptions) -> ContactFit {
+    let (s, f, _) = solve(normal, opts);
+    let (s, f, cost) = polish(ws, s, f, opts);
     dynamics::forward_kinematics(model, data, last_q);
     let point = data.o_m_i[link].act_point(&model.contact[link].point(s));
     ContactFit { link, s, f, cost, point }
