@@ -147,7 +147,7 @@ class HumanConfig:
     speed_scale: Range = (0.2, 0.8)  # alpha_min, alpha_max for Slow
     # Guide corrections also happen where the arm skirts the human's space (people steer it
     # around themselves), so position alone does not tell Guide from Yield.
-    guide_near_boundary: float = 0.4
+    guide_near_boundary: float = 0.5
     direction_noise_deg: float = 12.0  # intent direction vs. applied direction (per episode)
     switch_other_prob: float = 0.9  # Switch targets the goal the robot is NOT heading to
 

@@ -201,18 +201,17 @@ class Human:
         seg = self.scene.files.segments[ARM_LINKS[link]]
         centre_w = pos + rot @ seg.point(s)
 
-        if operator == "guide":
-            side = rng.choice([-1.0, 1.0])
+        if operator in ("guide", "yield"):
+            # Both are lateral pushes of the same shape (paper Sec. V-B: they are the most
+            # confused pair). Guide picks a side freely; Yield pushes to the side that leads
+            # away from the human's operation space.
+            side = float(rng.choice([-1.0, 1.0]))
+            if operator == "yield":
+                esc = centre_w - lay.hw_centre
+                side = 1.0 if esc @ e2 >= 0 else -1.0
             psi = np.deg2rad(np.clip(rng.normal(0.0, 20.0), -45.0, 45.0))
             fwd = np.deg2rad(rng.normal(0.0, 10.0))
             d = _unit(np.cos(psi) * side * e2 + np.sin(psi) * e3 + np.sin(fwd) * e1)
-        elif operator == "yield":
-            # "Away from my space", felt as sideways to the robot's motion: the escape
-            # direction's part lateral to e1, vertical halved (people push along the table).
-            esc = _unit(centre_w - lay.hw_centre)
-            lat = esc - (esc @ e1) * e1
-            lat[2] *= 0.5
-            d = _unit(lat) if np.linalg.norm(lat) > 0.3 else _unit(esc)
         elif operator in ("slow", "stop"):
             d = _unit(-e1)
         else:
