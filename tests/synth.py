@@ -34,7 +34,9 @@ def smooth_motion(robot: tc.Robot, samples: int, dt: float, seed: int) -> tuple[
     return q, qd, qdd
 
 
-def contact_torque(robot: tc.Robot, q: np.ndarray, link: int, s: float, f: np.ndarray) -> np.ndarray:
+def contact_torque(
+    robot: tc.Robot, q: np.ndarray, link: int, s: float, f: np.ndarray
+) -> np.ndarray:
     a, b, _ = robot.contact_segment(link)
     point = a + s * (b - a)
     return robot.point_jacobian(q, link, point).T @ f

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import tatic_core as tc
+
 from robots import ARM6
 
 Z7 = np.zeros(7)
@@ -63,7 +64,8 @@ def test_unknown_links(panda: tc.Robot) -> None:
     _raises("unknown link", panda.point_jacobian, Z7, "nope", [0, 0, 0])
     _raises("out of range", panda.point_jacobian, Z7, 7, [0, 0, 0])
     _raises("out of range", panda.link_pose, Z7, -1)
-    _raises("unknown link", tc.fit_contact, panda, "panda_hand_x", np.zeros((3, 7)), np.zeros((3, 7)))
+    w = np.zeros((3, 7))
+    _raises("unknown link", tc.fit_contact, panda, "panda_hand_x", w, w)
     _raises("out of range", tc.isolate_contact, panda, np.zeros((3, 7)), np.zeros((3, 7)), 9)
     _raises("link name", panda.contact_segment, 2.5)
 

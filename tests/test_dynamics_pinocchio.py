@@ -11,6 +11,7 @@ import pinocchio as pin
 import pytest
 
 import tatic_core as tc
+
 from robots import ARM6, GANTRY4
 
 RTOL = 1e-9
@@ -26,7 +27,7 @@ class Pair:
 
     def q_pin(self, q: np.ndarray) -> np.ndarray:
         out = pin.neutral(self.pin_model)
-        for qi, (iq, nq, _) in zip(q, self.index):
+        for qi, (iq, nq, _) in zip(q, self.index, strict=True):
             if nq == 2:  # continuous joints are (cos, sin) in Pinocchio
                 out[iq : iq + 2] = [np.cos(qi), np.sin(qi)]
             else:
@@ -35,7 +36,7 @@ class Pair:
 
     def v_pin(self, v: np.ndarray) -> np.ndarray:
         out = np.zeros(self.pin_model.nv)
-        for vi, (_, _, iv) in zip(v, self.index):
+        for vi, (_, _, iv) in zip(v, self.index, strict=True):
             out[iv] = vi
         return out
 
@@ -89,7 +90,8 @@ def _states(pair: Pair, rng: np.random.Generator, count: int = 25):
 def test_rnea(pair: Pair, rng: np.random.Generator) -> None:
     p = pair.perm()
     for q, qd, qdd in _states(pair, rng):
-        ref = pin.rnea(pair.pin_model, pair.pin_data, pair.q_pin(q), pair.v_pin(qd), pair.v_pin(qdd))
+        qp, vp, ap = pair.q_pin(q), pair.v_pin(qd), pair.v_pin(qdd)
+        ref = pin.rnea(pair.pin_model, pair.pin_data, qp, vp, ap)
         _close(pair.ours.rnea(q, qd, qdd), ref[p])
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import tatic_core as tc
+
 from synth import contact_torque, record, smooth_motion
 
 FORCE = np.array([8.0, -12.0, 5.0])

@@ -103,7 +103,7 @@ def run_rows(quick: bool = False) -> list[Row]:
         est = tc.ContactEstimator(robot, {"observer": observer})
         k = [0]
 
-        def step(est: tc.ContactEstimator = est) -> None:
+        def step(est: tc.ContactEstimator = est, k: list[int] = k) -> None:
             i = k[0] % len(q)
             k[0] += 1
             est.step(q[i], qd[i], tau[i])
@@ -116,7 +116,7 @@ def run_rows(quick: bool = False) -> list[Row]:
         if observer == "residual":
             prev = [qd[0].copy()]
 
-            def py_step() -> None:
+            def py_step(k: list[int] = k, prev: list[np.ndarray] = prev) -> None:
                 i = k[0] % len(q)
                 k[0] += 1
                 acc = (qd[i] - prev[0]) * 1000.0
