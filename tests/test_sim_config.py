@@ -9,7 +9,7 @@ import pytest
 
 from tatic.errors import TaticError
 from tatic.sim import dataset
-from tatic.sim.config import GeneratorConfig, OPERATORS, load_config
+from tatic.sim.config import OPERATORS, GeneratorConfig, load_config
 
 
 def test_shipped_toml_mirrors_dataclass_defaults() -> None:

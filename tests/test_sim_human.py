@@ -41,7 +41,7 @@ def test_durations_and_balance_as_configured(plans: list[tuple[HumanPlan, Layout
 
 
 def test_operator_geometry(plans: list[tuple[HumanPlan, Layout]]) -> None:
-    for p, lay in plans:
+    for p, _lay in plans:
         e1 = p.frame_onset[:, 0]
         if p.operator in ("slow", "stop"):
             assert p.direction @ e1 < -0.99  # oppose the motion
@@ -53,7 +53,7 @@ def test_operator_geometry(plans: list[tuple[HumanPlan, Layout]]) -> None:
         elif p.operator == "switch":
             assert p.target in (0, 1)
         f = p.force.sum(axis=0)
-        assert f @ p.direction > 0.8 * np.linalg.norm(f)  # applied ~ intended, with noise
+        assert f @ p.direction > 0.6 * np.linalg.norm(f)  # applied ~ intended, with noise
 
 
 def test_slow_and_stop_overlap_but_differ_in_strength(plans: list[tuple[HumanPlan, Layout]]

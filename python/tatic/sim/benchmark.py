@@ -31,9 +31,8 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
     robot = tc.Robot.from_urdf(str(default_urdf()))
     segs = load_robot_files().segments
     files = sorted((data / "episodes").glob("*.h5"))[:max_episodes]
-    per_link: dict[int, dict[str, list[float]]] = {j: {"delay": [], "delay5": [], "missed": [], "iso": [],
-                                                       "iso_ep": [], "pos": [], "pos_axis": [],
-                                                       "ferr": [], "frel": []} for j in range(7)}
+    keys = ("delay", "delay5", "missed", "iso", "iso_ep", "pos", "pos_axis", "ferr", "frel")
+    per_link: dict[int, dict[str, list[float]]] = {j: {k: [] for k in keys} for j in range(7)}
     free_s = 0.0
     false_alarms = 0
     for path in files:

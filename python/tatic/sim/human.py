@@ -137,7 +137,7 @@ class Human:
         for i, k in enumerate(ks):
             self.d.qpos[:7] = ref.q_ref[k]
             mujoco.mj_kinematics(self.scene.model, self.d)
-            for li, (j, sg) in enumerate(zip(links, segs)):
+            for li, (j, sg) in enumerate(zip(links, segs, strict=True)):
                 b = self.scene.link_body[j]
                 out[i, li] = self.d.xpos[b] + self.d.xmat[b].reshape(3, 3) @ sg.point(s)
         return out

@@ -1,6 +1,7 @@
 """Separability check: a single-frame linear classifier on *ground-truth* contact features.
 
-    python -m tatic.sim.probe DATA_DIR
+    python -m tatic.sim.probe DATA_DIR [TEST_DIR]   (TEST_DIR: e.g. the OOD split; default: the
+                                                 test trajectories of DATA_DIR)
 
 Uses the paper's feature blocks (Sec. IV-C) computed from the true force and contact point at
 random single frames inside each contact, trains multinomial logistic regression on the train
@@ -44,7 +45,7 @@ def frame_features(f: h5py.File, k: int) -> Array:
                  f["planner"].attrs["query"], link, tr.attrs["s"]]
 
 
-def probe(data: Path, frames_per_episode: int = 4) -> dict[str, object]:
+def _collect(data: Path, frames_per_episode: int) -> tuple[list[Array], list[int], list[str]]:
     man = json.loads((data / "manifest.json").read_text())
     xs, ys, parts = [], [], []
     for ep in man["episodes"]:
@@ -55,6 +56,19 @@ def probe(data: Path, frames_per_episode: int = 4) -> dict[str, object]:
                 xs.append(frame_features(f, int(k)))
                 ys.append(int(f["truth"].attrs["operator_index"]))
                 parts.append(ep["part"])
+    return xs, ys, parts
+
+
+def probe(data: Path, test_data: Path | None = None,
+          frames_per_episode: int = 4) -> dict[str, object]:
+    man = json.loads((data / "manifest.json").read_text())
+    xs, ys, parts = _collect(data, frames_per_episode)
+    if test_data is not None:
+        parts = ["train" if q == "train" else "unused" for q in parts]
+        tx, ty, _ = _collect(test_data, frames_per_episode)
+        xs, ys, parts = xs + tx, ys + ty, parts + ["test"] * len(tx)
+    if "train" not in parts or "test" not in parts:
+        raise SystemExit("probe: need train trajectories in DATA_DIR and test ones somewhere")
     x, y, p = np.array(xs), np.array(ys), np.array(parts)
     tr, te = p == "train", p == "test"
     mu, sd = x[tr].mean(0), x[tr].std(0) + 1e-9
@@ -70,7 +84,7 @@ def probe(data: Path, frames_per_episode: int = 4) -> dict[str, object]:
     pred = (xs_[te] @ w).argmax(1)
     f1 = []
     cm = np.zeros((5, 5), int)
-    for t, q in zip(y[te], pred):
+    for t, q in zip(y[te], pred, strict=True):
         cm[t, q] += 1
     for c in range(5):
         tp, fp, fn = cm[c, c], cm[:, c].sum() - cm[c, c], cm[c, :].sum() - cm[c, c]
@@ -82,7 +96,7 @@ def probe(data: Path, frames_per_episode: int = 4) -> dict[str, object]:
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    res = probe(Path(args[0]))
+    res = probe(Path(args[0]), Path(args[1]) if len(args) > 1 else None)
     print(json.dumps(res, indent=1))
     return 0
 

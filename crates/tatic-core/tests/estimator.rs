@@ -1,0 +1,111 @@
+//! Estimator and fit on torques synthesized from a known contact on the test arm.
+
+mod common;
+
+use tatic_core::dynamics::{self, Data};
+use tatic_core::estimator::{ContactEstimator, EstimatorConfig, Observer, StepOutput};
+use tatic_core::fit::{self, FitOptions, FitWorkspace};
+use tatic_core::spatial::Vec3;
+use tatic_core::urdf::model_from_urdf_str;
+
+fn motion(n: usize, rows: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (mut q, mut qd, mut qdd) = (vec![0.0; rows * n], vec![0.0; rows * n], vec![0.0; rows * n]);
+    for r in 0..rows {
+        let t = r as f64 * 1e-3;
+        for j in 0..n {
+            let w = 1.0 + 0.4 * j as f64;
+            q[r * n + j] = 0.3 + 0.2 * (w * t).sin();
+            qd[r * n + j] = 0.2 * w * (w * t).cos();
+            qdd[r * n + j] = -0.2 * w * w * (w * t).sin();
+        }
+    }
+    (q, qd, qdd)
+}
+
+/// tau_meas = M qdd + h - J^T f on [on, off), per the crate's sign convention.
+fn measured(model: &tatic_core::Model, q: &[f64], qd: &[f64], qdd: &[f64], link: usize, s: f64, f: Vec3, on: usize, off: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = model.dof();
+    let rows = q.len() / n;
+    let mut data = Data::new(model);
+    let mut tau = vec![0.0; q.len()];
+    let mut ext = vec![0.0; q.len()];
+    let mut jac = vec![0.0; 3 * n];
+    let point = model.contact[link].point(s);
+    for r in 0..rows {
+        let sl = r * n..(r + 1) * n;
+        dynamics::rnea(model, &mut data, &q[sl.clone()], &qd[sl.clone()], &qdd[sl.clone()], &mut tau[sl.clone()]);
+        if (on..off).contains(&r) {
+            dynamics::point_jacobian_into(model, &data, link, &point, &mut jac);
+            for j in 0..n {
+                let e = jac[j] * f.x + jac[n + j] * f.y + jac[2 * n + j] * f.z;
+                ext[r * n + j] = e;
+                tau[r * n + j] -= e;
+            }
+        }
+    }
+    (tau, ext)
+}
+
+#[test]
+fn noise_free_fit_recovers_s_and_f() {
+    let model = model_from_urdf_str(common::ARM6, None).unwrap();
+    let n = model.dof();
+    let (q, qd, qdd) = motion(n, 20);
+    let f = Vec3::new(4.0, -7.0, 9.0);
+    for (link, s) in [(3, 0.3), (4, 0.7), (5, 0.5)] {
+        let (_, ext) = measured(&model, &q, &qd, &qdd, link, s, f, 0, 20);
+        let mut data = Data::new(&model);
+        let mut ws = FitWorkspace::new(&model);
+        let opts = FitOptions { reg: 0.0, ..FitOptions::default() };
+        let fit = fit::fit_contact_rows(&model, &mut data, &mut ws, link, &q, &ext, &opts).unwrap();
+        assert!((fit.s - s).abs() < 1e-6, "link {link}: s {} vs {s}", fit.s);
+        assert!((fit.f - f).norm() < 1e-6, "link {link}: f {:?}", fit.f);
+    }
+}
+
+#[test]
+fn step_equals_process_and_detects() {
+    let model = model_from_urdf_str(common::ARM6, None).unwrap();
+    let n = model.dof();
+    let rows = 1200;
+    let (q, qd, qdd) = motion(n, rows);
+    let (tau, _) = measured(&model, &q, &qd, &qdd, 4, 0.5, Vec3::new(10.0, 5.0, -8.0), 400, 900);
+    for observer in [Observer::Residual, Observer::Momentum] {
+        let mut cfg = EstimatorConfig::defaults(n);
+        cfg.observer = observer;
+        cfg.threshold = 0.5;
+        cfg.tau_th = vec![0.05; n];
+        let mut a = ContactEstimator::new(model.clone(), cfg.clone()).unwrap();
+        let mut b = ContactEstimator::new(model.clone(), cfg).unwrap();
+        let mut out_tau = vec![0.0; rows * n];
+        let blank = StepOutput { eta: 0.0, eta_bar: 0.0, contact: false, link: -1, link_rule: -1, link_fit: -1 };
+        let mut out = vec![blank; rows];
+        a.process(&q, &qd, &tau, Some(&qdd), &mut out_tau, &mut out).unwrap();
+        for r in 0..rows {
+            let sl = r * n..(r + 1) * n;
+            let o = b.step(&q[sl.clone()], &qd[sl.clone()], &tau[sl.clone()], Some(&qdd[sl.clone()])).unwrap();
+            assert_eq!(o, out[r]);
+            assert_eq!(b.tau_ext(), &out_tau[sl]);
+        }
+        assert!(!out[..400].iter().any(|o| o.contact), "{observer:?}: false alarm");
+        assert!(out[500..900].iter().all(|o| o.contact && o.link == 4), "{observer:?}: missed");
+        assert!(!out[1100..].iter().any(|o| o.contact), "{observer:?}: not cleared");
+    }
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let model = model_from_urdf_str(common::ARM6, None).unwrap();
+    let n = model.dof();
+    let mut est = ContactEstimator::new(model.clone(), EstimatorConfig::defaults(n)).unwrap();
+    assert!(est.step(&[0.0; 5], &[0.0; 6], &[0.0; 6], None).is_err());
+    assert!(est.step(&[f64::NAN; 6], &[0.0; 6], &[0.0; 6], None).is_err());
+    let mut data = Data::new(&model);
+    let mut ws = FitWorkspace::new(&model);
+    assert!(fit::fit_contact_rows(&model, &mut data, &mut ws, 2, &[], &[], &FitOptions::default()).is_err());
+    assert!(fit::fit_contact_rows(&model, &mut data, &mut ws, 9, &[0.0; 6], &[0.0; 6], &FitOptions::default()).is_err());
+    let mut cfg = EstimatorConfig::defaults(n);
+    cfg.w_tau = vec![1.0; 2];
+    assert!(ContactEstimator::new(model, cfg).is_err());
+    assert!(model_from_urdf_str("<robot", None).is_err());
+}
