@@ -73,7 +73,7 @@ def _tz(d):
 
 def dh_flange(q):
     T = np.eye(4)
-    for (a, d, alpha), qi in zip(DH, q):
+    for (a, d, alpha), qi in zip(DH, q, strict=True):
         T = T @ _rx(alpha) @ _tx(a) @ _rz(qi) @ _tz(d)
     return T @ _tz(D_FLANGE)
 
@@ -89,7 +89,7 @@ def _floats(s):
 
 
 def _urdf_links():
-    """name -> {"mass", "com", "inertia" (3x3) or None, "collision": [geoms]} parsed with ElementTree."""
+    """name -> {"mass", "com", "inertia" (3x3) or None, "collision": [geoms]}, via ElementTree."""
     root = ET.parse(URDF).getroot()
     out = {}
     for link in root.findall("link"):
@@ -122,7 +122,12 @@ def _urdf_links():
 
 def _rpy_matrix(r, p, y):
     return (_rz(y) @ np.array(
-        [[math.cos(p), 0, math.sin(p), 0], [0, 1, 0, 0], [-math.sin(p), 0, math.cos(p), 0], [0, 0, 0, 1]]
+        [
+            [math.cos(p), 0, math.sin(p), 0],
+            [0, 1, 0, 0],
+            [-math.sin(p), 0, math.cos(p), 0],
+            [0, 0, 0, 1],
+        ]
     ) @ _rx(r))[:3, :3]
 
 

@@ -24,18 +24,75 @@ RELEASE_MARGIN_S = 0.3  # detections this long after release still belong to the
 FIT_WINDOW = 20  # samples, one semantic step
 
 
-def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = None
-             ) -> dict[str, Any]:
+ESTIMATOR_CONFIG = Path(__file__).resolve().parent / "configs" / "estimator.toml"
+
+
+def load_estimator_config(arg: str | None) -> dict[str, Any]:
+    """None: the shipped config; a JSON object literal; or a .json / .toml file."""
+    import tomllib
+
+    from tatic.errors import TaticError
+
+    if arg is None:
+        return dict(tomllib.loads(ESTIMATOR_CONFIG.read_text())["estimator"])
+    text = arg.strip()
+    try:
+        if text.startswith("{"):
+            cfg = json.loads(text)
+        else:
+            path = Path(arg)
+            if not path.is_file():
+                raise TaticError(f"estimator config '{arg}' is neither a JSON object nor a file")
+            if path.suffix == ".toml":
+                cfg = tomllib.loads(path.read_text())
+                cfg = cfg.get("estimator", cfg)
+            else:
+                cfg = json.loads(path.read_text())
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise TaticError(f"estimator config '{arg}': {exc}") from exc
+    if not isinstance(cfg, dict):
+        raise TaticError("estimator config must be a JSON object / TOML table")
+    return cfg
+
+
+def _episode_files(data: Path, subset: str) -> list[Path]:
+    from tatic.errors import TaticError
+
+    manifest = data / "manifest.json"
+    if not manifest.is_file():
+        raise TaticError(f"{data} has no manifest.json: not a dataset written by "
+                         "`tatic dataset generate`")
+    m = json.loads(manifest.read_text())
+    return [data / e["file"] for e in m["episodes"]
+            if (subset == "all" or e.get("part") == subset) and (data / e["file"]).is_file()]
+
+
+def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = None,
+             subset: str = "all", progress: bool = False) -> dict[str, Any]:
     import tatic_core as tc
+    from tatic.errors import TaticError
 
     robot = tc.Robot.from_urdf(str(default_urdf()))
     segs = load_robot_files().segments
-    files = sorted((data / "episodes").glob("*.h5"))[:max_episodes]
-    keys = ("delay", "delay5", "missed", "iso", "iso_ep", "pos", "pos_axis", "ferr", "frel")
+    files = _episode_files(data, subset)[:max_episodes]
+    if not files:
+        raise TaticError(f"no episodes in {data} (subset {subset})")
+    # Fit-based isolation runs alongside: it changes neither detection nor the Eq. 5 pick, so
+    # one pass scores both isolation rules on the same detections.
+    run_config = dict(est_config) | {"isolation": "fit"}
+    try:
+        tc.ContactEstimator(robot, run_config)
+    except ValueError as exc:
+        raise TaticError(f"estimator config: {exc}") from exc
+    keys = ("delay", "delay5", "missed", "iso", "iso_ep", "iso_fit", "iso_fit_ep", "pos",
+            "pos_axis", "ferr", "frel")
     per_link: dict[int, dict[str, list[float]]] = {j: {k: [] for k in keys} for j in range(7)}
     free_s = 0.0
     false_alarms = 0
-    for path in files:
+    for count, path in enumerate(files, 1):
+        if progress and (sys.stderr.isatty() or count % max(len(files) // 10, 1) == 0):
+            end = "" if sys.stderr.isatty() else "\n"
+            print(f"\r  evaluating {count}/{len(files)}", end=end, file=sys.stderr, flush=True)
         with h5py.File(path, "r") as f:
             q, qd, tau = f["signals/q"][:], f["signals/qd"][:], f["signals/tau_meas"][:]
             tr = f["truth"]
@@ -43,7 +100,7 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             s_true = float(tr.attrs["s"])
             point, force = tr["point"][:].astype(float), tr["force"][:].astype(float)
             dt = float(f.attrs["dt"])
-        out = tc.ContactEstimator(robot, est_config).process(q, qd, tau)
+        out = tc.ContactEstimator(robot, run_config).process(q, qd, tau)
         c = out["contact"].astype(bool)
         n = c.size
         rel = min(n, off + int(RELEASE_MARGIN_S / dt))
@@ -63,11 +120,12 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             k5 = np.flatnonzero(np.linalg.norm(force[on:off], axis=1) >= 5.0)
             if k5.size:
                 d["delay5"].append(max(hit[0] - k5[0], 0) * dt)
-            lk = out["link"][on + hit[0]:off]
-            lk = lk[lk >= 0]
-            if lk.size:
-                d["iso"].append(float(np.mean(lk == link)))
-                d["iso_ep"].append(float(np.bincount(lk, minlength=7).argmax() == link))
+            for key, column in (("iso", "link_rule"), ("iso_fit", "link_fit")):
+                lk = out[column][on + hit[0]:off]
+                lk = lk[lk >= 0]
+                if lk.size:
+                    d[key].append(float(np.mean(lk == link)))
+                    d[key + "_ep"].append(float(np.bincount(lk, minlength=7).argmax() == link))
         # Force/position on the true link over the contact's middle half, one window per 100 ms.
         tau_ext = out["tau_ext"]
         a, b = on + (off - on) // 4, off - (off - on) // 4
@@ -101,6 +159,8 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             "delay5_p95_ms": summ(d["delay5"], lambda v: 1e3 * np.percentile(v, 95)),
             "isolation_sample_acc": summ(d["iso"], np.mean),
             "isolation_episode_acc": summ(d["iso_ep"], np.mean),
+            "fit_isolation_sample_acc": summ(d["iso_fit"], np.mean),
+            "fit_isolation_episode_acc": summ(d["iso_fit_ep"], np.mean),
             "position_err_cm_mean": summ(d["pos"], lambda v: 100 * np.mean(v)),
             "position_err_axis_cm_mean": summ(d["pos_axis"], lambda v: 100 * np.mean(v)),
             "force_err_N_mean": summ(d["ferr"], np.mean),
@@ -117,12 +177,17 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
         "delay5_p95_ms": summ(allv["delay5"], lambda v: 1e3 * np.percentile(v, 95)),
         "isolation_sample_acc": summ(allv["iso"], np.mean),
         "isolation_episode_acc": summ(allv["iso_ep"], np.mean),
+        "fit_isolation_sample_acc": summ(allv["iso_fit"], np.mean),
+        "fit_isolation_episode_acc": summ(allv["iso_fit_ep"], np.mean),
         "position_err_cm_mean": summ(allv["pos"], lambda v: 100 * np.mean(v)),
         "position_err_axis_cm_mean": summ(allv["pos_axis"], lambda v: 100 * np.mean(v)),
         "force_err_N_mean": summ(allv["ferr"], np.mean),
         "force_err_pct_median": summ(allv["frel"], lambda v: 100 * np.median(v)),
     }
-    return {"data": str(data), "episodes": len(files), "estimator_config": est_config,
+    if progress and sys.stderr.isatty():
+        print(file=sys.stderr)
+    return {"data": str(data), "subset": subset, "episodes": len(files),
+            "estimator_config": est_config,
             "false_alarms": false_alarms, "free_motion_min": free_s / 60.0,
             "false_alarms_per_min": false_alarms / max(free_s / 60.0, 1e-9), "per_link": rows}
 
@@ -131,7 +196,8 @@ def table(res: dict[str, Any]) -> str:
     cols = [("episodes", "{:.0f}"), ("missed", "{:.3f}"), ("delay_median_ms", "{:.0f}"),
             ("delay_p95_ms", "{:.0f}"), ("delay5_median_ms", "{:.0f}"),
             ("delay5_p95_ms", "{:.0f}"), ("isolation_sample_acc", "{:.2f}"),
-            ("isolation_episode_acc", "{:.2f}"), ("position_err_cm_mean", "{:.1f}"),
+            ("isolation_episode_acc", "{:.2f}"), ("fit_isolation_sample_acc", "{:.2f}"),
+            ("fit_isolation_episode_acc", "{:.2f}"), ("position_err_cm_mean", "{:.1f}"),
             ("position_err_axis_cm_mean", "{:.1f}"), ("force_err_N_mean", "{:.1f}"),
             ("force_err_pct_median", "{:.0f}")]
     head = "| link | " + " | ".join(c for c, _ in cols) + " |"
@@ -148,10 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tatic.sim.benchmark")
     ap.add_argument("data", type=Path)
     ap.add_argument("--out", type=Path, default=None)
-    ap.add_argument("--config", default="{}", help="tatic_core estimator config as JSON")
+    ap.add_argument("--config", default=None,
+                    help="estimator config: JSON object or file (default: shipped)")
     ap.add_argument("--max", type=int, default=None)
+    ap.add_argument("--subset", default="all", choices=["all", "train", "val", "test"])
     a = ap.parse_args(argv)
-    res = evaluate(a.data, json.loads(a.config), a.max)
+    res = evaluate(a.data, load_estimator_config(a.config), a.max, subset=a.subset)
     print(table(res))
     if a.out:
         a.out.write_text(json.dumps(res, indent=1) + "\n")

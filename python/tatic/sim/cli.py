@@ -27,7 +27,57 @@ def register(sub: Any) -> None:
                      help="generate trajectories with index %% N == I (disjoint slices)")
     gen.add_argument("--quiet", action="store_true", help="no progress on stderr")
     gen.set_defaults(handler=_generate)
+    ev = ds_sub.add_parser("evaluate", help="score tatic_core's contact estimator on a generated "
+                           "split against its ground truth (detection, isolation, fit)")
+    ev.add_argument("data", type=Path, help="a directory written by `tatic dataset generate`")
+    ev.add_argument("--config", default=None,
+                    help="estimator config: a JSON object or a JSON/TOML file (default: the "
+                    "shipped tatic/sim/configs/estimator.toml)")
+    ev.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
+    ev.add_argument("--max", type=int, default=None, help="only the first N episodes")
+    ev.add_argument("--subset", choices=["all", "train", "val", "test"], default="all",
+                    help="trajectory-level subset from the manifest (default: all)")
+    ev.set_defaults(handler=_evaluate)
+    cal = ds_sub.add_parser("calibrate", help="set the detector's thresholds from the free "
+                            "motion of a generated split (noise per joint)")
+    cal.add_argument("data", type=Path)
+    cal.add_argument("--observer", choices=["residual", "momentum"], default="residual")
+    cal.add_argument("--subset", choices=["all", "train", "val", "test"], default="train")
+    cal.add_argument("--k-tau", type=float, default=3.0,
+                     help="Eq. 5 threshold per joint, in RMS units of its free-motion residual")
+    cal.add_argument("--margin", type=float, default=1.25,
+                     help="theta_tau = margin x the largest free-motion eta_bar")
+    cal.add_argument("--max", type=int, default=None)
+    cal.add_argument("--out", type=Path, default=None, help="write the config as TOML here")
+    cal.set_defaults(handler=_calibrate)
     ds.set_defaults(handler=lambda a: (ds.print_help(), 2)[1])
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    from tatic.sim import benchmark
+
+    cfg = benchmark.load_estimator_config(args.config)
+    res = benchmark.evaluate(args.data, cfg, args.max, subset=args.subset, progress=True)
+    print(benchmark.table(res))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(res, indent=1) + "\n")
+    return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from tatic.sim.calibrate import calibrate, to_toml
+
+    cfg = calibrate(args.data, observer=args.observer, subset=args.subset,
+                    max_episodes=args.max, k_tau=args.k_tau, margin=args.margin)
+    text = to_toml(cfg)
+    print(text, end="")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+    return 0
 
 
 def _generate(args: argparse.Namespace) -> int:

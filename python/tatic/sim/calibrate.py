@@ -1,0 +1,90 @@
+"""Detector calibration from free motion: per-joint noise -> W_tau, theta_tau, tau_th.
+
+A real arm is calibrated the same way: record it moving with nobody touching it, measure how
+large the external-torque estimate gets on its own, and set the thresholds just above that.
+Here the free motion is the part of each generated episode outside the human's contact.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from tatic.errors import TaticError
+
+SETTLE_SAMPLES = 300  # filters and observers start from rest; skip their first 0.3 s
+RELEASE_SAMPLES = 300  # the arm rings for a while after a release
+
+
+def _free_motion(data: Path, subset: str, max_episodes: int | None
+                 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    from tatic.sim.benchmark import _episode_files
+
+    files = _episode_files(data, subset)[:max_episodes]
+    if not files:
+        raise TaticError(f"no episodes in {data} (subset {subset})")
+    out = []
+    for path in files:
+        with h5py.File(path, "r") as f:
+            q, qd, tau = f["signals/q"][:], f["signals/qd"][:], f["signals/tau_meas"][:]
+            on, off = int(f["truth"].attrs["onset"]), int(f["truth"].attrs["offset"])
+        free = np.ones(len(q), dtype=bool)
+        free[:SETTLE_SAMPLES] = False
+        free[on:off + RELEASE_SAMPLES] = False
+        out.append((q, qd, tau, free))
+    return out
+
+
+def calibrate(data: Path, observer: str = "residual", subset: str = "train",
+              max_episodes: int | None = None, k_tau: float = 3.0, margin: float = 1.25,
+              base: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Returns an estimator config: W_tau = 1 / RMS of free-motion tau_ext per joint (so eta is
+    whitened), tau_th = k_tau * RMS, and threshold = margin * the largest eta_bar seen in free
+    motion. RMS rather than std, because model error leaves a pose-dependent bias that the
+    detector has to tolerate just like noise."""
+    import tatic_core as tc
+    from tatic.sim.robot_files import default_urdf
+
+    robot = tc.Robot.from_urdf(str(default_urdf()))
+    cfg: dict[str, Any] = dict(base or {}) | {"observer": observer}
+    recs = _free_motion(data, subset, max_episodes)
+    sq = np.zeros(robot.dof)
+    count = 0
+    for q, qd, tau, free in recs:
+        te = tc.ContactEstimator(robot, cfg).process(q, qd, tau)["tau_ext"][free]
+        sq += (te**2).sum(axis=0)
+        count += len(te)
+    rms = np.sqrt(sq / max(count, 1))
+    cfg |= {"W_tau": (1.0 / rms).tolist(), "tau_th": (k_tau * rms).tolist(), "threshold": 1e9}
+    peak = 0.0
+    for q, qd, tau, free in recs:
+        eta_bar = tc.ContactEstimator(robot, cfg).process(q, qd, tau)["eta_bar"]
+        peak = max(peak, float(eta_bar[free].max()))
+    cfg["threshold"] = margin * peak
+    cfg["_calibration"] = {
+        "data": str(data), "subset": subset, "episodes": len(recs),
+        "free_motion_s": count * 1e-3, "tau_ext_rms": rms.tolist(),
+        "eta_bar_peak_free": peak, "k_tau": k_tau, "margin": margin,
+    }
+    return cfg
+
+
+def to_toml(cfg: dict[str, Any]) -> str:
+    info = cfg.get("_calibration", {})
+    lines = ["# tatic_core estimator config written by `tatic dataset calibrate`.",
+             f"# {json.dumps(info)}", "[estimator]"]
+    for key, value in cfg.items():
+        if key.startswith("_"):
+            continue
+        if isinstance(value, str):
+            lines.append(f'{key} = "{value}"')
+        elif isinstance(value, list):
+            lines.append(f"{key} = [{', '.join(f'{v:.6g}' for v in value)}]")
+        else:
+            lines.append(f"{key} = {value:.6g}" if isinstance(value, float) else
+                         f"{key} = {value}")
+    return "\n".join(lines) + "\n"

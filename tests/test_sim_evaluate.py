@@ -1,0 +1,73 @@
+"""`tatic dataset evaluate` and `tatic dataset calibrate` on a small generated split."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from tatic.cli import main
+
+pytest.importorskip("tatic_core")
+
+SMALL = """
+[dataset]
+id_trajectories = 3
+episodes_per_trajectory = 2
+[trajectory]
+min_motion_s = 2.6
+pre_roll_s = 0.3
+post_roll_s = 0.2
+[human]
+contact_duration = [0.8, 1.2]
+"""
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("eval")
+    cfg = root / "small.toml"
+    cfg.write_text(SMALL)
+    out = root / "id"
+    assert main(["dataset", "generate", "--split", "id", "--out", str(out), "--config",
+                 str(cfg), "--quiet"]) == 0
+    return out
+
+
+def test_evaluate_scores_every_episode(data: Path, tmp_path: Path) -> None:
+    out = tmp_path / "eval.json"
+    assert main(["dataset", "evaluate", str(data), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    total = res["per_link"]["all"]
+    assert res["episodes"] == total["episodes"] == 6
+    # Pushes of 0.8-1.2 s by the simulated persons are detected with the shipped config.
+    assert total["missed"] <= 0.2
+    assert total["delay5_median_ms"] is not None and total["delay5_median_ms"] < 150
+    assert res["false_alarms_per_min"] < 1.0
+
+
+def test_calibration_is_silent_on_its_own_free_motion(data: Path, tmp_path: Path) -> None:
+    cal = tmp_path / "cal.toml"
+    assert main(["dataset", "calibrate", str(data), "--subset", "all", "--observer", "momentum",
+                 "--margin", "1.05", "--out", str(cal)]) == 0
+    cfg = tomllib.loads(cal.read_text())["estimator"]
+    assert cfg["observer"] == "momentum" and len(cfg["W_tau"]) == 7
+    out = tmp_path / "eval.json"
+    assert main(["dataset", "evaluate", str(data), "--config", str(cal), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["false_alarms"] == 0
+
+
+def test_evaluate_errors_are_one_line(data: Path, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    for args, needle in [
+        ([str(tmp_path)], "no manifest.json"),
+        ([str(data), "--config", '{"treshold": 1}'], "unknown key 'treshold'"),
+        ([str(data), "--config", "{bad"], "estimator config"),
+        ([str(data), "--config", str(tmp_path / "none.toml")], "neither a JSON object nor"),
+    ]:
+        assert main(["dataset", "evaluate", *args]) == 2
+        err = capsys.readouterr().err.strip()
+        assert needle in err and "\n" not in err, err
