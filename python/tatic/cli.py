@@ -16,6 +16,9 @@ def _build_parser() -> argparse.ArgumentParser:
         prog="tatic",
         description="Task-level intent from brief physical corrections (TATIC).",
     )
+    from tatic import __version__
+
+    parser.add_argument("--version", action="version", version=f"tatic {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     # Each owning module registers its own subcommands, so this file stays a switchboard.
     from tatic import bench_cli

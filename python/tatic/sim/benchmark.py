@@ -143,53 +143,49 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             d["ferr"].append(float(np.linalg.norm(f_est - f_true)))
             d["frel"].append(float(np.linalg.norm(f_est - f_true) / max(np.linalg.norm(f_true),
                                                                          1e-9)))
-    def summ(vals: list[float], fn: Any) -> float | None:
-        return float(fn(vals)) if vals else None
-
-    rows = {}
-    for j, d in per_link.items():
-        if not d["missed"]:
-            continue
-        rows[ARM_LINKS[j]] = {
-            "episodes": len(d["missed"]),
-            "missed": summ(d["missed"], np.mean),
-            "delay_median_ms": summ(d["delay"], lambda v: 1e3 * np.median(v)),
-            "delay_p95_ms": summ(d["delay"], lambda v: 1e3 * np.percentile(v, 95)),
-            "delay5_median_ms": summ(d["delay5"], lambda v: 1e3 * np.median(v)),
-            "delay5_p95_ms": summ(d["delay5"], lambda v: 1e3 * np.percentile(v, 95)),
-            "isolation_sample_acc": summ(d["iso"], np.mean),
-            "isolation_episode_acc": summ(d["iso_ep"], np.mean),
-            "fit_isolation_sample_acc": summ(d["iso_fit"], np.mean),
-            "fit_isolation_episode_acc": summ(d["iso_fit_ep"], np.mean),
-            "position_err_cm_mean": summ(d["pos"], lambda v: 100 * np.mean(v)),
-            "position_err_axis_cm_mean": summ(d["pos_axis"], lambda v: 100 * np.mean(v)),
-            "force_err_N_mean": summ(d["ferr"], np.mean),
-            "force_err_pct_median": summ(d["frel"], lambda v: 100 * np.median(v)),
-        }
+    rows = {ARM_LINKS[j]: _summary(d) for j, d in per_link.items() if d["missed"]}
     allv = {k: list(itertools.chain.from_iterable(d[k] for d in per_link.values()))
             for k in per_link[0]}
-    rows["all"] = {
-        "episodes": len(allv["missed"]),
-        "missed": summ(allv["missed"], np.mean),
-        "delay_median_ms": summ(allv["delay"], lambda v: 1e3 * np.median(v)),
-        "delay_p95_ms": summ(allv["delay"], lambda v: 1e3 * np.percentile(v, 95)),
-        "delay5_median_ms": summ(allv["delay5"], lambda v: 1e3 * np.median(v)),
-        "delay5_p95_ms": summ(allv["delay5"], lambda v: 1e3 * np.percentile(v, 95)),
-        "isolation_sample_acc": summ(allv["iso"], np.mean),
-        "isolation_episode_acc": summ(allv["iso_ep"], np.mean),
-        "fit_isolation_sample_acc": summ(allv["iso_fit"], np.mean),
-        "fit_isolation_episode_acc": summ(allv["iso_fit_ep"], np.mean),
-        "position_err_cm_mean": summ(allv["pos"], lambda v: 100 * np.mean(v)),
-        "position_err_axis_cm_mean": summ(allv["pos_axis"], lambda v: 100 * np.mean(v)),
-        "force_err_N_mean": summ(allv["ferr"], np.mean),
-        "force_err_pct_median": summ(allv["frel"], lambda v: 100 * np.median(v)),
-    }
+    rows["all"] = _summary(allv)
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)
     return {"data": str(data), "subset": subset, "episodes": len(files),
             "estimator_config": est_config,
             "false_alarms": false_alarms, "free_motion_min": free_s / 60.0,
             "false_alarms_per_min": false_alarms / max(free_s / 60.0, 1e-9), "per_link": rows}
+
+
+def _summ(vals: list[float], fn: Any) -> float | None:
+    return float(fn(vals)) if vals else None
+
+
+def _summary(d: dict[str, list[float]]) -> dict[str, Any]:
+    """One table row from the per-episode / per-window lists of a link (or of all links)."""
+    def ms_median(v: list[float]) -> float:
+        return 1e3 * float(np.median(v))
+
+    def ms_p95(v: list[float]) -> float:
+        return 1e3 * float(np.percentile(v, 95))
+
+    def cm_mean(v: list[float]) -> float:
+        return 100 * float(np.mean(v))
+
+    return {
+        "episodes": len(d["missed"]),
+        "missed": _summ(d["missed"], np.mean),
+        "delay_median_ms": _summ(d["delay"], ms_median),
+        "delay_p95_ms": _summ(d["delay"], ms_p95),
+        "delay5_median_ms": _summ(d["delay5"], ms_median),
+        "delay5_p95_ms": _summ(d["delay5"], ms_p95),
+        "isolation_sample_acc": _summ(d["iso"], np.mean),
+        "isolation_episode_acc": _summ(d["iso_ep"], np.mean),
+        "fit_isolation_sample_acc": _summ(d["iso_fit"], np.mean),
+        "fit_isolation_episode_acc": _summ(d["iso_fit_ep"], np.mean),
+        "position_err_cm_mean": _summ(d["pos"], cm_mean),
+        "position_err_axis_cm_mean": _summ(d["pos_axis"], cm_mean),
+        "force_err_N_mean": _summ(d["ferr"], np.mean),
+        "force_err_pct_median": _summ(d["frel"], lambda v: 100 * np.median(v)),
+    }
 
 
 def table(res: dict[str, Any]) -> str:
@@ -201,7 +197,9 @@ def table(res: dict[str, Any]) -> str:
             ("position_err_axis_cm_mean", "{:.1f}"), ("force_err_N_mean", "{:.1f}"),
             ("force_err_pct_median", "{:.0f}")]
     head = "| link | " + " | ".join(c for c, _ in cols) + " |"
-    lines = [head, "|" + "---|" * (len(cols) + 1)]
+    lines = [f"tatic_core on {res['episodes']} episodes of {res['data']} ({res['subset']}): "
+             "simulated data (MuJoCo Panda + simulated human), not a real robot.", "",
+             head, "|" + "---|" * (len(cols) + 1)]
     for name, row in res["per_link"].items():
         cells = ["-" if row[c] is None else fmt.format(row[c]) for c, fmt in cols]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")

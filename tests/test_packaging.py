@@ -1,0 +1,44 @@
+"""Everything a command needs at run time ships inside the installed package, so tatic works
+after a plain, non-editable `pip install .` from any working directory."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import tatic
+import tatic.models
+from tatic.sim import benchmark
+
+
+def test_shipped_files_are_inside_the_package() -> None:
+    pkg = Path(tatic.__file__).resolve().parent
+    for path in (
+        tatic.models.urdf_path("panda"),
+        tatic.models.robot_file_path("panda"),
+        benchmark.ESTIMATOR_CONFIG,
+        pkg / "sim" / "configs" / "dataset.toml",
+    ):
+        assert path.is_file(), path
+        assert pkg in path.resolve().parents, f"{path} lies outside the package"
+    robot = json.loads(tatic.models.robot_file_path("panda").read_text())
+    assert robot["schema"] == "tatic.robot/1"
+
+
+def test_cli_runs_from_another_directory(tmp_path: Path) -> None:
+    result = subprocess.run([sys.executable, "-m", "tatic", "--help"], cwd=tmp_path,
+                            capture_output=True, text=True)
+    assert result.returncode == 0
+    for command in ("dataset", "bench"):
+        assert command in result.stdout
+
+
+def test_user_mistake_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "tatic", "dataset", "generate", "--split", "id", "--out",
+         str(tmp_path / "o"), "--shard", "5/2"], cwd=tmp_path, capture_output=True, text=True)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
