@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tatic.sim.benchmark import load_estimator_config
 from tatic.sim.config import GeneratorConfig
 from tatic.sim.dataset import make_trajectory
 from tatic.sim.episode import measure, simulate
@@ -23,13 +24,15 @@ def setup() -> tuple[GeneratorConfig, Scene, object]:
     return cfg, build_scene(cfg), tc.Robot.from_urdf(str(default_urdf()))
 
 
+@pytest.mark.parametrize("shipped", [False, True], ids=["defaults", "shipped-config"])
 @pytest.mark.parametrize("traj", [0, 1, 2])
-def test_detector_is_silent_in_free_motion(setup: tuple, traj: int) -> None:
+def test_detector_is_silent_in_free_motion(setup: tuple, traj: int, shipped: bool) -> None:
     cfg, scene, robot = setup
     _, ref = make_trajectory(cfg, scene, "id", traj)
     rec = simulate(scene, ref, None)
     m = measure(rec, cfg.sensors, cfg.robot.timestep, np.random.default_rng(traj))
-    out = tc.ContactEstimator(robot, {}).process(m.q, m.qd, m.tau)
+    est_cfg = load_estimator_config(None) if shipped else {}
+    out = tc.ContactEstimator(robot, est_cfg).process(m.q, m.qd, m.tau)
     assert not out["contact"].any()
 
 

@@ -42,7 +42,9 @@ fn dynamics_benches(c: &mut Criterion) {
     let qdd = vec![0.4; n];
     let mut tau = vec![0.0; n];
     let mut cm = DMatrix::zeros(n, n);
-    c.bench_function("rnea", |b| b.iter(|| dynamics::rnea(&model, &mut data, black_box(&q), &qd, &qdd, &mut tau)));
+    c.bench_function("rnea", |b| {
+        b.iter(|| dynamics::rnea(&model, &mut data, black_box(&q), &qd, &qdd, &mut tau))
+    });
     c.bench_function("crba", |b| b.iter(|| dynamics::crba(&model, &mut data, black_box(&q))));
     c.bench_function("coriolis_matrix", |b| {
         b.iter(|| dynamics::coriolis_matrix(&model, &mut data, black_box(&q), &qd, &mut cm))
@@ -69,7 +71,8 @@ fn estimator_benches(c: &mut Criterion) {
         let mut group = c.benchmark_group(format!("process_{name}"));
         group.throughput(Throughput::Elements(rows as u64));
         let mut out_tau = vec![0.0; rows * n];
-        let blank = StepOutput { eta: 0.0, eta_bar: 0.0, contact: false, link: -1, link_rule: -1, link_fit: -1 };
+        let blank =
+            StepOutput { eta: 0.0, eta_bar: 0.0, contact: false, link: -1, link_rule: -1, link_fit: -1 };
         let mut out = vec![blank; rows];
         group.bench_function("10k_samples", |b| {
             b.iter(|| {
@@ -89,13 +92,25 @@ fn fit_benches(c: &mut Criterion) {
     let (q, _, tau) = signals(n, 20);
     let opts = FitOptions::default();
     c.bench_function("fit_contact_20", |b| {
-        b.iter(|| fit::fit_contact_rows(&model, &mut data, &mut ws, 5, black_box(&q), &tau, &opts).expect("fit"))
+        b.iter(|| {
+            fit::fit_contact_rows(&model, &mut data, &mut ws, 5, black_box(&q), &tau, &opts).expect("fit")
+        })
     });
     let mut costs = vec![0.0; n];
     c.bench_function("isolate_contact_20_from_link1", |b| {
         b.iter(|| {
-            fit::isolate_contact_rows(&model, &mut data, &mut ws, 0, black_box(&q), &tau, &opts, 0.1, &mut costs)
-                .expect("isolate")
+            fit::isolate_contact_rows(
+                &model,
+                &mut data,
+                &mut ws,
+                0,
+                black_box(&q),
+                &tau,
+                &opts,
+                0.1,
+                &mut costs,
+            )
+            .expect("isolate")
         })
     });
 }

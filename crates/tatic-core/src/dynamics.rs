@@ -5,8 +5,7 @@ use nalgebra::{DMatrix, Matrix6, Vector6};
 
 use crate::model::{JointKind, Model};
 use crate::spatial::{
-    axis_angle, cross_bar_matrix, cross_force_matrix, cross_motion_matrix, Force, Inertia, Motion,
-    Se3, Vec3,
+    axis_angle, cross_bar_matrix, cross_force_matrix, cross_motion_matrix, Force, Inertia, Motion, Se3, Vec3,
 };
 
 /// Scratch space for one model; create once, reuse for every call.
@@ -218,7 +217,13 @@ pub fn coriolis_matrix(model: &Model, data: &mut Data, q: &[f64], qd: &[f64], ou
 
 /// C(q, qd)^T qd in O(n): component i is dT/dq_i = -(S_i x v_i) . sum_{b >= i} I_b v_b, the
 /// term the generalized-momentum observer needs.
-pub fn coriolis_transpose_times_velocity(model: &Model, data: &mut Data, q: &[f64], qd: &[f64], out: &mut [f64]) {
+pub fn coriolis_transpose_times_velocity(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    qd: &[f64],
+    out: &mut [f64],
+) {
     let n = model.dof();
     world_velocities(model, data, q, qd);
     for i in (0..n).rev() {
@@ -267,7 +272,14 @@ pub fn frame_placement(data: &Data, frame: &crate::model::Frame) -> Se3 {
 /// quantities: p = M(q) qd and beta = g(q) - C(q, qd)^T qd. With H_i the spatial momentum of
 /// the subtree of body i and G_i its gravity wrench, p_i = S_i . H_i,
 /// (C^T qd)_i = -(S_i x v_i) . H_i and g_i = -S_i . G_i.
-pub fn momentum_terms(model: &Model, data: &mut Data, q: &[f64], qd: &[f64], p: &mut [f64], beta: &mut [f64]) {
+pub fn momentum_terms(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    qd: &[f64],
+    p: &mut [f64],
+    beta: &mut [f64],
+) {
     let n = model.dof();
     world_velocities(model, data, q, qd);
     let mut h_sub = Force::ZERO;

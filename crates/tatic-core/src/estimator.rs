@@ -93,7 +93,9 @@ impl EstimatorConfig {
         if !(self.ewma_alpha > 0.0 && self.ewma_alpha <= 1.0) {
             return Err(Error::Config(format!("ewma_alpha must be in (0, 1], got {}", self.ewma_alpha)));
         }
-        for (name, v) in [("momentum_gain", &self.momentum_gain), ("W_tau", &self.w_tau), ("tau_th", &self.tau_th)] {
+        for (name, v) in
+            [("momentum_gain", &self.momentum_gain), ("W_tau", &self.w_tau), ("tau_th", &self.tau_th)]
+        {
             if v.len() != n {
                 return Err(Error::Config(format!("{name} needs {n} values, got {}", v.len())));
             }
@@ -143,6 +145,7 @@ pub struct ContactEstimator {
     tau_ext: Vec<f64>,
     scratch: Vec<f64>,
     scratch2: Vec<f64>,
+    tau_friction: Vec<f64>,
     qd_prev: Vec<f64>,
     qdd_filt: Vec<f64>,
     p0: Vec<f64>,
@@ -179,6 +182,7 @@ impl ContactEstimator {
             tau_ext: vec![0.0; n],
             scratch: vec![0.0; n],
             scratch2: vec![0.0; n],
+            tau_friction: vec![0.0; n],
             qd_prev: vec![0.0; n],
             qdd_filt: vec![0.0; n],
             p0: vec![0.0; n],
@@ -233,7 +237,14 @@ impl ContactEstimator {
         self.ring_len = 0;
         self.ring_head = 0;
         self.last_fit = None;
-        for v in [&mut self.tau_ext, &mut self.qd_prev, &mut self.qdd_filt, &mut self.p0, &mut self.integral] {
+        for v in [
+            &mut self.tau_ext,
+            &mut self.qd_prev,
+            &mut self.qdd_filt,
+            &mut self.p0,
+            &mut self.integral,
+            &mut self.tau_friction,
+        ] {
             v.iter_mut().for_each(|x| *x = 0.0);
         }
     }
@@ -253,7 +264,13 @@ impl ContactEstimator {
     }
 
     /// One sample. Validates input, then runs the allocation-free update.
-    pub fn step(&mut self, q: &[f64], qd: &[f64], tau_meas: &[f64], qdd: Option<&[f64]>) -> Result<StepOutput> {
+    pub fn step(
+        &mut self,
+        q: &[f64],
+        qd: &[f64],
+        tau_meas: &[f64],
+        qdd: Option<&[f64]>,
+    ) -> Result<StepOutput> {
         self.check(q, qd, tau_meas, qdd)?;
         Ok(self.step_unchecked(q, qd, tau_meas, qdd))
     }
@@ -272,7 +289,7 @@ impl ContactEstimator {
     ) -> Result<()> {
         let n = self.n;
         let rows = q.len() / n;
-        if q.len() % n != 0 || qd.len() != q.len() || tau_meas.len() != q.len() {
+        if !q.len().is_multiple_of(n) || qd.len() != q.len() || tau_meas.len() != q.len() {
             return Err(Error::Input(format!("Q, QD and TAU must all be (N, {n})")));
         }
         if let Some(a) = qdd {
@@ -313,27 +330,36 @@ impl ContactEstimator {
                 }
                 let acc: &[f64] = qdd.unwrap_or(&self.qdd_filt);
                 dynamics::rnea(&self.model, &mut self.data, q, qd, acc, &mut self.scratch);
-                self.friction.torque_into(qd, &mut self.scratch2);
+                self.friction.torque_into(qd, &mut self.tau_friction);
                 // Sign: tau_ext = J^T f with f the force applied TO the robot (see the module
                 // doc); the paper's Eq. 3 writes the negation (the torque the robot exerts).
                 for j in 0..n {
-                    self.tau_ext[j] = self.scratch[j] + self.scratch2[j] - tau[j];
+                    self.tau_ext[j] = self.scratch[j] + self.tau_friction[j] - tau[j];
                 }
             }
             Observer::Momentum => {
                 // p = M qd; p_dot = tau_meas - tau_f - beta + tau_ext with beta = g - C^T qd.
-                dynamics::momentum_terms(&self.model, &mut self.data, q, qd, &mut self.scratch, &mut self.scratch2);
+                dynamics::momentum_terms(
+                    &self.model,
+                    &mut self.data,
+                    q,
+                    qd,
+                    &mut self.scratch,
+                    &mut self.scratch2,
+                );
                 if self.k == 0 {
                     self.p0.copy_from_slice(&self.scratch);
                     self.integral.iter_mut().for_each(|x| *x = 0.0);
                     self.tau_ext.iter_mut().for_each(|x| *x = 0.0);
                 }
-                self.friction.torque_into(qd, &mut self.qdd_filt);
+                self.friction.torque_into(qd, &mut self.tau_friction);
                 for j in 0..n {
                     if self.k > 0 {
-                        self.integral[j] += (tau[j] - self.qdd_filt[j] - self.scratch2[j] + self.tau_ext[j]) * dt;
+                        self.integral[j] +=
+                            (tau[j] - self.tau_friction[j] - self.scratch2[j] + self.tau_ext[j]) * dt;
                     }
-                    self.tau_ext[j] = self.config.momentum_gain[j] * (self.scratch[j] - self.p0[j] - self.integral[j]);
+                    self.tau_ext[j] =
+                        self.config.momentum_gain[j] * (self.scratch[j] - self.p0[j] - self.integral[j]);
                 }
             }
         }
@@ -349,7 +375,8 @@ impl ContactEstimator {
             sq += w * w;
         }
         let eta = sq.sqrt();
-        self.eta_bar = if self.k == 0 { eta } else { self.eta_bar + self.config.ewma_alpha * (eta - self.eta_bar) };
+        self.eta_bar =
+            if self.k == 0 { eta } else { self.eta_bar + self.config.ewma_alpha * (eta - self.eta_bar) };
         self.k += 1;
 
         // Eq. 4 persistence.
@@ -382,7 +409,7 @@ impl ContactEstimator {
             self.in_contact_samples += 1;
             if self.config.isolation == Isolation::Fit
                 && self.ring_len == w
-                && self.in_contact_samples % w == 0
+                && self.in_contact_samples.is_multiple_of(w)
             {
                 let start = link_rule.max(0) as usize;
                 self.link_fit = self.isolate(start, q) as i32;
@@ -399,7 +426,14 @@ impl ContactEstimator {
             }
             Isolation::Fit => -1,
         };
-        StepOutput { eta, eta_bar: self.eta_bar, contact: self.contact, link, link_rule, link_fit: self.link_fit }
+        StepOutput {
+            eta,
+            eta_bar: self.eta_bar,
+            contact: self.contact,
+            link,
+            link_rule,
+            link_fit: self.link_fit,
+        }
     }
 
     /// Eq. 5: the largest j with |tau_ext_j| > tau_th_j (then j+1 is inactive or j is last).
@@ -417,7 +451,15 @@ impl ContactEstimator {
                 let i = (self.ring_head + r) % w;
                 (&self.ring_q[i * n..(i + 1) * n], &self.ring_tau[i * n..(i + 1) * n])
             });
-            let f = fit::fit_contact_iter(&self.model, &mut self.data, &mut self.fit_ws, link, rows, last_q, &self.config.fit);
+            let f = fit::fit_contact_iter(
+                &self.model,
+                &mut self.data,
+                &mut self.fit_ws,
+                link,
+                rows,
+                last_q,
+                &self.config.fit,
+            );
             self.costs[link] = f.cost;
             best = match best {
                 Some(b) if f.cost >= b.cost * (1.0 - self.config.isolation_margin) => Some(b),

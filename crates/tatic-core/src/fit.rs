@@ -327,7 +327,8 @@ fn polish(ws: &FitWorkspace, s0: f64, f0: Vec3, opts: &FitOptions) -> (f64, Vec3
             f_new *= opts.f_max / norm;
         }
         let c_new = objective(s_new, &f_new);
-        if !(c_new < best.2) {
+        // Also stops on NaN.
+        if c_new.partial_cmp(&best.2) != Some(std::cmp::Ordering::Less) {
             break;
         }
         best = (s_new, f_new, c_new);
@@ -335,7 +336,15 @@ fn polish(ws: &FitWorkspace, s0: f64, f0: Vec3, opts: &FitOptions) -> (f64, Vec3
     (best.0, best.1, direct_cost(ws, best.0, &best.1))
 }
 
-fn finish(model: &Model, data: &mut Data, ws: &FitWorkspace, link: usize, normal: &Normal, last_q: &[f64], opts: &FitOptions) -> ContactFit {
+fn finish(
+    model: &Model,
+    data: &mut Data,
+    ws: &FitWorkspace,
+    link: usize,
+    normal: &Normal,
+    last_q: &[f64],
+    opts: &FitOptions,
+) -> ContactFit {
     let (s, f, _) = solve(normal, opts);
     let (s, f, cost) = polish(ws, s, f, opts);
     dynamics::forward_kinematics(model, data, last_q);
@@ -351,7 +360,7 @@ pub fn check_window(model: &Model, link: usize, q: &[f64], tau_ext: &[f64]) -> R
     if q.is_empty() {
         return Err(Error::Input("empty window: need at least one sample".into()));
     }
-    if q.len() % n != 0 || q.len() != tau_ext.len() {
+    if !q.len().is_multiple_of(n) || q.len() != tau_ext.len() {
         return Err(Error::Input(format!(
             "window shapes differ: Q has {} values, TAU_EXT {} (each row needs {n})",
             q.len(),
@@ -367,6 +376,7 @@ pub fn check_window(model: &Model, link: usize, q: &[f64], tau_ext: &[f64]) -> R
 /// a more distal link must lower the cost by the relative `margin` to win, because distal
 /// links have more free Jacobian columns and would otherwise win on noise alone.
 /// Returns the chosen fit and the cost per candidate (NaN for links not tried).
+#[allow(clippy::too_many_arguments)]
 pub fn isolate_contact_rows(
     model: &Model,
     data: &mut Data,

@@ -3,6 +3,9 @@
 //! The crate knows nothing of Python; `tatic-py` wraps it. Layout follows Pinocchio: an
 //! immutable [`model::Model`] built from a URDF and a reusable [`dynamics::Data`] workspace.
 
+// Indexed loops read like the equations they implement; iterator chains would not.
+#![allow(clippy::needless_range_loop)]
+
 pub mod dynamics;
 pub mod error;
 pub mod estimator;

@@ -60,7 +60,11 @@ pub fn apply_str(model: &mut Model, text: &str) -> Result<()> {
         model.set_contact(body, seg)?;
     }
     if let Some(f) = file.friction {
-        model.set_friction(Friction { viscous: f.viscous, coulomb: f.coulomb, coulomb_velocity: f.coulomb_velocity })?;
+        model.set_friction(Friction {
+            viscous: f.viscous,
+            coulomb: f.coulomb,
+            coulomb_velocity: f.coulomb_velocity,
+        })?;
     }
     Ok(())
 }

@@ -101,10 +101,8 @@ impl Default for Se3 {
 }
 
 impl Se3 {
-    pub const IDENTITY: Se3 = Se3 {
-        rot: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-        pos: Vec3::new(0.0, 0.0, 0.0),
-    };
+    pub const IDENTITY: Se3 =
+        Se3 { rot: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), pos: Vec3::new(0.0, 0.0, 0.0) };
 
     #[inline]
     pub fn new(rot: Mat3, pos: Vec3) -> Self {
@@ -164,8 +162,11 @@ impl Default for Inertia {
 }
 
 impl Inertia {
-    pub const ZERO: Inertia =
-        Inertia { mass: 0.0, mc: Vec3::new(0.0, 0.0, 0.0), io: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+    pub const ZERO: Inertia = Inertia {
+        mass: 0.0,
+        mc: Vec3::new(0.0, 0.0, 0.0),
+        io: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
 
     /// From mass, centre of mass and the inertia tensor about the centre of mass.
     pub fn from_com(mass: f64, com: Vec3, i_com: Mat3) -> Self {

@@ -23,7 +23,17 @@ fn motion(n: usize, rows: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
 }
 
 /// tau_meas = M qdd + h - J^T f on [on, off), per the crate's sign convention.
-fn measured(model: &tatic_core::Model, q: &[f64], qd: &[f64], qdd: &[f64], link: usize, s: f64, f: Vec3, on: usize, off: usize) -> (Vec<f64>, Vec<f64>) {
+fn measured(
+    model: &tatic_core::Model,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+    link: usize,
+    s: f64,
+    f: Vec3,
+    on: usize,
+    off: usize,
+) -> (Vec<f64>, Vec<f64>) {
     let n = model.dof();
     let rows = q.len() / n;
     let mut data = Data::new(model);
@@ -33,7 +43,14 @@ fn measured(model: &tatic_core::Model, q: &[f64], qd: &[f64], qdd: &[f64], link:
     let point = model.contact[link].point(s);
     for r in 0..rows {
         let sl = r * n..(r + 1) * n;
-        dynamics::rnea(model, &mut data, &q[sl.clone()], &qd[sl.clone()], &qdd[sl.clone()], &mut tau[sl.clone()]);
+        dynamics::rnea(
+            model,
+            &mut data,
+            &q[sl.clone()],
+            &qd[sl.clone()],
+            &qdd[sl.clone()],
+            &mut tau[sl.clone()],
+        );
         if (on..off).contains(&r) {
             dynamics::point_jacobian_into(model, &data, link, &point, &mut jac);
             for j in 0..n {
@@ -78,12 +95,14 @@ fn step_equals_process_and_detects() {
         let mut a = ContactEstimator::new(model.clone(), cfg.clone()).unwrap();
         let mut b = ContactEstimator::new(model.clone(), cfg).unwrap();
         let mut out_tau = vec![0.0; rows * n];
-        let blank = StepOutput { eta: 0.0, eta_bar: 0.0, contact: false, link: -1, link_rule: -1, link_fit: -1 };
+        let blank =
+            StepOutput { eta: 0.0, eta_bar: 0.0, contact: false, link: -1, link_rule: -1, link_fit: -1 };
         let mut out = vec![blank; rows];
         a.process(&q, &qd, &tau, Some(&qdd), &mut out_tau, &mut out).unwrap();
         for r in 0..rows {
             let sl = r * n..(r + 1) * n;
-            let o = b.step(&q[sl.clone()], &qd[sl.clone()], &tau[sl.clone()], Some(&qdd[sl.clone()])).unwrap();
+            let o =
+                b.step(&q[sl.clone()], &qd[sl.clone()], &tau[sl.clone()], Some(&qdd[sl.clone()])).unwrap();
             assert_eq!(o, out[r]);
             assert_eq!(b.tau_ext(), &out_tau[sl]);
         }
@@ -103,7 +122,16 @@ fn bad_input_is_an_error_not_a_panic() {
     let mut data = Data::new(&model);
     let mut ws = FitWorkspace::new(&model);
     assert!(fit::fit_contact_rows(&model, &mut data, &mut ws, 2, &[], &[], &FitOptions::default()).is_err());
-    assert!(fit::fit_contact_rows(&model, &mut data, &mut ws, 9, &[0.0; 6], &[0.0; 6], &FitOptions::default()).is_err());
+    assert!(fit::fit_contact_rows(
+        &model,
+        &mut data,
+        &mut ws,
+        9,
+        &[0.0; 6],
+        &[0.0; 6],
+        &FitOptions::default()
+    )
+    .is_err());
     let mut cfg = EstimatorConfig::defaults(n);
     cfg.w_tau = vec![1.0; 2];
     assert!(ContactEstimator::new(model, cfg).is_err());

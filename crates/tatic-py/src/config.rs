@@ -9,8 +9,22 @@ use tatic_core::model::Friction;
 use crate::convert::value_error;
 
 pub const KEYS: &[&str] = &[
-    "observer", "dt", "qdd_cutoff_hz", "momentum_gain", "friction", "W_tau", "ewma_alpha",
-    "threshold", "N_on", "N_off", "tau_th", "window", "F_max", "reg", "grid", "isolation",
+    "observer",
+    "dt",
+    "qdd_cutoff_hz",
+    "momentum_gain",
+    "friction",
+    "W_tau",
+    "ewma_alpha",
+    "threshold",
+    "N_on",
+    "N_off",
+    "tau_th",
+    "window",
+    "F_max",
+    "reg",
+    "grid",
+    "isolation",
     "isolation_margin",
 ];
 
@@ -19,7 +33,8 @@ fn per_joint(v: &Bound<'_, PyAny>, key: &str, n: usize) -> PyResult<Vec<f64>> {
     if let Ok(x) = v.extract::<f64>() {
         return Ok(vec![x; n]);
     }
-    let xs: Vec<f64> = v.extract().map_err(|_| value_error(format!("config '{key}': expected a number or {n} numbers")))?;
+    let xs: Vec<f64> =
+        v.extract().map_err(|_| value_error(format!("config '{key}': expected a number or {n} numbers")))?;
     if xs.len() != n {
         return Err(value_error(format!("config '{key}': expected {n} values, got {}", xs.len())));
     }
@@ -41,11 +56,16 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
         let key: String = k.extract().map_err(|_| value_error("config keys must be strings"))?;
         match key.as_str() {
             "observer" => {
-                let s: String = v.extract().map_err(|_| value_error("config 'observer': expected a string"))?;
+                let s: String =
+                    v.extract().map_err(|_| value_error("config 'observer': expected a string"))?;
                 c.observer = match s.as_str() {
                     "residual" => Observer::Residual,
                     "momentum" => Observer::Momentum,
-                    _ => return Err(value_error(format!("config 'observer': '{s}' is not 'residual' or 'momentum'"))),
+                    _ => {
+                        return Err(value_error(format!(
+                            "config 'observer': '{s}' is not 'residual' or 'momentum'"
+                        )))
+                    }
                 };
             }
             "dt" => c.dt = number(&v, &key)?,
@@ -55,9 +75,12 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
                 c.friction = if v.is_none() {
                     None
                 } else {
-                    let fd = v.cast::<PyDict>().map_err(|_| value_error("config 'friction': expected a dict or None"))?;
+                    let fd = v
+                        .cast::<PyDict>()
+                        .map_err(|_| value_error("config 'friction': expected a dict or None"))?;
                     let get = |name: &str| -> PyResult<Bound<'_, PyAny>> {
-                        fd.get_item(name)?.ok_or_else(|| value_error(format!("config 'friction': missing '{name}'")))
+                        fd.get_item(name)?
+                            .ok_or_else(|| value_error(format!("config 'friction': missing '{name}'")))
                     };
                     let cv = match fd.get_item("coulomb_velocity")? {
                         Some(x) => number(&x, "friction.coulomb_velocity")?,
@@ -81,11 +104,16 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
             "reg" => c.fit.reg = number(&v, &key)?,
             "grid" => c.fit.grid = count(&v, &key)?,
             "isolation" => {
-                let s: String = v.extract().map_err(|_| value_error("config 'isolation': expected a string"))?;
+                let s: String =
+                    v.extract().map_err(|_| value_error("config 'isolation': expected a string"))?;
                 c.isolation = match s.as_str() {
                     "threshold" => Isolation::Threshold,
                     "fit" => Isolation::Fit,
-                    _ => return Err(value_error(format!("config 'isolation': '{s}' is not 'threshold' or 'fit'"))),
+                    _ => {
+                        return Err(value_error(format!(
+                            "config 'isolation': '{s}' is not 'threshold' or 'fit'"
+                        )))
+                    }
                 };
             }
             "isolation_margin" => c.isolation_margin = number(&v, &key)?,
@@ -97,12 +125,19 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
     Ok(c)
 }
 
-pub fn to_dict<'py>(py: Python<'py>, c: &EstimatorConfig, robot_friction: &Friction) -> PyResult<Bound<'py, PyDict>> {
+pub fn to_dict<'py>(
+    py: Python<'py>,
+    c: &EstimatorConfig,
+    robot_friction: &Friction,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("observer", match c.observer {
-        Observer::Residual => "residual",
-        Observer::Momentum => "momentum",
-    })?;
+    d.set_item(
+        "observer",
+        match c.observer {
+            Observer::Residual => "residual",
+            Observer::Momentum => "momentum",
+        },
+    )?;
     d.set_item("dt", c.dt)?;
     d.set_item("qdd_cutoff_hz", c.qdd_cutoff_hz)?;
     d.set_item("momentum_gain", c.momentum_gain.clone())?;
@@ -122,10 +157,13 @@ pub fn to_dict<'py>(py: Python<'py>, c: &EstimatorConfig, robot_friction: &Frict
     d.set_item("F_max", c.fit.f_max)?;
     d.set_item("reg", c.fit.reg)?;
     d.set_item("grid", c.fit.grid)?;
-    d.set_item("isolation", match c.isolation {
-        Isolation::Threshold => "threshold",
-        Isolation::Fit => "fit",
-    })?;
+    d.set_item(
+        "isolation",
+        match c.isolation {
+            Isolation::Threshold => "threshold",
+            Isolation::Fit => "fit",
+        },
+    )?;
     d.set_item("isolation_margin", c.isolation_margin)?;
     Ok(d)
 }

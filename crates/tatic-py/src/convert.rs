@@ -40,7 +40,11 @@ pub fn array(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Array> {
 }
 
 /// Calls `f` with a borrowed contiguous slice, avoiding the copy in the common case.
-pub fn with_slice<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64], &[usize]) -> PyResult<R>) -> PyResult<R> {
+pub fn with_slice<R>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    f: impl FnOnce(&[f64], &[usize]) -> PyResult<R>,
+) -> PyResult<R> {
     if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'_, f64>>() {
         if let Ok(s) = a.as_slice() {
             return f(s, a.shape());
@@ -76,10 +80,21 @@ pub fn vec1<'py>(py: Python<'py>, xs: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, xs)
 }
 
-pub fn mat<'py>(py: Python<'py>, data: Vec<f64>, rows: usize, cols: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn mat<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    rows: usize,
+    cols: usize,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     PyArray1::from_vec(py, data).reshape([rows, cols])
 }
 
-pub fn tensor3<'py>(py: Python<'py>, data: Vec<f64>, a: usize, b: usize, c: usize) -> PyResult<Bound<'py, PyAny>> {
+pub fn tensor3<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    a: usize,
+    b: usize,
+    c: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     Ok(PyArray1::from_vec(py, data).reshape([a, b, c])?.into_any())
 }

@@ -70,7 +70,13 @@ impl PyContactEstimator {
 
     /// One 1 kHz sample.
     #[pyo3(signature = (q, qd, tau_meas, qdd=None))]
-    fn step(&mut self, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>, tau_meas: &Bound<'_, PyAny>, qdd: Option<&Bound<'_, PyAny>>) -> PyResult<PyStepResult> {
+    fn step(
+        &mut self,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        tau_meas: &Bound<'_, PyAny>,
+        qdd: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyStepResult> {
         let out = with_slice(q, "q", |q, _| {
             with_slice(qd, "qd", |qd, _| {
                 with_slice(tau_meas, "tau_meas", |tau, _| match qdd {
@@ -94,7 +100,14 @@ impl PyContactEstimator {
     /// from the current state. Returns a dict of arrays.
     #[pyo3(signature = (Q, QD, TAU, QDD=None))]
     #[allow(non_snake_case)]
-    fn process<'py>(&mut self, py: Python<'py>, Q: &Bound<'_, PyAny>, QD: &Bound<'_, PyAny>, TAU: &Bound<'_, PyAny>, QDD: Option<&Bound<'_, PyAny>>) -> PyResult<Bound<'py, PyDict>> {
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        Q: &Bound<'_, PyAny>,
+        QD: &Bound<'_, PyAny>,
+        TAU: &Bound<'_, PyAny>,
+        QDD: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let n = self.inner.model().dof();
         let q = convert::array(Q, "Q")?;
         let qd = convert::array(QD, "QD")?;
@@ -106,23 +119,47 @@ impl PyContactEstimator {
         };
         for (name, a) in [("QD", &qd), ("TAU", &tau)] {
             if a.shape != q.shape {
-                return Err(value_error(format!("{name}: expected shape {:?} like Q, got {:?}", q.shape, a.shape)));
+                return Err(value_error(format!(
+                    "{name}: expected shape {:?} like Q, got {:?}",
+                    q.shape, a.shape
+                )));
             }
         }
         if let Some(a) = &qdd {
             if a.shape != q.shape {
-                return Err(value_error(format!("QDD: expected shape {:?} like Q, got {:?}", q.shape, a.shape)));
+                return Err(value_error(format!(
+                    "QDD: expected shape {:?} like Q, got {:?}",
+                    q.shape, a.shape
+                )));
             }
         }
         let inner = &mut self.inner;
-        let (tau_ext, outs) = py.detach(|| {
-            let mut tau_ext = vec![0.0; rows * n];
-            let mut outs = vec![StepOutput { eta: 0.0, eta_bar: 0.0, contact: false, link: -1, link_rule: -1, link_fit: -1 }; rows];
-            inner
-                .process(&q.data, &qd.data, &tau.data, qdd.as_ref().map(|a| a.data.as_slice()), &mut tau_ext, &mut outs)
-                .map(|_| (tau_ext, outs))
-        })
-        .map_err(err)?;
+        let (tau_ext, outs) = py
+            .detach(|| {
+                let mut tau_ext = vec![0.0; rows * n];
+                let mut outs = vec![
+                    StepOutput {
+                        eta: 0.0,
+                        eta_bar: 0.0,
+                        contact: false,
+                        link: -1,
+                        link_rule: -1,
+                        link_fit: -1
+                    };
+                    rows
+                ];
+                inner
+                    .process(
+                        &q.data,
+                        &qd.data,
+                        &tau.data,
+                        qdd.as_ref().map(|a| a.data.as_slice()),
+                        &mut tau_ext,
+                        &mut outs,
+                    )
+                    .map(|_| (tau_ext, outs))
+            })
+            .map_err(err)?;
         let d = PyDict::new(py);
         d.set_item("tau_ext", convert::mat(py, tau_ext, rows, n)?)?;
         d.set_item("eta", PyArray1::from_iter(py, outs.iter().map(|o| o.eta)))?;

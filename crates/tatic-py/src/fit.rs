@@ -17,7 +17,11 @@ pub fn fit_dict<'py>(py: Python<'py>, f: &ContactFit) -> PyResult<Bound<'py, PyD
     Ok(d)
 }
 
-fn window(robot: &PyRobot, q: &Bound<'_, PyAny>, tau: &Bound<'_, PyAny>) -> PyResult<(convert::Array, convert::Array)> {
+fn window(
+    robot: &PyRobot,
+    q: &Bound<'_, PyAny>,
+    tau: &Bound<'_, PyAny>,
+) -> PyResult<(convert::Array, convert::Array)> {
     let n = robot.model.dof();
     let q = convert::array(q, "Q")?;
     let t = convert::array(tau, "TAU_EXT")?;
@@ -36,7 +40,7 @@ fn window(robot: &PyRobot, q: &Bound<'_, PyAny>, tau: &Bound<'_, PyAny>) -> PyRe
 /// window of external-torque estimates. Returns {"link", "s", "f", "cost", "point"}.
 #[pyfunction]
 #[pyo3(signature = (robot, link, Q, TAU_EXT, f_max=150.0, reg=1e-6, grid=21))]
-#[allow(non_snake_case)]
+#[allow(non_snake_case, clippy::too_many_arguments)]
 pub fn fit_contact<'py>(
     py: Python<'py>,
     robot: PyRef<'_, PyRobot>,
@@ -93,8 +97,10 @@ pub fn isolate_contact<'py>(
             let mut data = tatic_core::Data::new(model);
             let mut ws = FitWorkspace::new(model);
             let mut costs = vec![f64::NAN; n];
-            fit::isolate_contact_rows(model, &mut data, &mut ws, body, &q.data, &t.data, &opts, margin, &mut costs)
-                .map(|f| (f, costs))
+            fit::isolate_contact_rows(
+                model, &mut data, &mut ws, body, &q.data, &t.data, &opts, margin, &mut costs,
+            )
+            .map(|f| (f, costs))
         })
         .map_err(err)?;
     let d = fit_dict(py, &f)?;

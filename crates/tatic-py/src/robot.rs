@@ -81,7 +81,11 @@ impl PyRobot {
     /// Same as `from_urdf`, from the URDF text.
     #[staticmethod]
     #[pyo3(signature = (text, joints=None, robot_file_text=None))]
-    fn from_urdf_string(text: &str, joints: Option<Vec<String>>, robot_file_text: Option<&str>) -> PyResult<Self> {
+    fn from_urdf_string(
+        text: &str,
+        joints: Option<Vec<String>>,
+        robot_file_text: Option<&str>,
+    ) -> PyResult<Self> {
         let mut model = urdf::model_from_urdf_str(text, joints.as_deref()).map_err(err)?;
         if let Some(t) = robot_file_text {
             robot_file::apply_str(&mut model, t).map_err(err)?;
@@ -143,7 +147,11 @@ impl PyRobot {
     }
 
     /// tau_f = viscous * qd + coulomb * tanh(qd / coulomb_velocity), the model the estimator uses.
-    fn friction_torque<'py>(&self, py: Python<'py>, qd: &Bound<'_, PyAny>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+    fn friction_torque<'py>(
+        &self,
+        py: Python<'py>,
+        qd: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
         let qd = convert::vector(qd, "qd", self.n())?;
         let mut out = vec![0.0; self.n()];
         self.model.friction.torque_into(&qd, &mut out);
@@ -151,27 +159,49 @@ impl PyRobot {
     }
 
     /// (a, b, radius) of a link's contact segment, in link coordinates.
-    fn contact_segment<'py>(&self, py: Python<'py>, link: LinkRef) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, f64)> {
+    fn contact_segment<'py>(
+        &self,
+        py: Python<'py>,
+        link: LinkRef,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, f64)> {
         let b = self.body(&link)?;
         let s = self.model.contact[b];
-        Ok((convert::vec1(py, s.a.as_slice()).into_any(), convert::vec1(py, s.b.as_slice()).into_any(), s.radius))
+        Ok((
+            convert::vec1(py, s.a.as_slice()).into_any(),
+            convert::vec1(py, s.b.as_slice()).into_any(),
+            s.radius,
+        ))
     }
 
-    fn set_contact_segment(&mut self, link: LinkRef, a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>, radius: f64) -> PyResult<()> {
+    fn set_contact_segment(
+        &mut self,
+        link: LinkRef,
+        a: &Bound<'_, PyAny>,
+        b: &Bound<'_, PyAny>,
+        radius: f64,
+    ) -> PyResult<()> {
         let body = self.body(&link)?;
         let seg = ContactSegment { a: three(a, "a")?, b: three(b, "b")?, radius };
         self.model.set_contact(body, seg).map_err(err)
     }
 
     /// M(q) qdd + C(q, qd) qd + g(q), without friction. (n,) or batched (N, n).
-    fn rnea<'py>(&mut self, py: Python<'py>, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>, qdd: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn rnea<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        qdd: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.n();
         with_slice(q, "q", |q, qs| {
             with_slice(qd, "qd", |qd, qds| {
                 with_slice(qdd, "qdd", |qdd, qdds| {
                     let rows = batch_rows("q", qs, n)?;
                     if qds != qs || qdds != qs {
-                        return Err(value_error(format!("q, qd, qdd must have the same shape, got {qs:?}, {qds:?}, {qdds:?}")));
+                        return Err(value_error(format!(
+                            "q, qd, qdd must have the same shape, got {qs:?}, {qds:?}, {qdds:?}"
+                        )));
                     }
                     convert::check_finite("q", q)?;
                     convert::check_finite("qd", qd)?;
@@ -188,7 +218,14 @@ impl PyRobot {
                                 let mut out = vec![0.0; r * n];
                                 for i in 0..r {
                                     let s = i * n..(i + 1) * n;
-                                    dynamics::rnea(model, data, &q[s.clone()], &qd[s.clone()], &qdd[s.clone()], &mut out[s]);
+                                    dynamics::rnea(
+                                        model,
+                                        data,
+                                        &q[s.clone()],
+                                        &qd[s.clone()],
+                                        &qdd[s.clone()],
+                                        &mut out[s],
+                                    );
                                 }
                                 out
                             });
@@ -201,8 +238,13 @@ impl PyRobot {
     }
 
     /// C(q, qd) qd + g(q). (n,) or (N, n).
-    fn nonlinear_effects<'py>(&mut self, py: Python<'py>, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
-        self.vec_fn2(py, q, qd, |m, d, q, qd, out| dynamics::nonlinear_effects(m, d, q, qd, out))
+    fn nonlinear_effects<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        self.vec_fn2(py, q, qd, dynamics::nonlinear_effects)
     }
 
     /// g(q). (n,) or (N, n).
@@ -219,7 +261,12 @@ impl PyRobot {
     }
 
     /// The Christoffel-consistent C(q, qd) (Mdot = C + C^T). (n, n) or (N, n, n).
-    fn coriolis_matrix<'py>(&mut self, py: Python<'py>, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn coriolis_matrix<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.n();
         let mut c = DMatrix::zeros(n, n);
         self.mat_fn(py, q, qd, move |m, d, q, qd, out| {
@@ -234,7 +281,12 @@ impl PyRobot {
     }
 
     /// (R (3, 3), p (3,)): the link frame in the world. Any URDF link name, or a body index.
-    fn link_pose<'py>(&mut self, py: Python<'py>, q: &Bound<'_, PyAny>, link: LinkRef) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    fn link_pose<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        link: LinkRef,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let qv = convert::vector(q, "q", self.n())?;
         dynamics::forward_kinematics(&self.model, &mut self.data, &qv);
         let x = match &link {
@@ -254,7 +306,13 @@ impl PyRobot {
     }
 
     /// Translational Jacobian (3, n), world frame, of `point` given in `link` coordinates.
-    fn point_jacobian<'py>(&mut self, py: Python<'py>, q: &Bound<'_, PyAny>, link: LinkRef, point: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn point_jacobian<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'_, PyAny>,
+        link: LinkRef,
+        point: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.n();
         let qv = convert::vector(q, "q", n)?;
         let p = three(point, "point")?;
@@ -295,7 +353,9 @@ impl PyRobot {
             with_slice(qd, "qd", |qd, qds| {
                 let rows = batch_rows("q", qs, n)?;
                 if qds != qs {
-                    return Err(value_error(format!("q and qd must have the same shape, got {qs:?} and {qds:?}")));
+                    return Err(value_error(format!(
+                        "q and qd must have the same shape, got {qs:?} and {qds:?}"
+                    )));
                 }
                 convert::check_finite("q", q)?;
                 convert::check_finite("qd", qd)?;
@@ -304,7 +364,13 @@ impl PyRobot {
                 let mut run = || {
                     let mut out = vec![0.0; r * width];
                     for i in 0..r {
-                        kernel(model, data, &q[i * n..(i + 1) * n], &qd[i * n..(i + 1) * n], &mut out[i * width..(i + 1) * width]);
+                        kernel(
+                            model,
+                            data,
+                            &q[i * n..(i + 1) * n],
+                            &qd[i * n..(i + 1) * n],
+                            &mut out[i * width..(i + 1) * width],
+                        );
                     }
                     out
                 };
