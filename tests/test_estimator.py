@@ -125,3 +125,26 @@ def test_rule_picks_too_proximal_near_a_joint_axis_and_fit_fixes_it(panda: tc.Ro
     fit = est.last_fit()
     assert fit is not None and abs(fit["s"] - 0.6) < 1e-5
     np.testing.assert_allclose(fit["f"], f, atol=1e-4)
+
+
+def test_isolation_criterion_and_weights(panda: tc.Robot) -> None:
+    q, _, _ = smooth_motion(panda, 20, 1e-3, seed=2)
+    f = np.array([5.0, -9.0, 4.0])
+    tau = np.array([contact_torque(panda, qk, 5, 0.4, f) for qk in q])
+    tau += np.random.default_rng(0).normal(0, 0.05, tau.shape)
+    free = tc.isolate_contact(panda, q, tau, start=3)
+    assert free["link"] == 5
+    # A gain no candidate can reach keeps the start link; costs are still reported.
+    held = tc.isolate_contact(panda, q, tau, start=3, min_gain=1e9)
+    assert held["link"] == 3 and np.isfinite(held["costs"][3:]).all()
+    assert np.isnan(held["costs"][:3]).all()
+    # Row weights scale the cost quadratically and leave a consistent fit unchanged.
+    w = [2.0] * 7
+    fit = tc.fit_contact(panda, 5, q, tau)
+    wfit = tc.fit_contact(panda, 5, q, tau, weights=w)
+    assert abs(wfit["cost"] - 4 * fit["cost"]) < 1e-6 * max(fit["cost"], 1.0)
+    np.testing.assert_allclose(wfit["f"], fit["f"], atol=1e-4)
+    with pytest.raises(ValueError, match="weights need 7 values"):
+        tc.fit_contact(panda, 5, q, tau, weights=[1.0, 2.0])
+    with pytest.raises(ValueError, match="isolation_min_gain"):
+        tc.isolate_contact(panda, q, tau, min_gain=-1.0)

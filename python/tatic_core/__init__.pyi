@@ -106,6 +106,7 @@ def fit_contact(
     f_max: float = 150.0,
     reg: float = 1e-6,
     grid: int = 21,
+    weights: list[float] | None = None,
 ) -> FitResult: ...
 def isolate_contact(
     robot: Robot,
@@ -116,4 +117,6 @@ def isolate_contact(
     reg: float = 1e-6,
     grid: int = 21,
     margin: float = 0.1,
+    min_gain: float = 0.0,
+    weights: list[float] | None = None,
 ) -> IsolationResult: ...

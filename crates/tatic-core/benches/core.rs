@@ -8,7 +8,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::DMatrix;
 use tatic_core::dynamics::{self, Data};
 use tatic_core::estimator::{ContactEstimator, EstimatorConfig, Observer, StepOutput};
-use tatic_core::fit::{self, FitOptions, FitWorkspace};
+use tatic_core::fit::{self, FitOptions, FitWorkspace, IsolationCriterion};
 use tatic_core::{robot_file, urdf, Model};
 
 fn panda() -> Model {
@@ -107,7 +107,7 @@ fn fit_benches(c: &mut Criterion) {
                 black_box(&q),
                 &tau,
                 &opts,
-                0.1,
+                &IsolationCriterion::default(),
                 &mut costs,
             )
             .expect("isolate")

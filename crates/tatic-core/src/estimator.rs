@@ -9,7 +9,7 @@
 
 use crate::dynamics::{self, Data};
 use crate::error::{check_finite, check_len, Error, Result};
-use crate::fit::{self, ContactFit, FitOptions, FitWorkspace};
+use crate::fit::{self, ContactFit, FitOptions, FitWorkspace, IsolationCriterion};
 use crate::model::{Friction, Model};
 
 /// How tau_ext is estimated.
@@ -54,8 +54,11 @@ pub struct EstimatorConfig {
     /// Samples per force-fit window (one semantic step).
     pub window: usize,
     pub fit: FitOptions,
+    /// Compare candidate links with fits whose rows are weighted by W_tau (whitened least
+    /// squares: costs in noise units, so `criterion.min_gain` has a meaning across robots).
+    pub isolation_weighted: bool,
     pub isolation: Isolation,
-    pub isolation_margin: f64,
+    pub criterion: IsolationCriterion,
 }
 
 impl EstimatorConfig {
@@ -74,8 +77,9 @@ impl EstimatorConfig {
             tau_th: vec![1.0; n],
             window: 20,
             fit: FitOptions::default(),
+            isolation_weighted: false,
             isolation: Isolation::Threshold,
-            isolation_margin: 0.1,
+            criterion: IsolationCriterion::default(),
         }
     }
 
@@ -109,8 +113,9 @@ impl EstimatorConfig {
         if self.window == 0 {
             return Err(Error::Config("window must be >= 1".into()));
         }
-        if !(0.0..1.0).contains(&self.isolation_margin) {
-            return Err(Error::Config("isolation_margin must be in [0, 1)".into()));
+        self.criterion.validate()?;
+        if self.fit.weights.is_some() {
+            return Err(Error::Config("set isolation_weighted instead of fit weights".into()));
         }
         if let Some(f) = &self.friction {
             f.validate(n)?;
@@ -140,6 +145,8 @@ pub struct ContactEstimator {
     friction: Friction,
     data: Data,
     fit_ws: FitWorkspace,
+    /// `config.fit` with the row weights `isolation_weighted` asks for.
+    fit_opts: FitOptions,
     n: usize,
     k: u64,
     tau_ext: Vec<f64>,
@@ -172,8 +179,13 @@ impl ContactEstimator {
         let data = Data::new(&model);
         let fit_ws = FitWorkspace::new(&model);
         let w = config.window;
+        let fit_opts = FitOptions {
+            weights: config.isolation_weighted.then(|| config.w_tau.clone()),
+            ..config.fit.clone()
+        };
         Ok(Self {
             model,
+            fit_opts,
             friction,
             data,
             fit_ws,
@@ -458,11 +470,11 @@ impl ContactEstimator {
                 link,
                 rows,
                 last_q,
-                &self.config.fit,
+                &self.fit_opts,
             );
             self.costs[link] = f.cost;
             best = match best {
-                Some(b) if f.cost >= b.cost * (1.0 - self.config.isolation_margin) => Some(b),
+                Some(b) if !self.config.criterion.prefers(f.cost, b.cost) => Some(b),
                 _ => Some(f),
             };
         }

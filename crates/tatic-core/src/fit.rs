@@ -12,7 +12,7 @@ use crate::error::{check_finite, Error, Result};
 use crate::model::Model;
 use crate::spatial::Vec3;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct FitOptions {
     /// Force bound ||f|| <= f_max (N).
     pub f_max: f64,
@@ -22,11 +22,15 @@ pub struct FitOptions {
     pub grid: usize,
     /// Absolute tolerance on s for the Brent search.
     pub s_tol: f64,
+    /// Per-joint row weights of the least-squares problem (None: unweighted, as in the paper).
+    /// With the detector's W_tau (1 / noise level) the cost is in noise units, so costs of
+    /// different links can be compared against an absolute gain.
+    pub weights: Option<Vec<f64>>,
 }
 
 impl Default for FitOptions {
     fn default() -> Self {
-        Self { f_max: 150.0, reg: 1e-6, grid: 21, s_tol: 1e-10 }
+        Self { f_max: 150.0, reg: 1e-6, grid: 21, s_tol: 1e-10, weights: None }
     }
 }
 
@@ -122,6 +126,7 @@ fn accumulate<'a>(
     ws: &mut FitWorkspace,
     link: usize,
     rows: impl Iterator<Item = (&'a [f64], &'a [f64])>,
+    weights: Option<&[f64]>,
 ) -> (Normal, usize) {
     let n = model.dof();
     let seg = model.contact[link];
@@ -137,18 +142,20 @@ fn accumulate<'a>(
         let mut ja_t = Vector3::zeros();
         let mut d_t = Vector3::zeros();
         for j in 0..n {
-            let ja = Vector3::new(ws.ja[j], ws.ja[n + j], ws.ja[2 * n + j]);
-            let jb = Vector3::new(ws.jb[j], ws.jb[n + j], ws.jb[2 * n + j]);
+            let w = weights.map_or(1.0, |w| w[j]);
+            let ja = Vector3::new(ws.ja[j], ws.ja[n + j], ws.ja[2 * n + j]) * w;
+            let jb = Vector3::new(ws.jb[j], ws.jb[n + j], ws.jb[2 * n + j]) * w;
             let d = jb - ja;
+            let tau_j = tau[j] * w;
             acc.p0 += ja * ja.transpose();
             acc.p1 += ja * d.transpose();
             acc.p2 += d * d.transpose();
-            ja_t += ja * tau[j];
-            d_t += d * tau[j];
-            acc.c += tau[j] * tau[j];
+            ja_t += ja * tau_j;
+            d_t += d * tau_j;
+            acc.c += tau_j * tau_j;
             ws.rows_ja.push(ja);
             ws.rows_d.push(d);
-            ws.rows_tau.push(tau[j]);
+            ws.rows_tau.push(tau_j);
         }
         acc.b0 += ja_t;
         acc.b1 += d_t;
@@ -268,8 +275,9 @@ pub fn fit_contact_rows(
 ) -> Result<ContactFit> {
     let n = model.dof();
     check_window(model, link, q, tau_ext)?;
+    check_weights(model, opts)?;
     let rows = q.chunks_exact(n).zip(tau_ext.chunks_exact(n));
-    let (normal, _) = accumulate(model, data, ws, link, rows);
+    let (normal, _) = accumulate(model, data, ws, link, rows, opts.weights.as_deref());
     let last = &q[q.len() - n..];
     Ok(finish(model, data, ws, link, &normal, last, opts))
 }
@@ -283,7 +291,7 @@ pub(crate) fn fit_contact_iter<'a>(
     last_q: &[f64],
     opts: &FitOptions,
 ) -> ContactFit {
-    let (normal, _) = accumulate(model, data, ws, link, rows);
+    let (normal, _) = accumulate(model, data, ws, link, rows, opts.weights.as_deref());
     finish(model, data, ws, link, &normal, last_q, opts)
 }
 
@@ -352,6 +360,18 @@ fn finish(
     ContactFit { link, s, f, cost, point }
 }
 
+fn check_weights(model: &Model, opts: &FitOptions) -> Result<()> {
+    if let Some(w) = &opts.weights {
+        if w.len() != model.dof() {
+            return Err(Error::Config(format!("weights need {} values, got {}", model.dof(), w.len())));
+        }
+        if w.iter().any(|x| !x.is_finite() || *x < 0.0) {
+            return Err(Error::Config("weights must be finite and >= 0".into()));
+        }
+    }
+    Ok(())
+}
+
 pub fn check_window(model: &Model, link: usize, q: &[f64], tau_ext: &[f64]) -> Result<()> {
     let n = model.dof();
     if link >= n {
@@ -372,10 +392,43 @@ pub fn check_window(model: &Model, link: usize, q: &[f64], tau_ext: &[f64]) -> R
     Ok(())
 }
 
-/// Fit-based link isolation: fits every link from `start` outward and keeps the lowest cost;
-/// a more distal link must lower the cost by the relative `margin` to win, because distal
-/// links have more free Jacobian columns and would otherwise win on noise alone.
-/// Returns the chosen fit and the cost per candidate (NaN for links not tried).
+/// When a more distal candidate link replaces the current best in fit-based isolation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IsolationCriterion {
+    /// Relative cost drop required, in [0, 1).
+    pub margin: f64,
+    /// Absolute cost drop required (cost units; noise units with whitening weights).
+    pub min_gain: f64,
+}
+
+impl Default for IsolationCriterion {
+    fn default() -> Self {
+        Self { margin: 0.1, min_gain: 0.0 }
+    }
+}
+
+impl IsolationCriterion {
+    pub fn validate(&self) -> Result<()> {
+        if !(0.0..1.0).contains(&self.margin) {
+            return Err(Error::Config("isolation_margin must be in [0, 1)".into()));
+        }
+        if !(self.min_gain.is_finite() && self.min_gain >= 0.0) {
+            return Err(Error::Config("isolation_min_gain must be >= 0".into()));
+        }
+        Ok(())
+    }
+
+    /// Distal links have more free Jacobian columns and fit noise and model error that a
+    /// proximal contact leaves on the distal joints, so they must win by a clear amount.
+    #[inline]
+    pub fn prefers(&self, candidate: f64, best: f64) -> bool {
+        candidate < best * (1.0 - self.margin) && best - candidate >= self.min_gain
+    }
+}
+
+/// Fit-based link isolation: fits every link from `start` outward and keeps the lowest cost
+/// under `criterion`. Returns the chosen fit; `costs` gets the cost per candidate (NaN for
+/// links not tried).
 #[allow(clippy::too_many_arguments)]
 pub fn isolate_contact_rows(
     model: &Model,
@@ -385,10 +438,12 @@ pub fn isolate_contact_rows(
     q: &[f64],
     tau_ext: &[f64],
     opts: &FitOptions,
-    margin: f64,
+    criterion: &IsolationCriterion,
     costs: &mut [f64],
 ) -> Result<ContactFit> {
     check_window(model, start, q, tau_ext)?;
+    check_weights(model, opts)?;
+    criterion.validate()?;
     let n = model.dof();
     let last = &q[q.len() - n..];
     let mut best: Option<ContactFit> = None;
@@ -400,7 +455,7 @@ pub fn isolate_contact_rows(
         let fit = fit_contact_iter(model, data, ws, link, rows, last, opts);
         costs[link] = fit.cost;
         best = match best {
-            Some(b) if fit.cost >= b.cost * (1.0 - margin) => Some(b),
+            Some(b) if !criterion.prefers(fit.cost, b.cost) => Some(b),
             _ => Some(fit),
         };
     }

@@ -1,5 +1,7 @@
 //! Estimator and fit on torques synthesized from a known contact on the test arm.
 
+#![allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+
 mod common;
 
 use tatic_core::dynamics::{self, Data};

@@ -116,7 +116,13 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
                     }
                 };
             }
-            "isolation_margin" => c.isolation_margin = number(&v, &key)?,
+            "isolation_margin" => c.criterion.margin = number(&v, &key)?,
+            "isolation_min_gain" => c.criterion.min_gain = number(&v, &key)?,
+            "isolation_weighted" => {
+                c.isolation_weighted = v
+                    .extract()
+                    .map_err(|_| value_error("config 'isolation_weighted': expected true or false"))?
+            }
             _ => {
                 return Err(value_error(format!("config: unknown key '{key}' (known: {})", KEYS.join(", "))));
             }
@@ -164,6 +170,8 @@ pub fn to_dict<'py>(
             Isolation::Fit => "fit",
         },
     )?;
-    d.set_item("isolation_margin", c.isolation_margin)?;
+    d.set_item("isolation_weighted", c.isolation_weighted)?;
+    d.set_item("isolation_margin", c.criterion.margin)?;
+    d.set_item("isolation_min_gain", c.criterion.min_gain)?;
     Ok(d)
 }

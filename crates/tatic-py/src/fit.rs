@@ -2,7 +2,7 @@
 
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use tatic_core::fit::{self, ContactFit, FitOptions, FitWorkspace};
+use tatic_core::fit::{self, ContactFit, FitOptions, FitWorkspace, IsolationCriterion};
 
 use crate::convert::{self, err, value_error};
 use crate::robot::{LinkRef, PyRobot};
@@ -36,10 +36,17 @@ fn window(
     Ok((q, t))
 }
 
+fn options(f_max: f64, reg: f64, grid: usize, weights: Option<Vec<f64>>) -> PyResult<FitOptions> {
+    let opts = FitOptions { f_max, reg, grid, weights, ..FitOptions::default() };
+    opts.validate().map_err(err)?;
+    Ok(opts)
+}
+
 /// Fits the contact position s in [0, 1] on `link` and the force f (||f|| <= f_max) to a
-/// window of external-torque estimates. Returns {"link", "s", "f", "cost", "point"}.
+/// window of external-torque estimates. `weights`: per-joint row weights (None: unweighted).
+/// Returns {"link", "s", "f", "cost", "point"}.
 #[pyfunction]
-#[pyo3(signature = (robot, link, Q, TAU_EXT, f_max=150.0, reg=1e-6, grid=21))]
+#[pyo3(signature = (robot, link, Q, TAU_EXT, f_max=150.0, reg=1e-6, grid=21, weights=None))]
 #[allow(non_snake_case, clippy::too_many_arguments)]
 pub fn fit_contact<'py>(
     py: Python<'py>,
@@ -50,11 +57,11 @@ pub fn fit_contact<'py>(
     f_max: f64,
     reg: f64,
     grid: usize,
+    weights: Option<Vec<f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let body = robot.body(&link)?;
     let (q, t) = window(&robot, Q, TAU_EXT)?;
-    let opts = FitOptions { f_max, reg, grid, ..FitOptions::default() };
-    opts.validate().map_err(err)?;
+    let opts = options(f_max, reg, grid, weights)?;
     let model = &robot.model;
     let f = py
         .detach(|| {
@@ -67,10 +74,10 @@ pub fn fit_contact<'py>(
 }
 
 /// Fit-based link isolation: fits each link from `start` outward, keeps the lowest cost (a
-/// more distal link must beat it by the relative `margin`). Adds "costs" per link (NaN: not
-/// tried) to the `fit_contact` result.
+/// more distal link must lower it by the relative `margin` and by `min_gain`). Adds "costs"
+/// per link (NaN: not tried) to the `fit_contact` result.
 #[pyfunction]
-#[pyo3(signature = (robot, Q, TAU_EXT, start=LinkRef::Index(0), f_max=150.0, reg=1e-6, grid=21, margin=0.1))]
+#[pyo3(signature = (robot, Q, TAU_EXT, start=LinkRef::Index(0), f_max=150.0, reg=1e-6, grid=21, margin=0.1, min_gain=0.0, weights=None))]
 #[allow(non_snake_case, clippy::too_many_arguments)]
 pub fn isolate_contact<'py>(
     py: Python<'py>,
@@ -82,14 +89,14 @@ pub fn isolate_contact<'py>(
     reg: f64,
     grid: usize,
     margin: f64,
+    min_gain: f64,
+    weights: Option<Vec<f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let body = robot.body(&start)?;
     let (q, t) = window(&robot, Q, TAU_EXT)?;
-    let opts = FitOptions { f_max, reg, grid, ..FitOptions::default() };
-    opts.validate().map_err(err)?;
-    if !(0.0..1.0).contains(&margin) {
-        return Err(value_error("margin must be in [0, 1)"));
-    }
+    let opts = options(f_max, reg, grid, weights)?;
+    let criterion = IsolationCriterion { margin, min_gain };
+    criterion.validate().map_err(err)?;
     let model = &robot.model;
     let n = model.dof();
     let (f, costs) = py
@@ -98,7 +105,7 @@ pub fn isolate_contact<'py>(
             let mut ws = FitWorkspace::new(model);
             let mut costs = vec![f64::NAN; n];
             fit::isolate_contact_rows(
-                model, &mut data, &mut ws, body, &q.data, &t.data, &opts, margin, &mut costs,
+                model, &mut data, &mut ws, body, &q.data, &t.data, &opts, &criterion, &mut costs,
             )
             .map(|f| (f, costs))
         })
