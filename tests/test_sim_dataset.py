@@ -119,3 +119,19 @@ def test_other_seed_differs_and_ood_generates(small_cfg: Path, tmp_path: Path) -
         yaw = abs(f["layout"].attrs["yaw"])
         assert np.rad2deg(yaw) >= GeneratorConfig().layout.ood_yaw_deg[0] - 1e-9
     assert len(a) > 0
+
+
+def test_a_second_config_in_the_same_process_does_not_inherit_the_first(
+        generated: Path, small_cfg: Path, tmp_path: Path) -> None:
+    """generate() keeps the scene per process; it must be rebuilt when the config changes."""
+    import subprocess
+    import sys
+
+    other = tmp_path / "other.toml"
+    other.write_text(SMALL.replace("contact_duration = [0.53, 1.2]",
+                                   "contact_duration = [1.5, 1.9]"))
+    _gen(tmp_path / "in_process", other)  # after `generated` was made with small_cfg
+    subprocess.run([sys.executable, "-m", "tatic", "dataset", "generate", "--split", "id",
+                    "--out", str(tmp_path / "fresh"), "--config", str(other), "--quiet"],
+                   check=True)
+    assert _digests(tmp_path / "in_process") == _digests(tmp_path / "fresh")

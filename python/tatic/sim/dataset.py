@@ -109,10 +109,13 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_state(cfg: GeneratorConfig) -> tuple[Scene, Human]:
-    if "scene" not in _WORKER:
+    # Building the scene costs far more than an episode, so a process keeps it, but only for
+    # the config it was built from: a second generate() in the same process with another
+    # config must not inherit the first one's robot or persons.
+    key = repr(cfg)
+    if _WORKER.get("key") != key:
         scene = build_scene(cfg)
-        _WORKER["scene"] = scene
-        _WORKER["human"] = Human(scene, cfg.human, cfg.robot.timestep)
+        _WORKER.update(key=key, scene=scene, human=Human(scene, cfg.human, cfg.robot.timestep))
     return _WORKER["scene"], _WORKER["human"]
 
 
