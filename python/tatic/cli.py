@@ -10,6 +10,14 @@ from tatic.errors import TaticError
 
 Handler = Callable[[argparse.Namespace], int]
 
+# Each module owns its subcommands and exposes `register(subparsers)`.
+_SUBCOMMAND_MODULES = (
+    "tatic.bench_cli",  # bench
+    "tatic.sim.cli",  # dataset generate / evaluate / calibrate / audit, sim
+    "tatic.intent.cli",  # train / evaluate / reproduce
+    "tatic.daemon.cli",  # daemon / demo
+)
+
 
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -21,11 +29,18 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"tatic {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     # Each owning module registers its own subcommands, so this file stays a switchboard.
-    from tatic import bench_cli
-    from tatic.sim import cli as sim_cli
+    import importlib
 
-    bench_cli.register(sub)
-    sim_cli.register(sub)
+    for name in _SUBCOMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            # An area still being built (or an optional extra not installed) must not take the
+            # whole CLI down; anything else is a real bug and should surface.
+            if exc.name is not None and (exc.name == name or name.startswith(exc.name + ".")):
+                continue
+            raise
+        module.register(sub)
     return parser
 
 

@@ -16,7 +16,7 @@ from tatic.errors import TaticError
 Vec7 = tuple[float, float, float, float, float, float, float]
 Range = tuple[float, float]
 
-OPERATORS = ("guide", "yield", "slow", "stop", "switch")
+from tatic.taxonomy import OPERATORS  # noqa: F401  (re-exported for sim modules)
 
 
 def _check_range(where: str, name: str, r: Range, lo: float | None = None) -> None:
