@@ -1,4 +1,4 @@
-"""The canonical frame of Eq. 8-11 (python/tatic/canonical.py)."""
+"""The canonical frame of Eq. 11-14 (tatic.features.canonical, re-exported as tatic.canonical)."""
 
 from __future__ import annotations
 
@@ -24,9 +24,14 @@ def test_frame_is_a_rotation_aligned_with_motion() -> None:
 
 def test_holds_forward_axis_when_reference_stops() -> None:
     v = np.vstack([np.zeros((3, 3)), np.tile([0.0, 0.2, 0.0], (20, 1)), np.zeros((10, 3))])
-    e = canonical.frames(v, params=canonical.CanonicalParams(lambda_e=1.0))
-    np.testing.assert_allclose(e[0][:, 0], [0, 1, 0], atol=1e-9)  # initialised from 1st motion
+    e = canonical.frames(v, params=canonical.CanonicalParams(lambda_e=0.2))
+    # Causal: before any motion the placeholder (world x); the first moving sample
+    # initialises the frame (no smoothing from the placeholder); then held through the stop.
+    np.testing.assert_allclose(e[0][:, 0], [1, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(e[3][:, 0], [0, 1, 0], atol=1e-9)
     np.testing.assert_allclose(e[-1][:, 0], [0, 1, 0], atol=1e-9)
+    e = canonical.frames(v, initial_forward=np.array([0.0, 1.0, 0.0]))
+    np.testing.assert_allclose(e[0][:, 0], [0, 1, 0], atol=1e-9)  # the planned direction
 
 
 def test_yaw_of_the_scene_leaves_projections_unchanged() -> None:

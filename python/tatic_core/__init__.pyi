@@ -1,6 +1,24 @@
 """Type stubs of the Rust extension. Units SI, world z up, arrays float64 numpy.
 
 Batched forms take (N, n) and return (N, ...). Bad input raises ValueError.
+
+Threads: every read-only `Robot` method takes a workspace from a per-robot pool for the
+duration of the call, so one Robot may be used from any number of threads at once (batched
+calls release the GIL). Only the setters (`gravity`, `set_friction`, `set_contact_segment`)
+need exclusive access. A `ContactEstimator` holds the state of one stream: use one per
+thread (two threads stepping the same estimator get "Already borrowed").
+
+Streaming (a 1 kHz daemon):
+    est = ContactEstimator(robot, config)
+    r = est.step_block(Q, QD, TAU, T=t)   # one semantic step (e.g. 20 samples), one FFI call
+    r.contact, r.link, r.posterior, r.settled, r.tau_ext, r.eta_bar
+    if r.fit_new: r.fit                   # the estimate from the window that just ended
+Gaps: with `t` (timestamps) or `dt`, a sample is integrated over its real period; a period
+above `max_gap` (default 0.02 s) restarts the observer and the detector as `reset()` does,
+keeping the free-motion bias estimate, and the result says `gap=True`. A timestamp that does
+not increase is a ValueError. Without `t`/`dt` every sample is taken to be `dt` after the last.
+No stale values: `fit` is None outside a contact and before its first window, and is cleared
+at release together with the posterior and the picks.
 """
 
 from os import PathLike
@@ -69,7 +87,25 @@ class Robot:
     def link_pose(self, q: ArrayLike, link: Link) -> tuple[F64, F64]: ...
     def point_jacobian(self, q: ArrayLike, link: Link, point: ArrayLike) -> F64: ...
 
+class ContactFitResult(TypedDict):
+    """The estimator's latest contact estimate (`StepResult.fit`)."""
+
+    kind: str  # "surface" (isolation="posterior") or "centreline" (paper Eq. 6-7)
+    link: int
+    s: float  # along the link's segment, 0 = a, 1 = b (beyond on the end caps)
+    angle: float  # around the segment (rad); NaN for a centreline fit
+    point_link: F64  # (3,) contact point, link frame
+    point: F64  # (3,) contact point, world, at the window's last sample
+    f: F64  # (3,) force applied to the robot, world (N)
+    cost: float  # surface: the window's cost in W_tau noise units; centreline: Nm^2
+    push: bool  # surface: the friction-cone push hypothesis won (False: grasp/pull)
+    sample: int  # estimator sample count at the window's end
+    new: bool  # the window ended at this step (same as StepResult.fit_new)
+
 class StepResult:
+    """One sample's result, or (from `step_block`) the block's last sample with the block's
+    events folded in: `fit_new` and `gap` are true if any sample of the block had them."""
+
     @property
     def tau_ext(self) -> F64: ...
     @property
@@ -79,24 +115,104 @@ class StepResult:
     @property
     def contact(self) -> bool: ...
     @property
-    def link(self) -> int: ...
+    def link(self) -> int:
+        """The pick per `isolation` (-1 without contact); before the contact's first window,
+        the Eq. 5 pick."""
     @property
-    def link_rule(self) -> int: ...
+    def link_rule(self) -> int:
+        """Eq. 5 pick at this sample."""
     @property
-    def link_fit(self) -> int: ...
+    def link_fit(self) -> int:
+        """Fit-rule pick (isolation "fit" or "posterior"), held between windows."""
+    @property
+    def link_post(self) -> int:
+        """Posterior pick, held between windows; -1 before the contact's first window."""
+    @property
+    def posterior(self) -> F64:
+        """(n,) posterior over links: uniform at onset, updated every window, zeros without
+        contact."""
+    @property
+    def settled(self) -> bool:
+        """The same pick for `settle_windows` windows (and, with isolation "posterior", at
+        least `settle_prob` posterior on it)."""
+    @property
+    def fit_new(self) -> bool: ...
+    @property
+    def fit(self) -> ContactFitResult | None: ...
+    @property
+    def gap(self) -> bool:
+        """The estimator restarted at this sample (or in this block) after a gap > max_gap."""
+    @property
+    def dt(self) -> float:
+        """The period the (last) sample was integrated over (s)."""
+    @property
+    def samples(self) -> int:
+        """Samples in the block (1 for `step`)."""
+    @property
+    def contact_samples(self) -> int: ...
+    @property
+    def onset(self) -> bool:
+        """A contact started within the block (`step_block` only)."""
+    @property
+    def release(self) -> bool:
+        """A contact ended within the block (`step_block` only)."""
+    @property
+    def eta_bar_max(self) -> float: ...
+
+class LastFitResult(IsolationResult):
+    weighted: bool  # always False: this is the paper's unweighted fit
+    costs_weighted: bool  # whether "costs" (the fit rule's candidates) were W_tau-weighted
 
 class ContactEstimator:
     def __init__(self, robot: Robot, config: dict[str, Any] | None = None) -> None: ...
     @property
     def config(self) -> dict[str, Any]: ...
+    @property
+    def bias(self) -> F64:
+        """(n,) free-motion bias subtracted from tau_ext (zeros unless bias_time > 0)."""
+    @property
+    def evidence(self) -> F64:
+        """(n,) accumulated surface evidence of the current contact (noise units)."""
     def reset(self) -> None: ...
     def step(
-        self, q: ArrayLike, qd: ArrayLike, tau_meas: ArrayLike, qdd: ArrayLike | None = None
-    ) -> StepResult: ...
+        self,
+        q: ArrayLike,
+        qd: ArrayLike,
+        tau_meas: ArrayLike,
+        qdd: ArrayLike | None = None,
+        *,
+        dt: float | None = None,
+        t: float | None = None,
+    ) -> StepResult:
+        """One sample; `dt` (s since the last) or `t` (timestamp, s), not both."""
+    def step_block(
+        self,
+        Q: ArrayLike,
+        QD: ArrayLike,
+        TAU: ArrayLike,
+        QDD: ArrayLike | None = None,
+        T: ArrayLike | None = None,
+    ) -> StepResult:
+        """A block (N, n) in one call, identical to N `step` calls; `T` (N,) timestamps.
+        Contiguous float64 inputs are read in place; the result is the only allocation."""
     def process(
-        self, Q: ArrayLike, QD: ArrayLike, TAU: ArrayLike, QDD: ArrayLike | None = None
-    ) -> dict[str, Any]: ...
-    def last_fit(self) -> IsolationResult | None: ...
+        self,
+        Q: ArrayLike,
+        QD: ArrayLike,
+        TAU: ArrayLike,
+        QDD: ArrayLike | None = None,
+        T: ArrayLike | None = None,
+    ) -> dict[str, Any]:
+        """A recording; keys: tau_ext (N, n), posterior (N, n), evidence (N, n; NaN outside
+        an estimate), eta, eta_bar, contact, link, link_rule, link_fit, link_post, gap,
+        fit_new, settled, dt (N,), and the held latest estimate fit_link (N,; -1 none),
+        fit_s, fit_cost (N,), fit_point, fit_point_link, fit_f (N, 3; NaN none)."""
+    def last_fit(self) -> LastFitResult | None:
+        """The paper's Eq. 6-7 fit (unweighted, centreline) on the chosen link over the last
+        window of the current contact, whatever `isolation_weighted` says; None outside a
+        contact."""
+    def estimate(self) -> ContactFitResult | None:
+        """The current contact's latest estimate (as `StepResult.fit`)."""
 
 def fit_contact(
     robot: Robot,

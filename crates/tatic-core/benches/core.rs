@@ -71,8 +71,7 @@ fn estimator_benches(c: &mut Criterion) {
         let mut group = c.benchmark_group(format!("process_{name}"));
         group.throughput(Throughput::Elements(rows as u64));
         let mut out_tau = vec![0.0; rows * n];
-        let blank =
-            StepOutput { eta: 0.0, eta_bar: 0.0, contact: false, link: -1, link_rule: -1, link_fit: -1 };
+        let blank = StepOutput::EMPTY;
         let mut out = vec![blank; rows];
         group.bench_function("10k_samples", |b| {
             b.iter(|| {

@@ -13,6 +13,7 @@ pub mod fit;
 pub mod model;
 pub mod robot_file;
 pub mod spatial;
+pub mod surface;
 pub mod urdf;
 
 pub use dynamics::Data;

@@ -97,8 +97,7 @@ fn step_equals_process_and_detects() {
         let mut a = ContactEstimator::new(model.clone(), cfg.clone()).unwrap();
         let mut b = ContactEstimator::new(model.clone(), cfg).unwrap();
         let mut out_tau = vec![0.0; rows * n];
-        let blank =
-            StepOutput { eta: 0.0, eta_bar: 0.0, contact: false, link: -1, link_rule: -1, link_fit: -1 };
+        let blank = StepOutput::EMPTY;
         let mut out = vec![blank; rows];
         a.process(&q, &qd, &tau, Some(&qdd), &mut out_tau, &mut out).unwrap();
         for r in 0..rows {

@@ -3,7 +3,7 @@
 
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyDictMethods};
-use tatic_core::estimator::{EstimatorConfig, Isolation, Observer};
+use tatic_core::estimator::{EstimatorConfig, Isolation, IsolationStart, Observer};
 use tatic_core::model::Friction;
 
 use crate::convert::value_error;
@@ -25,16 +25,36 @@ pub const KEYS: &[&str] = &[
     "reg",
     "grid",
     "isolation",
+    "isolation_weighted",
     "isolation_margin",
+    "isolation_min_gain",
+    "isolation_start",
+    "max_gap",
+    "bias_time",
+    "bias_delay",
+    "cone_angle_deg",
+    "pull_penalty",
+    "link_penalty",
+    "posterior_forget",
+    "posterior_temperature",
+    "surface_grid",
+    "settle_prob",
+    "settle_windows",
 ];
+
+/// The value as Python writes it, for error messages.
+fn shown(v: &Bound<'_, PyAny>) -> String {
+    v.repr().map(|r| r.to_string()).unwrap_or_else(|_| "?".into())
+}
 
 /// A scalar broadcast to n values, or a list of n values.
 fn per_joint(v: &Bound<'_, PyAny>, key: &str, n: usize) -> PyResult<Vec<f64>> {
     if let Ok(x) = v.extract::<f64>() {
         return Ok(vec![x; n]);
     }
-    let xs: Vec<f64> =
-        v.extract().map_err(|_| value_error(format!("config '{key}': expected a number or {n} numbers")))?;
+    let xs: Vec<f64> = v.extract().map_err(|_| {
+        value_error(format!("config '{key}': expected a number or {n} numbers, got {}", shown(v)))
+    })?;
     if xs.len() != n {
         return Err(value_error(format!("config '{key}': expected {n} values, got {}", xs.len())));
     }
@@ -42,11 +62,26 @@ fn per_joint(v: &Bound<'_, PyAny>, key: &str, n: usize) -> PyResult<Vec<f64>> {
 }
 
 fn number(v: &Bound<'_, PyAny>, key: &str) -> PyResult<f64> {
-    v.extract().map_err(|_| value_error(format!("config '{key}': expected a number")))
+    if v.is_instance_of::<pyo3::types::PyBool>() {
+        return Err(value_error(format!("config '{key}': expected a number, got {}", shown(v))));
+    }
+    v.extract().map_err(|_| value_error(format!("config '{key}': expected a number, got {}", shown(v))))
 }
 
 fn count(v: &Bound<'_, PyAny>, key: &str) -> PyResult<usize> {
-    v.extract().map_err(|_| value_error(format!("config '{key}': expected a non-negative integer")))
+    if v.is_instance_of::<pyo3::types::PyBool>() {
+        return Err(value_error(format!(
+            "config '{key}': expected a non-negative integer, got {}",
+            shown(v)
+        )));
+    }
+    v.extract().map_err(|_| {
+        value_error(format!("config '{key}': expected a non-negative integer, got {}", shown(v)))
+    })
+}
+
+fn string(v: &Bound<'_, PyAny>, key: &str) -> PyResult<String> {
+    v.extract().map_err(|_| value_error(format!("config '{key}': expected a string, got {}", shown(v))))
 }
 
 pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<EstimatorConfig> {
@@ -56,8 +91,7 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
         let key: String = k.extract().map_err(|_| value_error("config keys must be strings"))?;
         match key.as_str() {
             "observer" => {
-                let s: String =
-                    v.extract().map_err(|_| value_error("config 'observer': expected a string"))?;
+                let s = string(&v, &key)?;
                 c.observer = match s.as_str() {
                     "residual" => Observer::Residual,
                     "momentum" => Observer::Momentum,
@@ -75,9 +109,9 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
                 c.friction = if v.is_none() {
                     None
                 } else {
-                    let fd = v
-                        .cast::<PyDict>()
-                        .map_err(|_| value_error("config 'friction': expected a dict or None"))?;
+                    let fd = v.cast::<PyDict>().map_err(|_| {
+                        value_error(format!("config 'friction': expected a dict or None, got {}", shown(&v)))
+                    })?;
                     let get = |name: &str| -> PyResult<Bound<'_, PyAny>> {
                         fd.get_item(name)?
                             .ok_or_else(|| value_error(format!("config 'friction': missing '{name}'")))
@@ -104,14 +138,14 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
             "reg" => c.fit.reg = number(&v, &key)?,
             "grid" => c.fit.grid = count(&v, &key)?,
             "isolation" => {
-                let s: String =
-                    v.extract().map_err(|_| value_error("config 'isolation': expected a string"))?;
+                let s = string(&v, &key)?;
                 c.isolation = match s.as_str() {
                     "threshold" => Isolation::Threshold,
                     "fit" => Isolation::Fit,
+                    "posterior" => Isolation::Posterior,
                     _ => {
                         return Err(value_error(format!(
-                            "config 'isolation': '{s}' is not 'threshold' or 'fit'"
+                            "config 'isolation': '{s}' is not 'threshold', 'fit' or 'posterior'"
                         )))
                     }
                 };
@@ -119,10 +153,52 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
             "isolation_margin" => c.criterion.margin = number(&v, &key)?,
             "isolation_min_gain" => c.criterion.min_gain = number(&v, &key)?,
             "isolation_weighted" => {
-                c.isolation_weighted = v
-                    .extract()
-                    .map_err(|_| value_error("config 'isolation_weighted': expected true or false"))?
+                c.isolation_weighted = v.extract().map_err(|_| {
+                    value_error(format!(
+                        "config 'isolation_weighted': expected true or false, got {}",
+                        shown(&v)
+                    ))
+                })?
             }
+            "isolation_start" => {
+                let s = string(&v, &key)?;
+                c.isolation_start = match s.as_str() {
+                    "sample" => IsolationStart::Sample,
+                    "window" => IsolationStart::Window,
+                    "base" => IsolationStart::Base,
+                    _ => {
+                        return Err(value_error(format!(
+                            "config 'isolation_start': '{s}' is not 'sample', 'window' or 'base'"
+                        )))
+                    }
+                };
+            }
+            "max_gap" => c.max_gap = number(&v, &key)?,
+            "bias_time" => c.bias_time = number(&v, &key)?,
+            "bias_delay" => c.bias_delay = number(&v, &key)?,
+            "cone_angle_deg" => c.surface.cone_angle = number(&v, &key)?.to_radians(),
+            "pull_penalty" => c.surface.pull_penalty = number(&v, &key)?,
+            "link_penalty" => c.surface.link_penalty = number(&v, &key)?,
+            "posterior_forget" => c.surface.forget = number(&v, &key)?,
+            "posterior_temperature" => c.surface.temperature = number(&v, &key)?,
+            "surface_grid" => {
+                let g: Vec<usize> = v.extract().map_err(|_| {
+                    value_error(format!(
+                        "config 'surface_grid': expected [n_along, n_around], got {}",
+                        shown(&v)
+                    ))
+                })?;
+                let [ns, nphi] = g[..] else {
+                    return Err(value_error(format!(
+                        "config 'surface_grid': expected [n_along, n_around], got {}",
+                        shown(&v)
+                    )));
+                };
+                c.surface.n_s = ns;
+                c.surface.n_phi = nphi;
+            }
+            "settle_prob" => c.settle_prob = number(&v, &key)?,
+            "settle_windows" => c.settle_windows = count(&v, &key)?,
             _ => {
                 return Err(value_error(format!("config: unknown key '{key}' (known: {})", KEYS.join(", "))));
             }
@@ -168,10 +244,30 @@ pub fn to_dict<'py>(
         match c.isolation {
             Isolation::Threshold => "threshold",
             Isolation::Fit => "fit",
+            Isolation::Posterior => "posterior",
         },
     )?;
     d.set_item("isolation_weighted", c.isolation_weighted)?;
     d.set_item("isolation_margin", c.criterion.margin)?;
     d.set_item("isolation_min_gain", c.criterion.min_gain)?;
+    d.set_item(
+        "isolation_start",
+        match c.isolation_start {
+            IsolationStart::Sample => "sample",
+            IsolationStart::Window => "window",
+            IsolationStart::Base => "base",
+        },
+    )?;
+    d.set_item("max_gap", c.max_gap)?;
+    d.set_item("bias_time", c.bias_time)?;
+    d.set_item("bias_delay", c.bias_delay)?;
+    d.set_item("cone_angle_deg", c.surface.cone_angle.to_degrees())?;
+    d.set_item("pull_penalty", c.surface.pull_penalty)?;
+    d.set_item("link_penalty", c.surface.link_penalty)?;
+    d.set_item("posterior_forget", c.surface.forget)?;
+    d.set_item("posterior_temperature", c.surface.temperature)?;
+    d.set_item("surface_grid", vec![c.surface.n_s, c.surface.n_phi])?;
+    d.set_item("settle_prob", c.settle_prob)?;
+    d.set_item("settle_windows", c.settle_windows)?;
     Ok(d)
 }

@@ -1,6 +1,11 @@
-//! `tatic_core.Robot`: the model plus a private workspace, with single and batched forms.
+//! `tatic_core.Robot`: the model plus a pool of workspaces, with single and batched forms.
+//!
+//! Read-only methods take `&self` and borrow a workspace from the pool for the duration of the
+//! call, so any number of Python threads may call them at once (batched calls release the
+//! GIL): no "Already borrowed". Only the setters take `&mut self`.
 
 use std::path::PathBuf;
+use std::sync::Mutex;
 
 use nalgebra::DMatrix;
 use pyo3::prelude::*;
@@ -15,7 +20,7 @@ use crate::convert::{self, batch_rows, err, value_error, with_slice};
 #[pyclass(module = "tatic_core", name = "Robot")]
 pub struct PyRobot {
     pub model: Model,
-    data: Data,
+    pool: Mutex<Vec<Data>>,
     pub source: Option<String>,
 }
 
@@ -41,7 +46,28 @@ impl<'a, 'py> FromPyObject<'a, 'py> for LinkRef {
 impl PyRobot {
     pub fn new(model: Model, source: Option<String>) -> Self {
         let data = Data::new(&model);
-        Self { model, data, source }
+        Self { model, pool: Mutex::new(vec![data]), source }
+    }
+
+    /// A workspace for one call: from the pool, or a new one when every pooled one is in use.
+    fn take(&self) -> Data {
+        let mut pool = self.pool.lock().unwrap_or_else(|e| e.into_inner());
+        pool.pop().unwrap_or_else(|| Data::new(&self.model))
+    }
+
+    fn give(&self, data: Data) {
+        let mut pool = self.pool.lock().unwrap_or_else(|e| e.into_inner());
+        // A few spares cover the threads that overlap; more would only hold memory.
+        if pool.len() < 8 {
+            pool.push(data);
+        }
+    }
+
+    fn with_data<R>(&self, f: impl FnOnce(&Model, &mut Data) -> R) -> R {
+        let mut data = self.take();
+        let r = f(&self.model, &mut data);
+        self.give(data);
+        r
     }
 
     /// Body index of a link that carries a joint (one of `link_names`).
@@ -187,7 +213,7 @@ impl PyRobot {
 
     /// M(q) qdd + C(q, qd) qd + g(q), without friction. (n,) or batched (N, n).
     fn rnea<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
         qd: &Bound<'_, PyAny>,
@@ -209,11 +235,12 @@ impl PyRobot {
                     match rows {
                         None => {
                             let mut v = vec![0.0; n];
-                            dynamics::rnea(&self.model, &mut self.data, q, qd, qdd, &mut v);
+                            self.with_data(|m, d| dynamics::rnea(m, d, q, qd, qdd, &mut v));
                             Ok(convert::vec1(py, &v).into_any())
                         }
                         Some(r) => {
-                            let (model, data) = (&self.model, &mut self.data);
+                            let mut ws = self.take();
+                            let (model, data) = (&self.model, &mut ws);
                             let out = py.detach(|| {
                                 let mut out = vec![0.0; r * n];
                                 for i in 0..r {
@@ -229,6 +256,7 @@ impl PyRobot {
                                 }
                                 out
                             });
+                            self.give(ws);
                             Ok(convert::mat(py, out, r, n)?.into_any())
                         }
                     }
@@ -239,7 +267,7 @@ impl PyRobot {
 
     /// C(q, qd) qd + g(q). (n,) or (N, n).
     fn nonlinear_effects<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
         qd: &Bound<'_, PyAny>,
@@ -248,12 +276,12 @@ impl PyRobot {
     }
 
     /// g(q). (n,) or (N, n).
-    fn gravity_torque<'py>(&mut self, py: Python<'py>, q: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn gravity_torque<'py>(&self, py: Python<'py>, q: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         self.vec_fn2(py, q, q, |m, d, q, _, out| dynamics::gravity_torque(m, d, q, out))
     }
 
     /// M(q) by the composite rigid-body algorithm. (n, n) or (N, n, n).
-    fn mass_matrix<'py>(&mut self, py: Python<'py>, q: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn mass_matrix<'py>(&self, py: Python<'py>, q: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         self.mat_fn(py, q, q, |m, d, q, _, out| {
             dynamics::crba(m, d, q);
             out.copy_from_slice(d.mass_matrix.as_slice()); // symmetric: layout does not matter
@@ -262,7 +290,7 @@ impl PyRobot {
 
     /// The Christoffel-consistent C(q, qd) (Mdot = C + C^T). (n, n) or (N, n, n).
     fn coriolis_matrix<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
         qd: &Bound<'_, PyAny>,
@@ -282,20 +310,22 @@ impl PyRobot {
 
     /// (R (3, 3), p (3,)): the link frame in the world. Any URDF link name, or a body index.
     fn link_pose<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
         link: LinkRef,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let qv = convert::vector(q, "q", self.n())?;
-        dynamics::forward_kinematics(&self.model, &mut self.data, &qv);
-        let x = match &link {
-            LinkRef::Name(s) => {
-                let frame = self.model.frame(s).map_err(err)?;
-                dynamics::frame_placement(&self.data, frame)
-            }
-            LinkRef::Index(i) => self.data.o_m_i[self.model.check_body_index(*i).map_err(err)?],
-        };
+        let x = self.with_data(|model, data| -> PyResult<_> {
+            dynamics::forward_kinematics(model, data, &qv);
+            Ok(match &link {
+                LinkRef::Name(s) => {
+                    let frame = model.frame(s).map_err(err)?;
+                    dynamics::frame_placement(data, frame)
+                }
+                LinkRef::Index(i) => data.o_m_i[model.check_body_index(*i).map_err(err)?],
+            })
+        })?;
         let mut r = vec![0.0; 9];
         for i in 0..3 {
             for j in 0..3 {
@@ -307,7 +337,7 @@ impl PyRobot {
 
     /// Translational Jacobian (3, n), world frame, of `point` given in `link` coordinates.
     fn point_jacobian<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
         link: LinkRef,
@@ -326,9 +356,11 @@ impl PyRobot {
             }
             LinkRef::Index(i) => (self.model.check_body_index(*i).map_err(err)?, p),
         };
-        dynamics::forward_kinematics(&self.model, &mut self.data, &qv);
         let mut out = vec![0.0; 3 * n];
-        dynamics::point_jacobian_into(&self.model, &self.data, body, &p_body, &mut out);
+        self.with_data(|model, data| {
+            dynamics::forward_kinematics(model, data, &qv);
+            dynamics::point_jacobian_into(model, data, body, &p_body, &mut out);
+        });
         Ok(convert::mat(py, out, 3, n)?.into_any())
     }
 
@@ -341,7 +373,7 @@ type Kernel<'k> = dyn FnMut(&Model, &mut Data, &[f64], &[f64], &mut [f64]) + Sen
 
 impl PyRobot {
     fn run<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
         qd: &Bound<'_, PyAny>,
@@ -360,7 +392,8 @@ impl PyRobot {
                 convert::check_finite("q", q)?;
                 convert::check_finite("qd", qd)?;
                 let r = rows.unwrap_or(1);
-                let (model, data) = (&self.model, &mut self.data);
+                let mut ws = self.take();
+                let (model, data) = (&self.model, &mut ws);
                 let mut run = || {
                     let mut out = vec![0.0; r * width];
                     for i in 0..r {
@@ -375,13 +408,14 @@ impl PyRobot {
                     out
                 };
                 let out = if rows.is_some() { py.detach(run) } else { run() };
+                self.give(ws);
                 Ok((out, rows))
             })
         })
     }
 
     fn vec_fn2<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
         qd: &Bound<'_, PyAny>,
@@ -396,7 +430,7 @@ impl PyRobot {
     }
 
     fn mat_fn<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'_, PyAny>,
         qd: &Bound<'_, PyAny>,

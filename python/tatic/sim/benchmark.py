@@ -24,35 +24,8 @@ RELEASE_MARGIN_S = 0.3  # detections this long after release still belong to the
 FIT_WINDOW = 20  # samples, one semantic step
 
 
-ESTIMATOR_CONFIG = Path(__file__).resolve().parent / "configs" / "estimator.toml"
-
-
-def load_estimator_config(arg: str | None) -> dict[str, Any]:
-    """None: the shipped config; a JSON object literal; or a .json / .toml file."""
-    import tomllib
-
-    from tatic.errors import TaticError
-
-    if arg is None:
-        return dict(tomllib.loads(ESTIMATOR_CONFIG.read_text())["estimator"])
-    text = arg.strip()
-    try:
-        if text.startswith("{"):
-            cfg = json.loads(text)
-        else:
-            path = Path(arg)
-            if not path.is_file():
-                raise TaticError(f"estimator config '{arg}' is neither a JSON object nor a file")
-            if path.suffix == ".toml":
-                cfg = tomllib.loads(path.read_text())
-                cfg = cfg.get("estimator", cfg)
-            else:
-                cfg = json.loads(path.read_text())
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise TaticError(f"estimator config '{arg}': {exc}") from exc
-    if not isinstance(cfg, dict):
-        raise TaticError("estimator config must be a JSON object / TOML table")
-    return cfg
+# The config lives in the runtime (the daemon reads it too); re-exported for old callers.
+from tatic.estimation.config import ESTIMATOR_CONFIG, load_estimator_config  # noqa: E402,F401
 
 
 def _episode_files(data: Path, subset: str) -> list[Path]:
@@ -67,28 +40,42 @@ def _episode_files(data: Path, subset: str) -> list[Path]:
             if (subset == "all" or e.get("part") == subset) and (data / e["file"]).is_file()]
 
 
+ISOLATION_RULES = (("iso", "link_rule"), ("iso_fit", "link_fit"), ("iso_post", "link_post"))
+KEYS = ("delay", "delay5", "missed", "iso", "iso_ep", "iso_fit", "iso_fit_ep", "iso_post",
+        "iso_post_ep", "iso_post_final", "pos", "pos_axis", "ferr", "frel", "e2e_pos",
+        "e2e_frel", "e2e_link", "ambiguous")
+
+
 def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = None,
-             subset: str = "all", progress: bool = False) -> dict[str, Any]:
+             subset: str = "all", progress: bool = False,
+             thresholds: list[float] | None = None) -> dict[str, Any]:
+    """Scores the estimator with `est_config` exactly as given (the fit's F_max and reg too)
+    against the ground truth. Isolation by all three rules on the same detections: Eq. 5
+    (`link_rule`), the fit rule (`link_fit`) and the posterior (`link_post`)."""
     import tatic_core as tc
     from tatic.errors import TaticError
+    from tatic.estimation.config import config_error
 
     robot = tc.Robot.from_urdf(str(default_urdf()))
     segs = load_robot_files().segments
     files = _episode_files(data, subset)[:max_episodes]
     if not files:
         raise TaticError(f"no episodes in {data} (subset {subset})")
-    # Fit-based isolation runs alongside: it changes neither detection nor the Eq. 5 pick, so
-    # one pass scores both isolation rules on the same detections.
-    run_config = dict(est_config) | {"isolation": "fit"}
+    # The fit rule runs alongside whatever `isolation` says, unless it is the Eq. 5 rule; it
+    # changes neither detection nor the other picks, so one pass scores every rule.
+    run_config = dict(est_config)
+    if run_config.get("isolation", "threshold") == "threshold":
+        run_config["isolation"] = "fit"
     try:
-        tc.ContactEstimator(robot, run_config)
+        effective = tc.ContactEstimator(robot, run_config).config
     except ValueError as exc:
-        raise TaticError(f"estimator config: {exc}") from exc
-    keys = ("delay", "delay5", "missed", "iso", "iso_ep", "iso_fit", "iso_fit_ep", "pos",
-            "pos_axis", "ferr", "frel")
-    per_link: dict[int, dict[str, list[float]]] = {j: {k: [] for k in keys} for j in range(7)}
+        raise config_error(exc) from None
+    f_max, reg = float(effective["F_max"]), float(effective["reg"])
+    temperature = float(effective["posterior_temperature"])
+    per_link: dict[int, dict[str, list[float]]] = {j: {k: [] for k in KEYS} for j in range(7)}
     free_s = 0.0
     false_alarms = 0
+    traces: list[tuple[np.ndarray, np.ndarray, int, int]] = []
     for count, path in enumerate(files, 1):
         if progress and (sys.stderr.isatty() or count % max(len(files) // 10, 1) == 0):
             end = "" if sys.stderr.isatty() else "\n"
@@ -107,9 +94,12 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
         free = np.ones(n, bool)
         free[on:rel] = False
         free[:200] = False  # estimator filters start from rest; skip their first 0.2 s
+        traces.append((out["eta_bar"], free, on, off))
         rising = np.flatnonzero(c[1:] & ~c[:-1]) + 1
         false_alarms += int(np.sum(free[rising])) + int(c[200] and free[200])
         free_s += float(free.sum()) * dt
+        if link < 0:  # a free-motion episode: nothing else to score
+            continue
         d = per_link[link]
         hit = np.flatnonzero(c[on:off])
         d["missed"].append(float(hit.size == 0))
@@ -120,19 +110,41 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             k5 = np.flatnonzero(np.linalg.norm(force[on:off], axis=1) >= 5.0)
             if k5.size:
                 d["delay5"].append(max(hit[0] - k5[0], 0) * dt)
-            for key, column in (("iso", "link_rule"), ("iso_fit", "link_fit")):
+            for key, column in ISOLATION_RULES:
                 lk = out[column][on + hit[0]:off]
                 lk = lk[lk >= 0]
                 if lk.size:
                     d[key].append(float(np.mean(lk == link)))
                     d[key + "_ep"].append(float(np.bincount(lk, minlength=7).argmax() == link))
-        # Force/position on the true link over the contact's middle half, one window per 100 ms.
-        tau_ext = out["tau_ext"]
+            post = out["link_post"][on + hit[0]:off]
+            post = post[post >= 0]
+            if post.size:
+                d["iso_post_final"].append(float(post[-1] == link))
+            # Observability: at the contact's last window, is a second link within one
+            # tempered noise unit of the best? Then no rule can tell them apart from torques.
+            ev = out["evidence"][on + hit[0]:off]
+            ev = ev[np.isfinite(ev).all(axis=1)]
+            if len(ev):
+                e = np.sort(ev[-1])
+                d["ambiguous"].append(float(e[1] - e[0] < temperature))
+        # End to end: the estimator's own fit (its link, its point, its force) at every new
+        # window in the contact's middle half, wrong links included.
         a, b = on + (off - on) // 4, off - (off - on) // 4
+        for k in np.flatnonzero(out["fit_new"][a:b]) + a:
+            if out["fit_link"][k] < 0:
+                continue
+            f_true = force[k]
+            d["e2e_pos"].append(float(np.linalg.norm(out["fit_point"][k] - point[k])))
+            d["e2e_frel"].append(float(np.linalg.norm(out["fit_f"][k] - f_true)
+                                       / max(np.linalg.norm(f_true), 1e-9)))
+            d["e2e_link"].append(float(out["fit_link"][k] == link))
+        # The paper's fit on the true link over the middle half, one window per 100 ms, with
+        # the config's F_max and reg.
+        tau_ext = out["tau_ext"]
         seg = segs[ARM_LINKS[link]]
         for k in range(a + FIT_WINDOW, b, 100):
             w = slice(k - FIT_WINDOW, k)
-            fit = tc.fit_contact(robot, link, q[w], tau_ext[w], f_max=100.0, reg=1e-3)
+            fit = tc.fit_contact(robot, link, q[w], tau_ext[w], f_max=f_max, reg=reg)
             # tatic_core estimates tau_ext = J^T f with f the force applied TO the robot.
             f_est = np.asarray(fit["f"])
             f_true = force[k - 1]
@@ -147,12 +159,62 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
     allv = {k: list(itertools.chain.from_iterable(d[k] for d in per_link.values()))
             for k in per_link[0]}
     rows["all"] = _summary(allv)
+    sub = {k: list(itertools.chain.from_iterable(per_link[j][k] for j in range(2, 7)))
+           for k in per_link[0]}
+    rows["links 3-7"] = _summary(sub)
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)
+    theta = float(effective["threshold"])
+    grid = thresholds or [theta * x for x in (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0)]
+    curve = tradeoff(traces, grid, int(effective["N_on"]), int(effective["N_off"]), dt)
     return {"data": str(data), "subset": subset, "episodes": len(files),
             "estimator_config": est_config,
             "false_alarms": false_alarms, "free_motion_min": free_s / 60.0,
-            "false_alarms_per_min": false_alarms / max(free_s / 60.0, 1e-9), "per_link": rows}
+            "false_alarms_per_min": false_alarms / max(free_s / 60.0, 1e-9), "per_link": rows,
+            "tradeoff": curve}
+
+
+def _detections(above: np.ndarray, n_on: int, n_off: int) -> list[int]:
+    """Onsets of the Eq. 4 persistence detector on a boolean `above` trace (run lengths)."""
+    onsets = []
+    edges = np.flatnonzero(np.diff(np.r_[0, above.astype(np.int8), 0]))
+    starts, ends = edges[::2], edges[1::2]
+    in_contact, last_end = False, -1
+    for st, en in zip(starts, ends, strict=True):
+        if in_contact and st - last_end >= n_off:
+            in_contact = False
+        if not in_contact and en - st >= n_on:
+            onsets.append(int(st + n_on - 1))
+            in_contact = True
+        if in_contact:
+            last_end = int(en)
+    return onsets
+
+
+def tradeoff(traces: list[tuple[np.ndarray, np.ndarray, int, int]], thresholds: list[float],
+             n_on: int, n_off: int, dt: float) -> list[dict[str, float]]:
+    """Detection delay against false alarms per minute as theta_tau moves. Replays each
+    episode's eta_bar (which does not depend on theta_tau, except through the bias estimate
+    freezing in contact, which this ignores)."""
+    curve = []
+    free_min = sum(float(fr.sum()) for _, fr, _, _ in traces) * dt / 60.0
+    for th in thresholds:
+        fa, delays, missed, contacts = 0, [], 0, 0
+        for eta_bar, free, on, off in traces:
+            ons = _detections(eta_bar > th, n_on, n_off)
+            fa += sum(1 for k in ons if free[k])
+            if off > on:
+                contacts += 1
+                hits = [k for k in ons if on <= k < off]
+                if hits:
+                    delays.append((hits[0] - on) * dt)
+                else:
+                    missed += 1
+        curve.append({"threshold": th, "false_alarms_per_min": fa / max(free_min, 1e-9),
+                      "delay_median_ms": 1e3 * float(np.median(delays)) if delays else None,
+                      "delay_p95_ms": 1e3 * float(np.percentile(delays, 95)) if delays else None,
+                      "missed": missed / max(contacts, 1)})
+    return curve
 
 
 def _summ(vals: list[float], fn: Any) -> float | None:
@@ -185,6 +247,13 @@ def _summary(d: dict[str, list[float]]) -> dict[str, Any]:
         "position_err_axis_cm_mean": _summ(d["pos_axis"], cm_mean),
         "force_err_N_mean": _summ(d["ferr"], np.mean),
         "force_err_pct_median": _summ(d["frel"], lambda v: 100 * np.median(v)),
+        "post_isolation_sample_acc": _summ(d["iso_post"], np.mean),
+        "post_isolation_episode_acc": _summ(d["iso_post_ep"], np.mean),
+        "post_isolation_final_acc": _summ(d["iso_post_final"], np.mean),
+        "e2e_link_acc": _summ(d["e2e_link"], np.mean),
+        "e2e_position_err_cm_median": _summ(d["e2e_pos"], lambda v: 100 * np.median(v)),
+        "e2e_force_err_pct_median": _summ(d["e2e_frel"], lambda v: 100 * np.median(v)),
+        "ambiguous": _summ(d["ambiguous"], np.mean),
     }
 
 
@@ -195,7 +264,10 @@ def table(res: dict[str, Any]) -> str:
             ("isolation_episode_acc", "{:.2f}"), ("fit_isolation_sample_acc", "{:.2f}"),
             ("fit_isolation_episode_acc", "{:.2f}"), ("position_err_cm_mean", "{:.1f}"),
             ("position_err_axis_cm_mean", "{:.1f}"), ("force_err_N_mean", "{:.1f}"),
-            ("force_err_pct_median", "{:.0f}")]
+            ("force_err_pct_median", "{:.0f}"), ("post_isolation_sample_acc", "{:.2f}"),
+            ("post_isolation_episode_acc", "{:.2f}"), ("post_isolation_final_acc", "{:.2f}"),
+            ("e2e_link_acc", "{:.2f}"), ("e2e_position_err_cm_median", "{:.1f}"),
+            ("e2e_force_err_pct_median", "{:.0f}"), ("ambiguous", "{:.2f}")]
     head = "| link | " + " | ".join(c for c, _ in cols) + " |"
     lines = [f"tatic_core on {res['episodes']} episodes of {res['data']} ({res['subset']}): "
              "simulated data (MuJoCo Panda + simulated human), not a real robot.", "",
@@ -205,6 +277,13 @@ def table(res: dict[str, Any]) -> str:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append(f"\nfalse alarms: {res['false_alarms']} in {res['free_motion_min']:.1f} min of "
                  f"free motion = {res['false_alarms_per_min']:.3f} / min")
+    lines.append("\ndetection trade-off (theta_tau: false alarms / min, delay median / p95 ms, "
+                 "missed):")
+    for pt in res.get("tradeoff", []):
+        med, p95 = pt["delay_median_ms"], pt["delay_p95_ms"]
+        lines.append(f"  {pt['threshold']:.3g}: {pt['false_alarms_per_min']:.3f}, "
+                     f"{'-' if med is None else f'{med:.0f}'} / "
+                     f"{'-' if p95 is None else f'{p95:.0f}'}, {pt['missed']:.3f}")
     return "\n".join(lines)
 
 

@@ -13,9 +13,11 @@ from tatic.sim.config import load_config
 def register(sub: Any) -> None:
     ds = sub.add_parser("dataset", help="simulated pHRI datasets")
     ds_sub = ds.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
-    gen = ds_sub.add_parser("generate", help="generate the ID or OOD split (MuJoCo + simulated "
-                            "human), HDF5 episodes + manifest.json")
-    gen.add_argument("--split", required=True, choices=["id", "ood"])
+    gen = ds_sub.add_parser("generate", help="generate the ID, OOD or new-persons split (MuJoCo "
+                            "+ simulated human), HDF5 episodes + manifest.json")
+    gen.add_argument("--split", required=True, choices=["id", "ood", "persons"],
+                     help="id: 100 trajectories x 5; ood: 50 reconfigured layouts x 5; persons: "
+                     "50 x 5 by persons never seen in id")
     gen.add_argument("--out", required=True, type=Path, help="output directory")
     gen.add_argument("--config", type=Path, default=None,
                      help="TOML overriding the shipped defaults (tatic/sim/configs/dataset.toml)")
@@ -26,6 +28,9 @@ def register(sub: Any) -> None:
     gen.add_argument("--shard", default=None, metavar="I/N",
                      help="generate trajectories with index %% N == I (disjoint slices)")
     gen.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    gen.add_argument("--force", action="store_true",
+                     help="write into a non-empty directory that holds no tatic dataset "
+                     "(an earlier tatic dataset there is always replaced cleanly)")
     gen.set_defaults(handler=_generate)
     ev = ds_sub.add_parser("evaluate", help="score tatic_core's contact estimator on a generated "
                            "split against its ground truth (detection, isolation, fit)")
@@ -34,7 +39,7 @@ def register(sub: Any) -> None:
                     help="estimator config: a JSON object or a JSON/TOML file (default: the "
                     "shipped tatic/sim/configs/estimator.toml)")
     ev.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
-    ev.add_argument("--max", type=int, default=None, help="only the first N episodes")
+    ev.add_argument("--max", type=_positive, default=None, help="only the first N episodes")
     ev.add_argument("--subset", choices=["all", "train", "val", "test"], default="all",
                     help="trajectory-level subset from the manifest (default: all)")
     ev.set_defaults(handler=_evaluate)
@@ -47,10 +52,45 @@ def register(sub: Any) -> None:
                      help="Eq. 5 threshold per joint, in RMS units of its free-motion residual")
     cal.add_argument("--margin", type=float, default=1.25,
                      help="theta_tau = margin x the largest free-motion eta_bar")
-    cal.add_argument("--max", type=int, default=None)
+    cal.add_argument("--max", type=_positive, default=None)
     cal.add_argument("--out", type=Path, default=None, help="write the config as TOML here")
     cal.set_defaults(handler=_calibrate)
+    au = ds_sub.add_parser("audit", help="benchmark card of a generated split: per-class cues, "
+                           "pairwise leaks, a feature-block ablation and Switch-target baselines "
+                           "(needs scikit-learn)")
+    au.add_argument("data", type=Path, help="the ID split (a `tatic dataset generate` directory)")
+    au.add_argument("--ood", type=Path, default=None, help="an OOD split: train on DATA, test here")
+    au.add_argument("--out", type=Path, default=None,
+                    help="write audit.json and audit.md (the card's tables) into this directory")
+    au.add_argument("--folds", type=_positive, default=5, help="trajectory-grouped CV folds")
+    au.add_argument("--seed", type=int, default=0, help="the learner's seed")
+    au.set_defaults(handler=_audit)
     ds.set_defaults(handler=lambda a: (ds.print_help(), 2)[1])
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _audit(args: argparse.Namespace) -> int:
+    import json
+
+    from tatic.sim import audit
+
+    res = audit.audit(args.data, args.ood, folds=args.folds, seed=args.seed)
+    text = audit.markdown(res)
+    print(text)
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "audit.json").write_text(json.dumps(res, indent=1) + "\n")
+        (args.out / "audit.md").write_text(text + "\n")
+    return 0
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -90,7 +130,8 @@ def _generate(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, dataset=dataclasses.replace(cfg.dataset, seed=args.seed))
     shard = dataset.parse_shard(args.shard)
     summary = dataset.generate(cfg, args.split, args.out, episodes=args.episodes,
-                               workers=args.workers, shard=shard, progress=not args.quiet)
+                               workers=args.workers, shard=shard, progress=not args.quiet,
+                               force=args.force)
     n = len(summary["episodes"])
     rt = summary["realtime_factor_per_core"]
     mb = summary["bytes"] / 1e6

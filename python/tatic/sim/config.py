@@ -86,24 +86,46 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class LayoutConfig:
+    """A desktop-disassembly template (start part, two candidate parts ahead, distractors),
+    drawn in its own frame and then moved as a whole by a proper rigid motion (no mirroring)."""
+
     centre: tuple[float, float] = (0.50, 0.0)  # layout centre on the table, robot base frame
     components: int = 6
-    component_spread: tuple[float, float] = (0.22, 0.30)  # half extents of the component grid
-    id_translation: float = 0.06  # m, max |shift| of the whole layout (ID)
+    component_spread: tuple[float, float] = (0.20, 0.26)  # half extents for distractor parts
+    start_offset: Range = (-0.20, -0.12)  # start part along the layout's x axis, m
+    start_lateral: float = 0.04  # |y| jitter of the start part, m
+    goal_forward: Range = (0.06, 0.20)  # candidate parts along x, m
+    goal_lateral: Range = (0.12, 0.22)  # |y| of each candidate, one on either side, m
+    ood_start_offset: Range = (-0.14, -0.06)  # OOD: a new arrangement of the same task
+    ood_goal_forward: Range = (0.10, 0.24)
+    ood_goal_lateral: Range = (0.10, 0.24)
+    min_separation: float = 0.08  # between any two parts, m
+    id_translation: float = 0.05  # m, max |shift| of the whole layout (ID)
     id_yaw_deg: float = 15.0  # max |yaw| of the whole layout (ID)
-    ood_translation: Range = (0.09, 0.15)  # |shift| outside the ID range
-    ood_yaw_deg: Range = (22.0, 40.0)  # |yaw| outside the ID range
+    ood_translation: Range = (0.0, 0.10)  # |shift| (OOD)
+    ood_yaw_deg: Range = (90.0, 270.0)  # whole-layout yaw, far outside the ID range
     id_object_yaw_deg: Range = (-45.0, 45.0)
-    ood_object_yaw_deg: Range = (45.0, 80.0)  # new orientations, either sign
-    hw_radius: Range = (0.18, 0.26)  # R_hw, m
-    hw_clearance: Range = (-0.05, 0.07)  # nominal path's closest distance outside R_hw, m
+    ood_object_yaw_deg: Range = (-90.0, 90.0)
+    reach: Range = (0.30, 0.78)  # horizontal distance from the base the hand reaches, m
+    hw_offset: Range = (0.07, 0.18)  # O_hw's horizontal distance beside the path, m
+    hw_clearance: Range = (-0.04, 0.05)  # the hand path's closest approach outside R_hw, m
+    hw_along: Range = (0.2, 0.8)  # where along the path O_hw sits (path phase)
+    # Fractions of trajectories per planner state; the state is realised by the layout and
+    # then read back from the planner (tatic.planner), never written in directly.
+    ambiguous_fraction: float = 0.5  # both candidates admissible, U >= tau_U: q~ = 1
+    single_fraction: float = 0.5  # of the rest: one candidate blocked by H or fasteners
 
     def validate(self, where: str) -> None:
-        for name in ("ood_translation", "ood_yaw_deg", "hw_radius", "hw_clearance",
-                     "id_object_yaw_deg", "ood_object_yaw_deg"):
+        for name in ("start_offset", "goal_forward", "goal_lateral", "ood_start_offset",
+                     "ood_goal_forward", "ood_goal_lateral", "ood_translation", "ood_yaw_deg",
+                     "id_object_yaw_deg", "ood_object_yaw_deg", "reach", "hw_offset",
+                     "hw_clearance", "hw_along"):
             _check_range(where, name, getattr(self, name))
-        if self.components < 3:
-            raise TaticError(f"config: {where}.components must be >= 3")
+        if self.components < 4:
+            raise TaticError(f"config: {where}.components must be >= 4")
+        for name in ("ambiguous_fraction", "single_fraction"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise TaticError(f"config: {where}.{name} must be in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -122,60 +144,148 @@ class TrajectoryConfig:
 
 
 @dataclass(frozen=True)
-class OperatorForce:
-    """Force-magnitude range (N, before person strength) and contact duration range (s)."""
+class OperatorProfile:
+    """One row of the per-operator table: how a person with this intent pushes.
 
-    force: Range = (8.0, 25.0)
-    duration: Range = (0.6, 1.6)
+    `direction` names the intent geometry: "lateral" (a path-shaping push at an azimuth from
+    the motion direction), "escape" (away from O_hw), "goal" (toward the chosen candidate) or
+    "oppose" (against the motion). Ranges are [low, high], drawn uniformly.
+    """
+
+    direction: str = "lateral"
+    force: Range = (8.0, 24.0)  # peak force before person strength, N
+    duration: Range = (0.6, 1.8)  # s, before the person's pace
+    rise: Range = (0.12, 0.40)  # s to peak, before the person's abruptness
+    release: Range = (0.10, 0.35)  # s
+    near_hw: float = 0.35  # P(the push happens where the arm skirts O_hw)
+    onset: Range = (0.08, 0.75)  # where in the motion the push may start (phase of time)
+    azimuth_deg: Range = (25.0, 140.0)  # |angle from e1| in the horizontal plane ("lateral")
+    cone_deg: float = 15.0  # spread about the intended direction
+    toward_goal: float = 0.0  # P(a "lateral" push aims roughly at a candidate goal instead)
+    toward_goal_error_deg: float = 30.0
+    link_bias: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)  # x person preference, per link
+
+    def validate(self, where: str) -> None:
+        if self.direction not in ("lateral", "escape", "goal", "oppose"):
+            raise TaticError(f"config: {where}.direction must be lateral, escape, goal or "
+                             f"oppose, got {self.direction!r}")
+        for name in ("force", "duration", "rise", "release", "onset", "azimuth_deg"):
+            _check_range(where, name, getattr(self, name), 0.0)
+        for name in ("near_hw", "toward_goal"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise TaticError(f"config: {where}.{name} must be in [0, 1]")
+        if self.onset[1] > 1.0:
+            raise TaticError(f"config: {where}.onset must lie in [0, 1]")
+        if min(self.link_bias) < 0:
+            raise TaticError(f"config: {where}.link_bias must be >= 0")
+
+
+def _op(**kw: Any) -> Any:
+    return field(default_factory=lambda: OperatorProfile(**kw))
+
+
+@dataclass(frozen=True)
+class TraitConfig:
+    """The distributions persons are drawn from (ID, OOD and new-persons casts alike)."""
+
+    strength: Range = (0.75, 1.3)  # multiplies every force
+    abruptness: Range = (0.7, 1.4)  # multiplies rise and release times
+    pace: Range = (0.85, 1.15)  # multiplies durations
+    tremor_amp: Range = (0.02, 0.07)  # relative to the force
+    tremor_hz: Range = (7.0, 11.0)
+    jitter_amp: Range = (0.04, 0.12)  # relative slow wander of the magnitude
+    dir_jitter_deg: Range = (3.0, 10.0)  # slow wander of the direction
+    aim_error_deg: Range = (8.0, 18.0)  # fixed per-episode error of the applied direction
+    vertical_bias_std: float = 0.15  # habit of pushing slightly down or up
+    link_concentration: float = 0.9  # Dirichlet concentration of link preferences
+    tap_count: tuple[int, int] = (2, 3)  # taps to resume after a Stop hold
+    tap_force: Range = (4.0, 10.0)  # N
+    tap_length: Range = (0.06, 0.12)  # s per tap
+    tap_gap: Range = (0.12, 0.25)  # s between taps
+
+    def validate(self, where: str) -> None:
+        for name in ("strength", "abruptness", "pace", "tremor_amp", "tremor_hz", "jitter_amp",
+                     "dir_jitter_deg", "aim_error_deg", "tap_force", "tap_length", "tap_gap"):
+            _check_range(where, name, getattr(self, name), 0.0)
+        if not 1 <= self.tap_count[0] <= self.tap_count[1]:
+            raise TaticError(f"config: {where}.tap_count must be [low, high] with 1 <= low")
+
+
+@dataclass(frozen=True)
+class HoldConfig:
+    """The Stop hold the daemon would make, simulated in Stop episodes (recorded episodes do
+    not adapt otherwise): the reference pauses after the push is released, the person taps,
+    and motion resumes."""
+
+    ramp_s: float = 0.25  # speed ramp down after release and back up on resume
+    taps_after: Range = (0.6, 1.4)  # s from release to the first resume tap
+    resume_after: Range = (0.2, 0.4)  # s from the last tap to the resume ramp
+    latest_release: float = 0.85  # Stop pushes end before this phase of the motion
+
+    def validate(self, where: str) -> None:
+        _check_range(where, "taps_after", self.taps_after, 0.0)
+        _check_range(where, "resume_after", self.resume_after, 0.0)
+        if self.ramp_s <= 0:
+            raise TaticError(f"config: {where}.ramp_s must be > 0")
 
 
 @dataclass(frozen=True)
 class HumanConfig:
     persons: int = 8
-    person_seed: int = 2024
+    person_seed: int = 2024  # the cast of ID and OOD
+    new_person_seed: int = 5151  # the cast of the persons split: same traits, other people
     links: tuple[int, ...] = (3, 4, 5, 6, 7)  # 1-based panda_linkN the human may touch
     contact_duration: Range = (0.53, 1.98)  # hard bounds on every contact (paper Sec. V-A)
-    operator_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)  # guide..switch
-    # "balanced": each trajectory's episodes cycle through the operators (shuffled), so class
-    # balance holds exactly per split; "random": i.i.d. draws with operator_weights.
-    assignment: str = "balanced"
-    guide: OperatorForce = field(default_factory=lambda: OperatorForce((8.0, 28.0), (0.6, 1.9)))
-    yield_: OperatorForce = field(default_factory=lambda: OperatorForce((10.0, 26.0), (0.6, 1.6)))
-    slow: OperatorForce = field(default_factory=lambda: OperatorForce((5.0, 17.0), (1.0, 1.98)))
-    stop: OperatorForce = field(default_factory=lambda: OperatorForce((13.0, 32.0), (0.53, 1.3)))
-    switch: OperatorForce = field(default_factory=lambda: OperatorForce((8.0, 22.0), (0.6, 1.5)))
     speed_scale: Range = (0.2, 0.8)  # alpha_min, alpha_max for Slow
-    # Guide corrections also happen where the arm skirts the human's space (people steer it
-    # around themselves), so position alone does not tell Guide from Yield.
-    guide_near_boundary: float = 0.5
-    direction_noise_deg: float = 12.0  # intent direction vs. applied direction (per episode)
-    switch_other_prob: float = 0.9  # Switch targets the goal the robot is NOT heading to
+    near_hw_band: float = 0.06  # |d_hw| of the contact point counted as "near O_hw", m
+    surface_spread_deg: float = 30.0  # where on a primitive the hand lands vs. straight on
+    traits: TraitConfig = field(default_factory=TraitConfig)
+    hold: HoldConfig = field(default_factory=HoldConfig)
+    guide: OperatorProfile = _op(direction="lateral", near_hw=0.4, toward_goal=0.3)
+    yield_: OperatorProfile = _op(direction="escape", near_hw=1.0, cone_deg=20.0)
+    slow: OperatorProfile = _op(direction="oppose", force=(6.0, 18.0), duration=(0.8, 1.98),
+                                rise=(0.15, 0.55), release=(0.15, 0.45), near_hw=0.3,
+                                cone_deg=18.0, link_bias=(1.0, 1.0, 1.2, 1.2, 1.2))
+    stop: OperatorProfile = _op(direction="oppose", force=(10.0, 28.0), duration=(0.53, 1.5),
+                                rise=(0.05, 0.30), release=(0.06, 0.30), near_hw=0.45,
+                                cone_deg=18.0, onset=(0.08, 0.6),
+                                link_bias=(0.8, 0.8, 1.2, 1.3, 1.4))
+    switch: OperatorProfile = _op(direction="goal", near_hw=0.35, cone_deg=0.0)
 
     def validate(self, where: str) -> None:
-        if len(self.operator_weights) != 5 or min(self.operator_weights) < 0:
-            raise TaticError(f"config: {where}.operator_weights must be 5 values >= 0")
-        if sum(self.operator_weights) <= 0:
-            raise TaticError(f"config: {where}.operator_weights must not all be 0")
-        if self.assignment not in ("balanced", "random"):
-            raise TaticError(f"config: {where}.assignment must be 'balanced' or 'random'")
         if not self.links or any(not 1 <= k <= 7 for k in self.links):
             raise TaticError(f"config: {where}.links must be link numbers in 1..7")
         if self.persons < 1:
             raise TaticError(f"config: {where}.persons must be >= 1")
         _check_range(where, "contact_duration", self.contact_duration, 0.05)
         _check_range(where, "speed_scale", self.speed_scale, 0.0)
+        for op in OPERATORS:
+            if len(self.profile(op).link_bias) != len(self.links):
+                raise TaticError(f"config: {where}.{op}.link_bias must have one value per "
+                                 f"entry of {where}.links")
 
-    def operator_force(self, op: str) -> OperatorForce:
+    def profile(self, op: str) -> OperatorProfile:
         return getattr(self, "yield_" if op == "yield" else op)
+
+    operator_force = profile  # the v1 name
 
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    p_ambiguous_switch: float = 0.7  # P(|K|=2 and U >= tau_U | Switch)
-    p_ambiguous_other: float = 0.25  # P(|K|=2 and U >= tau_U | other operators)
-    p_single_admissible: float = 0.5  # among unambiguous contexts: |K| = 1 (vs. clear costs)
-    tau_u: float = 0.9  # query threshold on normalised entropy (Eq. 17)
+    """The runtime planner's weights (tatic.planner.PlannerParams) and the query smoother."""
+
+    w_distance: float = 1.0
+    w_reorientation: float = 0.15
+    w_fastener: float = 0.05
     softmin_temperature: float = 0.1
+    tau_u: float = 0.9  # query threshold on normalised entropy (Eq. 25)
+
+    def params(self) -> Any:
+        from tatic.planner import PlannerParams
+
+        return PlannerParams(w_distance=self.w_distance, w_reorientation=self.w_reorientation,
+                             w_fastener=self.w_fastener, temperature=self.softmin_temperature,
+                             tau_u=self.tau_u)
 
 
 @dataclass(frozen=True)
@@ -183,6 +293,7 @@ class DatasetConfig:
     seed: int = 0
     id_trajectories: int = 100
     ood_trajectories: int = 50
+    persons_trajectories: int = 50  # the new-persons split
     episodes_per_trajectory: int = 5
     split: tuple[float, float, float] = (0.70, 0.15, 0.15)  # train/val/test, trajectory-level
     compression: int = 4  # gzip level

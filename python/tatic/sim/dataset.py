@@ -1,4 +1,4 @@
-"""`tatic dataset generate`: the ID and OOD splits, seeded per trajectory and episode.
+"""`tatic dataset generate`: the ID, OOD and new-persons splits, seeded per trajectory and episode.
 
 Every episode's randomness comes from SeedSequence([seed, split, trajectory, episode]), so an
 episode is the same whichever worker, shard or machine makes it. Work is handed out one
@@ -23,15 +23,16 @@ from tatic.errors import TaticError
 from tatic.sim.config import OPERATORS, GeneratorConfig, config_to_dict
 from tatic.sim.episode import measure, simulate
 from tatic.sim.human import Human, HumanPlan, canonical_frames
+from tatic import monitor
 from tatic.sim.layout import Layout, place_operation_space, sample_layout
-from tatic.sim.planner_context import PlannerContext, sample_context
 from tatic.sim.robot_files import ARM_LINKS
 from tatic.sim.scene import Scene, build_scene
 from tatic.sim.trajectory import Reference, plan_reference
 from tatic.sim.writer import SCHEMA, DeterministicWriter
 
 MANIFEST_SCHEMA = "tatic.dataset/1"
-SPLIT_CODE = {"id": 1, "ood": 2}
+SPLIT_CODE = {"id": 1, "ood": 2, "persons": 3}
+SPLITS = tuple(SPLIT_CODE)
 
 
 def _rng(*key: int) -> np.random.Generator:
@@ -44,6 +45,7 @@ class EpisodeSpec:
     trajectory: int
     episode: int
     operator: str
+    target: int = -1  # Switch: the candidate the person will pick (balanced per split)
 
     @property
     def name(self) -> str:
@@ -68,31 +70,78 @@ def parse_shard(text: str | None) -> tuple[int, int]:
 
 
 def n_trajectories(cfg: GeneratorConfig, split: str) -> int:
-    return cfg.dataset.id_trajectories if split == "id" else cfg.dataset.ood_trajectories
+    d = cfg.dataset
+    return {"id": d.id_trajectories, "ood": d.ood_trajectories,
+            "persons": d.persons_trajectories}[split]
+
+
+def _check_split(split: str) -> None:
+    if split not in SPLIT_CODE:
+        raise TaticError(f"unknown split '{split}' (use {', '.join(SPLITS)})")
+
+
+def trajectory_kinds(cfg: GeneratorConfig, split: str) -> list[str]:
+    """The planner state each trajectory's layout is drawn for: exactly
+    round(ambiguous_fraction * T) ambiguous ones, the rest split between one candidate blocked
+    and a clear preference; which trajectory gets which is a seeded permutation."""
+    _check_split(split)
+    nt = n_trajectories(cfg, split)
+    n_amb = round(cfg.layout.ambiguous_fraction * nt)
+    n_single = round(cfg.layout.single_fraction * (nt - n_amb))
+    kinds = ["ambiguous"] * n_amb + ["single"] * n_single + ["clear"] * (nt - n_amb - n_single)
+    perm = _rng(cfg.dataset.seed, SPLIT_CODE[split], 98).permutation(nt)
+    return [kinds[int(i)] for i in np.argsort(perm)]
+
+
+def split_assignment(cfg: GeneratorConfig, split: str) -> list[list[tuple[str, int]]]:
+    """(operator, Switch target) for every episode, balanced over the split: each operator gets
+    an equal share; Switches only where the planner is ambiguous (a person redirects the robot
+    when its next goal is open), the two targets alternating so each gets half; every other
+    operator fills the remaining slots, so it also occurs at ambiguous states."""
+    kinds = trajectory_kinds(cfg, split)
+    nt, e = len(kinds), cfg.dataset.episodes_per_trajectory
+    rng = _rng(cfg.dataset.seed, SPLIT_CODE[split], 7)
+    total = nt * e
+    quota = {op: total // 5 for op in OPERATORS}
+    for op in rng.permutation(list(OPERATORS))[: total % 5]:
+        quota[str(op)] += 1
+    amb = [t for t in range(nt) if kinds[t] == "ambiguous"]
+    slots: list[list[tuple[str, int]]] = [[] for _ in range(nt)]
+    n_switch = min(quota["switch"], len(amb) * e)
+    flip = int(rng.integers(2))
+    for i in range(n_switch):
+        t = amb[i % len(amb)]
+        slots[t].append(("switch", (flip + i // len(amb) + amb.index(t)) % 2))
+    others = [op for op in OPERATORS if op != "switch"]
+    left = quota["switch"] - n_switch
+    deck: list[str] = []
+    for op in others:
+        deck += [op] * quota[op]
+    for i in range(left):
+        deck.append(others[i % len(others)])
+    deck = [deck[int(i)] for i in rng.permutation(len(deck))]
+    k = 0
+    for t in range(nt):
+        while len(slots[t]) < e:
+            slots[t].append((deck[k], -1))
+            k += 1
+        order = rng.permutation(e)
+        slots[t] = [slots[t][int(i)] for i in order]
+    return slots
 
 
 def operators_for_trajectory(cfg: GeneratorConfig, split: str, traj: int) -> list[str]:
-    e = cfg.dataset.episodes_per_trajectory
-    rng = _rng(cfg.dataset.seed, SPLIT_CODE[split], traj, 7)
-    if cfg.human.assignment == "balanced":
-        w = np.asarray(cfg.human.operator_weights)
-        active = [i for i in range(5) if w[i] > 0]
-        idx = [active[(traj * e + k) % len(active)] for k in range(e)]
-        rng.shuffle(idx)
-    else:
-        w = np.asarray(cfg.human.operator_weights, float)
-        idx = list(rng.choice(5, size=e, p=w / w.sum()))
-    return [OPERATORS[int(i)] for i in idx]
+    return [op for op, _ in split_assignment(cfg, split)[traj]]
 
 
 def plan_split(cfg: GeneratorConfig, split: str) -> tuple[list[EpisodeSpec], dict[str, list[int]]]:
-    if split not in SPLIT_CODE:
-        raise TaticError(f"unknown split '{split}' (use id or ood)")
+    _check_split(split)
     nt = n_trajectories(cfg, split)
-    specs = [EpisodeSpec(split, t, e, op) for t in range(nt)
-             for e, op in enumerate(operators_for_trajectory(cfg, split, t))]
-    if split == "ood":
-        parts = {"train": [], "val": [], "test": list(range(nt))}
+    assign = split_assignment(cfg, split)
+    specs = [EpisodeSpec(split, t, e, op, tgt) for t in range(nt)
+             for e, (op, tgt) in enumerate(assign[t])]
+    if split in ("ood", "persons"):
+        parts: dict[str, list[int]] = {"train": [], "val": [], "test": list(range(nt))}
     else:
         perm = _rng(cfg.dataset.seed, SPLIT_CODE[split], 99).permutation(nt)
         n_tr = round(cfg.dataset.split[0] * nt)
@@ -108,43 +157,49 @@ def plan_split(cfg: GeneratorConfig, split: str) -> tuple[list[EpisodeSpec], dic
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_state(cfg: GeneratorConfig) -> tuple[Scene, Human]:
+def _worker_state(cfg: GeneratorConfig, split: str = "id") -> tuple[Scene, Human]:
     # Building the scene costs far more than an episode, so a process keeps it, but only for
-    # the config it was built from: a second generate() in the same process with another
-    # config must not inherit the first one's robot or persons.
+    # the config (and cast) it was built from: a second generate() in the same process with
+    # another config must not inherit the first one's robot or persons.
+    seed = cfg.human.new_person_seed if split == "persons" else cfg.human.person_seed
     key = repr(cfg)
     if _WORKER.get("key") != key:
-        scene = build_scene(cfg)
-        _WORKER.update(key=key, scene=scene, human=Human(scene, cfg.human, cfg.robot.timestep))
-    return _WORKER["scene"], _WORKER["human"]
+        _WORKER.clear()
+        _WORKER.update(key=key, scene=build_scene(cfg))
+    if seed not in _WORKER:
+        _WORKER[seed] = Human(_WORKER["scene"], cfg.human, cfg.robot.timestep, seed)
+    return _WORKER["scene"], _WORKER[seed]
 
 
 def make_trajectory(cfg: GeneratorConfig, scene: Scene, split: str,
                     traj: int) -> tuple[Layout, Reference]:
     rng = _rng(cfg.dataset.seed, SPLIT_CODE[split], traj, 1)
+    kind = trajectory_kinds(cfg, split)[traj]
+    params = cfg.planner.params()
     last: TaticError | None = None
     for _ in range(50):
-        lay = sample_layout(cfg.layout, split, rng)
+        lay = sample_layout(cfg.layout, params, split, kind, rng)
         try:
             ref, path = plan_reference(scene, lay, cfg.trajectory, cfg.robot.timestep, rng)
         except TaticError as exc:  # unreachable draw: redraw, deterministically
             last = exc
             continue
-        lay = place_operation_space(lay, path, float(rng.uniform(*cfg.layout.hw_clearance)))
-        return lay, ref
+        return place_operation_space(lay, path, cfg.layout, rng), ref
     raise TaticError(f"trajectory {split}/{traj}: no feasible layout ({last})")
 
 
 def run_episode(cfg: GeneratorConfig, scene: Scene, human: Human, spec: EpisodeSpec,
-                lay: Layout, ref: Reference) -> tuple[HumanPlan, PlannerContext, Any, Any, Any]:
+                lay: Layout, ref: Reference) -> tuple[HumanPlan, Any, Any, Any]:
     rng = _rng(cfg.dataset.seed, SPLIT_CODE[spec.split], spec.trajectory, spec.episode, 2)
     stride = cfg.dataset.semantic_stride
     frames = canonical_frames(ref, stride)
-    plan = human.plan(spec.operator, ref, lay, frames, stride, rng)
-    ctx = sample_context(cfg.planner, spec.operator, lay.committed, rng)
+    plan = human.plan(spec.operator, ref, lay, frames, stride, rng,
+                      target=spec.target if spec.target >= 0 else None)
+    if plan.reference is not None and plan.reference is not ref:
+        frames = canonical_frames(plan.reference, stride)  # the held reference (Stop)
     rec = simulate(scene, ref, plan, lay)
     meas = measure(rec, cfg.sensors, cfg.robot.timestep, rng)
-    return plan, ctx, rec, meas, frames
+    return plan, rec, meas, frames
 
 
 def _nan(v: float | None) -> float:
@@ -152,10 +207,13 @@ def _nan(v: float | None) -> float:
 
 
 def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layout,
-                  ref: Reference, plan: HumanPlan, ctx: PlannerContext, rec: Any, meas: Any,
-                  frames: np.ndarray, scene: Scene) -> dict[str, Any]:
+                  plan: HumanPlan, rec: Any, meas: Any, frames: np.ndarray,
+                  scene: Scene) -> dict[str, Any]:
+    ref = plan.reference
+    assert ref is not None
     n = ref.t.size
     dt = cfg.robot.timestep
+    st = lay.state
     w = DeterministicWriter(path, cfg.dataset.compression)
     try:
         w.attrs("", {
@@ -183,12 +241,24 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
 
         contact = np.zeros(n, np.uint8)
         contact[plan.k_on:plan.k_off] = 1
+        op_active = np.full(n, -1, np.int8)
+        op_active[plan.k_on:plan.k_off] = plan.op_index
         link = np.full(n, -1, np.int8)
-        link[plan.k_on:plan.k_off] = plan.link
+        taps = np.zeros(n, np.uint8)
+        for tch in plan.touches():
+            link[tch.k_on:tch.k_off] = tch.link
+        for tch in plan.tap_events:
+            taps[tch.k_on:tch.k_off] = 1
+        hold = np.zeros(n, np.uint8)
+        if plan.hold is not None:
+            hold[plan.hold[0]:plan.hold[1]] = 1
         fnorm = np.linalg.norm(rec.force, axis=1)
         idx = (np.arange(n) // cfg.dataset.semantic_stride).clip(max=frames.shape[0] - 1)
         f_can = np.einsum("nji,nj->ni", frames[idx], rec.force)
         w.array("truth", "contact", contact)
+        w.array("truth", "op_active", op_active)
+        w.array("truth", "taps", taps)
+        w.array("truth", "hold", hold)
         w.array("truth", "force_active", (fnorm > 0.5).astype(np.uint8))
         w.array("truth", "link", link)
         w.array("truth", "point", rec.point.astype(np.float32),
@@ -211,6 +281,13 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
             "speed_scale": _nan(plan.speed_scale),
             "target": -1 if plan.target is None else plan.target,
             "peak_force": plan.peak_force, "taps": plan.taps,
+            "tap_onsets": [t.k_on for t in plan.tap_events] or [-1],
+            "tap_offsets": [t.k_off for t in plan.tap_events] or [-1],
+            "tap_link": plan.tap_events[0].link if plan.tap_events else -1,
+            "hold_start": plan.hold[0] if plan.hold else -1,
+            "hold_end": plan.hold[1] if plan.hold else -1,
+            "capsule_gap": plan.capsule_gap, "primitive": plan.primitive,
+            "near_hw": int(plan.near_hw),
         })
         if cfg.dataset.store_truth_state:
             w.array("truth", "q", rec.q.astype(np.float32))
@@ -222,16 +299,27 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
         w.array("layout", "components", lay.components)
         w.array("layout", "component_yaw", lay.component_yaw)
         w.array("layout", "goals", lay.goals())
+        w.array("layout", "target", lay.target)
         w.array("layout", "hw_centre", lay.hw_centre)
         w.array("layout", "hw_pole", lay.hw_pole)
         w.array("layout", "translation", lay.translation)
         w.attrs("layout", {"names": json.dumps(list(lay.names)), "start": lay.start,
                            "candidates": list(lay.candidates), "committed": lay.committed,
+                           "path_target": lay.path_target, "kind": lay.kind,
                            "hw_radius": lay.hw_radius, "yaw": lay.yaw})
-        w.attrs("planner", {"admissible": [int(a) for a in ctx.admissible],
-                            "costs": list(ctx.costs), "pi": list(ctx.pi),
-                            "ambiguity": ctx.ambiguity, "query": ctx.query,
-                            "committed": ctx.committed})
+        # The planner state is constant within an episode (H changes only when a Switch is
+        # committed, which recorded episodes do not do); q is the monitor's smoothed label.
+        mp = cfg.planner.params().monitor_params()
+        q = monitor.query_sequence(np.tile(st.admissible, (n, 1)), np.tile(st.costs, (n, 1)),
+                                   mp)
+        w.array("planner", "q", q)
+        w.attrs("planner", {"admissible": [int(a) for a in st.admissible],
+                            "costs": [float(c) for c in st.costs],
+                            "pi": [float(p) for p in st.pi],
+                            "ambiguity": st.ambiguity, "query": st.query_raw,
+                            "committed": lay.committed, "preferred": st.preferred,
+                            "path_target": lay.path_target, "kind": lay.kind,
+                            "task": lay.task.to_json()})
         w.attrs("sim", {"mismatch": json.dumps(scene.mismatch)})
         w.close()
     except BaseException:
@@ -239,19 +327,19 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
         raise
     return {"name": spec.name, "operator": plan.operator, "person": plan.person,
             "link": plan.link, "duration": (plan.k_off - plan.k_on) * dt,
-            "samples": n, "bytes": path.stat().st_size, "query": ctx.query}
+            "samples": n, "bytes": path.stat().st_size, "query": st.query_raw}
 
 
 def generate_trajectory(cfg: GeneratorConfig, specs: list[EpisodeSpec], out: str
                         ) -> list[dict[str, Any]]:
-    scene, human = _worker_state(cfg)
+    scene, human = _worker_state(cfg, specs[0].split)
     lay, ref = make_trajectory(cfg, scene, specs[0].split, specs[0].trajectory)
     results = []
     for spec in specs:
         t0 = time.perf_counter()
-        plan, ctx, rec, meas, frames = run_episode(cfg, scene, human, spec, lay, ref)
-        info = write_episode(Path(out) / spec.file, cfg, spec, lay, ref, plan, ctx, rec, meas,
-                             frames, scene)
+        plan, rec, meas, frames = run_episode(cfg, scene, human, spec, lay, ref)
+        info = write_episode(Path(out) / spec.file, cfg, spec, lay, plan, rec, meas, frames,
+                             scene)
         info["wall_s"] = time.perf_counter() - t0
         results.append(info)
     return results
@@ -286,14 +374,43 @@ class Progress:
             print(file=sys.stderr)
 
 
-def _prepare_out(out: Path) -> None:
+def _prepare_out(out: Path, man: dict[str, Any], force: bool) -> None:
+    """Make `out` ready for this dataset. A directory holding an earlier tatic dataset is
+    replaced cleanly: the files its manifest lists (and its shard summaries) are removed, and
+    nothing else. The same manifest (a rerun, or another shard of the same plan) keeps its
+    files, since they are rewritten identically. A non-empty directory that is not a tatic
+    dataset is refused unless `force`."""
+    old_path = out / "manifest.json"
     try:
+        if old_path.is_file():
+            try:
+                old = json.loads(old_path.read_text())
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                old = None
+            if not isinstance(old, dict) or old.get("schema") != MANIFEST_SCHEMA:
+                if not force:
+                    raise TaticError(f"{out} holds a manifest.json that is not a tatic dataset; "
+                                     "use another --out or --force")
+            elif _comparable(old) != _comparable(man):
+                for ep in old.get("episodes", []):
+                    f = out / str(ep.get("file", ""))
+                    if f.is_file() and f.resolve().is_relative_to(out.resolve()):
+                        f.unlink()
+                for f in (out / "shards").glob("shard-*-of-*.json"):
+                    f.unlink()
+        elif out.is_dir() and any(out.iterdir()) and not force:
+            raise TaticError(f"{out} is not empty and holds no tatic dataset; use another --out "
+                             "or --force")
         (out / "episodes").mkdir(parents=True, exist_ok=True)
         probe = out / ".write-test"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:
         raise TaticError(f"cannot write to output directory {out}: {exc.strerror}") from None
+
+
+def _comparable(man: dict[str, Any]) -> str:
+    return json.dumps(man, sort_keys=True)
 
 
 def manifest(cfg: GeneratorConfig, split: str, specs: list[EpisodeSpec],
@@ -305,22 +422,23 @@ def manifest(cfg: GeneratorConfig, split: str, specs: list[EpisodeSpec],
         "split": split,
         "seed": cfg.dataset.seed,
         "seeding": "numpy SeedSequence([seed, split_code, trajectory, episode, purpose]); "
-                   "split_code id=1 ood=2",
+                   "split_code id=1 ood=2 persons=3",
         "operators": list(OPERATORS),
         "link_names": list(ARM_LINKS),
         "trajectories": n_trajectories(cfg, split),
         "episodes_per_trajectory": cfg.dataset.episodes_per_trajectory,
         "splits": parts,
         "episodes": [{"name": s.name, "file": s.file, "trajectory": s.trajectory,
-                      "episode": s.episode, "operator": s.operator,
+                      "episode": s.episode, "operator": s.operator, "target": s.target,
                       "part": part_of.get(s.trajectory, "test")} for s in specs],
+        "planner_kinds": trajectory_kinds(cfg, split),
         "generator_config": config_to_dict(cfg),
     }
 
 
 def generate(cfg: GeneratorConfig, split: str, out: Path, episodes: int | None = None,
              workers: int = 1, shard: tuple[int, int] = (0, 1),
-             progress: bool = True) -> dict[str, Any]:
+             progress: bool = True, force: bool = False) -> dict[str, Any]:
     specs, parts = plan_split(cfg, split)
     if episodes is not None:
         if episodes < 1:
@@ -328,8 +446,8 @@ def generate(cfg: GeneratorConfig, split: str, out: Path, episodes: int | None =
         specs = specs[:episodes]
     if workers < 1:
         raise TaticError("--workers must be >= 1")
-    _prepare_out(out)
     man = manifest(cfg, split, specs, parts)
+    _prepare_out(out, man, force)
     (out / "manifest.json").write_text(json.dumps(man, indent=1, sort_keys=True) + "\n")
 
     i, n = shard

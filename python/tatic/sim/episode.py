@@ -1,7 +1,9 @@
 """One episode: the arm tracks its nominal reference at 1 kHz while the human pushes once.
 
-The nominal reference is not adapted to the push: the recording is the raw interaction that
-tatic must interpret, and adaptation is the daemon's job. The hot loop does four array copies
+The nominal reference is not adapted to the push (the recording is the raw interaction that
+tatic must interpret; adaptation is the daemon's job), with one exception: after a Stop push
+is released the reference holds as the daemon's Stop would, so the person's resume taps have a
+hold to end (`tatic.sim.trajectory.with_hold`). The hot loop does four array copies
 and two MuJoCo calls per step; everything else is vectorised before or after it.
 """
 
@@ -48,6 +50,9 @@ def place_markers(scene: Scene, data: mujoco.MjData, lay: Layout) -> None:
 
 def simulate(scene: Scene, ref: Reference, plan: HumanPlan | None,
              lay: Layout | None = None) -> Recording:
+    """Run the episode at 1 kHz. A plan with its own reference (a Stop hold) is run on it."""
+    if plan is not None and plan.reference is not None:
+        ref = plan.reference
     m = scene.model
     d = mujoco.MjData(m)
     if lay is not None:
@@ -64,28 +69,35 @@ def simulate(scene: Scene, ref: Reference, plan: HumanPlan | None,
     point = np.full((n, 3), np.nan)
     force = np.zeros((n, 3))
     site = scene.tcp_site
-    k_on, k_off = (plan.k_on, plan.k_off) if plan is not None else (n, n)
-    body = int(scene.link_body[plan.link]) if plan is not None else 0
-    p_local = plan.point_local if plan is not None else np.zeros(3)
-    if plan is not None:
-        force[k_on:k_off] = plan.force
+    # Per sample: which touch acts (-1 none); touches never overlap in time.
+    active = np.full(n, -1, np.int64)
+    touches = plan.touches() if plan is not None else []
+    for i, tch in enumerate(touches):
+        a, b = tch.k_on, min(tch.k_off, n)
+        active[a:b] = i
+        force[a:b] = tch.force[: b - a]
+    bodies = [int(scene.link_body[t.link]) for t in touches]
     zero3 = np.zeros(3)
     step1, step2, apply_ft = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_applyFT
     xpos, xmat, qfrc_applied = d.xpos, d.xmat, d.qfrc_applied
+    prev = -1
     for k in range(n):
         step1(m, d)
         q[k] = d.qpos
         qd[k] = d.qvel
         ee[k] = d.site_xpos[site]
         ee_mat[k] = d.site_xmat[site]
-        if k_on <= k < k_off:
+        i = active[k]
+        if i >= 0:
             # The force acts at a point fixed on the link, evaluated at this step's pose.
-            p = xpos[body] + xmat[body].reshape(3, 3) @ p_local
+            body = bodies[i]
+            p = xpos[body] + xmat[body].reshape(3, 3) @ touches[i].point_local
             point[k] = p
             qfrc_applied[:] = 0.0
             apply_ft(m, d, force[k], zero3, p, body, qfrc_applied)
-        elif k == k_off:
+        elif prev >= 0:
             qfrc_applied[:] = 0.0
+        prev = i
         d.ctrl[:] = ctrl[k]
         step2(m, d)
         tau[k] = d.qfrc_actuator

@@ -2,64 +2,81 @@
 
 An episode's correction is drawn in three layers (docs/simulated-human.md explains each choice):
 1. intent: the operator and its parameters (Guide d, m; Yield r_s; Slow alpha_v; Switch k);
-2. the person: strength, timing style, tremor, jitter, preferred links and spots, tapping habit;
-3. the physical act: contact link and point, world direction, magnitude and time profile.
-Operators are made to overlap as the paper reports (Guide/Yield lateral, Slow/Stop opposing).
+2. the person: strength, abruptness, pace, tremor, aim, preferred links, tapping;
+3. the physical act: where on the arm's own geometry the hand lands, the world direction, the
+   magnitude and its time profile, and for Stop the resume taps after the hold.
+How each operator pushes is one row of the per-operator table `[human.<op>]` in the config.
+The same local push can mean different things: Guide, Yield and Switch share their azimuth
+range and force profile and differ only in how the push relates to the task context (O_hw, the
+candidate goals, the planner's ambiguity); Slow and Stop share the opposing direction and
+overlap in force, ramp and duration.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from tatic import canonical
-from tatic.sim.config import OPERATORS, HumanConfig
+from tatic.sim.config import OPERATORS, HumanConfig, OperatorProfile
 from tatic.sim.layout import Layout
-from tatic.sim.robot_files import ARM_LINKS
+from tatic.sim.robot_files import ARM_LINKS, Segment
 from tatic.sim.scene import Scene
-from tatic.sim.trajectory import Reference
+from tatic.sim.trajectory import Reference, with_hold
 
 Array = NDArray[np.float64]
+Z = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
 class Person:
     pid: int
     strength: float  # multiplies every force
-    rise_frac: float  # fraction of the contact spent ramping up
-    release_frac: float
+    abruptness: float  # multiplies rise and release times (< 1: abrupt)
+    pace: float  # multiplies durations
     tremor_amp: float  # relative to the force, physiological tremor
     tremor_hz: float
     jitter_amp: float  # relative slow wander of the magnitude
     dir_jitter_deg: float  # slow wander of the direction
-    link_weights: tuple[float, ...]  # over HumanConfig.links
-    s_mean: float  # preferred spot along a link's segment
-    tap_prob: float  # how often this person taps before a Stop push
-    duration_scale: float
+    aim_error_deg: float  # spread of the fixed per-episode direction error
     vertical_bias: float  # tendency to push slightly down (<0) or up (>0)
+    link_weights: tuple[float, ...]  # over HumanConfig.links
 
 
-def make_persons(cfg: HumanConfig) -> list[Person]:
-    """A fixed cast, the same in every split (drawn from person_seed, not the dataset seed)."""
-    rng = np.random.default_rng(cfg.person_seed)
+def make_persons(cfg: HumanConfig, seed: int | None = None) -> list[Person]:
+    """A fixed cast drawn from the trait distributions (person_seed by default; the persons
+    split passes new_person_seed: same distributions, other people)."""
+    tr = cfg.traits
+    rng = np.random.default_rng(cfg.person_seed if seed is None else seed)
     out = []
     for pid in range(cfg.persons):
-        w = rng.dirichlet(np.full(len(cfg.links), 0.9))
+        w = rng.dirichlet(np.full(len(cfg.links), tr.link_concentration))
         out.append(Person(
-            pid=pid, strength=float(rng.uniform(0.75, 1.3)),
-            rise_frac=float(rng.uniform(0.12, 0.3)), release_frac=float(rng.uniform(0.1, 0.3)),
-            tremor_amp=float(rng.uniform(0.02, 0.07)), tremor_hz=float(rng.uniform(7.0, 11.0)),
-            jitter_amp=float(rng.uniform(0.04, 0.12)),
-            dir_jitter_deg=float(rng.uniform(3.0, 10.0)),
+            pid=pid, strength=float(rng.uniform(*tr.strength)),
+            abruptness=float(rng.uniform(*tr.abruptness)), pace=float(rng.uniform(*tr.pace)),
+            tremor_amp=float(rng.uniform(*tr.tremor_amp)),
+            tremor_hz=float(rng.uniform(*tr.tremor_hz)),
+            jitter_amp=float(rng.uniform(*tr.jitter_amp)),
+            dir_jitter_deg=float(rng.uniform(*tr.dir_jitter_deg)),
+            aim_error_deg=float(rng.uniform(*tr.aim_error_deg)),
+            vertical_bias=float(rng.normal(0.0, tr.vertical_bias_std)),
             link_weights=tuple(float(x) for x in 0.7 * w + 0.3 / len(cfg.links)),
-            s_mean=float(rng.uniform(0.3, 0.7)), tap_prob=float(rng.uniform(0.2, 0.8)),
-            duration_scale=float(rng.uniform(0.85, 1.15)),
-            vertical_bias=float(rng.normal(0.0, 0.15)),
         ))
     return out
+
+
+@dataclass
+class Touch:
+    """One contact of the hand: a fixed point on a link, a force profile over [k_on, k_off)."""
+
+    link: int  # 0-based into panda_link1..7
+    point_local: Array  # (3,) link frame, on a surface of the link's MuJoCo geometry
+    k_on: int
+    k_off: int  # exclusive
+    force: Array  # (k_off - k_on, 3) world
 
 
 @dataclass
@@ -68,12 +85,12 @@ class HumanPlan:
     op_index: int
     person: int
     link: int  # 0-based index into panda_link1..7 (= joint index)
-    s: float  # along the link's contact segment
-    point_local: Array  # (3,) link frame, on the capsule surface
+    s: float  # the contact point projected on the estimator's segment of that link, [0,1]
+    point_local: Array  # (3,) link frame
     k_on: int
-    k_off: int  # exclusive
+    k_off: int  # exclusive: the push is released here
     force: Array  # (k_off - k_on, 3) world
-    direction: Array  # intended direction d (world, unit); Guide/Yield/Switch
+    direction: Array  # intended direction d (world, unit)
     direction_canonical: Array  # E[k_on]^T d
     frame_onset: Array  # E at onset (3,3)
     magnitude: float | None  # Guide m in [0,1]
@@ -81,7 +98,17 @@ class HumanPlan:
     speed_scale: float | None  # Slow alpha_v
     target: int | None  # Switch k
     peak_force: float
-    taps: int
+    taps: int  # resume taps after a Stop hold (0 otherwise)
+    tap_events: list[Touch] = field(default_factory=list)
+    hold: tuple[int, int] | None = None  # (release, resume start) of a Stop hold
+    reference: Reference | None = None  # the held reference (Stop), else the nominal one
+    capsule_gap: float = 0.0  # contact point's distance outside the estimator's capsule, m
+    primitive: int = -1  # which of the link's MuJoCo primitives the hand is on
+    near_hw: bool = False  # the push was placed where the arm skirts O_hw
+
+    def touches(self) -> list[Touch]:
+        push = Touch(self.link, self.point_local, self.k_on, self.k_off, self.force)
+        return [push, *self.tap_events]
 
 
 def smooth_noise(n: int, rng: np.random.Generator, width: int, dim: int = 1) -> Array:
@@ -89,8 +116,7 @@ def smooth_noise(n: int, rng: np.random.Generator, width: int, dim: int = 1) -> 
     w = np.hanning(max(width, 3))
     w /= np.sqrt((w**2).sum())
     x = rng.standard_normal((n + w.size, dim))
-    out = np.stack([np.convolve(x[:, i], w, mode="valid")[:n] for i in range(dim)], axis=1)
-    return out
+    return np.stack([np.convolve(x[:, i], w, mode="valid")[:n] for i in range(dim)], axis=1)
 
 
 def envelope(n: int, dt: float, rise: float, release: float) -> Array:
@@ -109,18 +135,99 @@ def _unit(v: Array) -> Array:
 
 
 def _rotate_random(d: Array, deg: float, rng: np.random.Generator) -> Array:
-    """d turned by a random small angle (~N(0, deg)) about a random perpendicular axis."""
+    """d turned by a random angle (~N(0, deg)) about a random perpendicular axis."""
     axis = _unit(np.cross(d, _unit(rng.standard_normal(3))))
     ang = np.deg2rad(deg) * rng.standard_normal()
     return _unit(d * np.cos(ang) + np.cross(axis, d) * np.sin(ang))
 
 
+def _yaw_rotate(d: Array, deg: float) -> Array:
+    a = np.deg2rad(deg)
+    c, s = np.cos(a), np.sin(a)
+    return _unit(np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]]))
+
+
+@dataclass(frozen=True)
+class Primitive:
+    kind: int  # mujoco geom type
+    size: Array
+    pos: Array  # in the link (body) frame
+    rot: Array  # geom frame -> body frame
+    area: float
+
+
+def link_primitives(scene: Scene) -> list[list[Primitive]]:
+    """The MuJoCo geometry a hand can touch, per link (the URDF's collision primitives, each
+    once: MJCF from URDF repeats them as visual and collision geoms)."""
+    m = scene.model
+    out: list[list[Primitive]] = []
+    for b in scene.link_body:
+        seen: set[tuple[float, ...]] = set()
+        prims = []
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] != b:
+                continue
+            kind = int(m.geom_type[g])
+            key = (kind, *np.round(m.geom_size[g], 5), *np.round(m.geom_pos[g], 5),
+                   *np.round(m.geom_quat[g], 5))
+            if key in seen or kind not in (2, 3, 5, 6):
+                continue
+            seen.add(key)
+            rot = np.empty(9)
+            mujoco.mju_quat2Mat(rot, m.geom_quat[g])
+            size = m.geom_size[g].copy()
+            if kind in (3, 5):  # capsule, cylinder: radius, half-length
+                area = 2 * np.pi * size[0] * 2 * size[1]
+            elif kind == 6:
+                area = 8 * (size[0] * size[1] + size[1] * size[2] + size[0] * size[2])
+            else:
+                area = 4 * np.pi * size[0] ** 2
+            prims.append(Primitive(kind, size, m.geom_pos[g].copy(), rot.reshape(3, 3),
+                                   float(area)))
+        out.append(prims)
+    return out
+
+
+def surface_point(prim: Primitive, f_body: Array, spread_deg: float,
+                  rng: np.random.Generator) -> Array:
+    """A point (body frame) on the primitive's surface whose outward normal opposes the force:
+    a hand can only push into a surface."""
+    fg = prim.rot.T @ f_body
+    spread = np.deg2rad(spread_deg)
+    if prim.kind in (3, 5):
+        r, half = prim.size[0], prim.size[1]
+        perp = np.hypot(fg[0], fg[1])
+        if perp > 0.35 or prim.kind == 3:
+            th = np.arctan2(-fg[1], -fg[0]) + spread * np.clip(rng.standard_normal(), -1.5, 1.5)
+            p = np.array([r * np.cos(th), r * np.sin(th), rng.uniform(-0.8, 0.8) * half])
+        else:
+            rho, ph = 0.7 * r * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+            p = np.array([rho * np.cos(ph), rho * np.sin(ph), -np.sign(fg[2]) * half])
+    elif prim.kind == 6:
+        i = int(np.argmax(np.abs(fg)))
+        p = rng.uniform(-0.8, 0.8, 3) * prim.size
+        p[i] = -np.sign(fg[i]) * prim.size[i]
+    else:
+        p = prim.size[0] * _unit(-_unit(fg) + 0.3 * rng.standard_normal(3))
+    return prim.pos + prim.rot @ p
+
+
+def project_on_segment(seg: Segment, p: Array) -> tuple[float, float]:
+    """(s in [0,1], distance outside the capsule) of a link-frame point against the estimator's
+    coarser segment-and-radius model of the link."""
+    ab = seg.b - seg.a
+    s = float(np.clip((p - seg.a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+    return s, float(np.linalg.norm(p - seg.point(s)) - seg.radius)
+
+
 class Human:
-    def __init__(self, scene: Scene, cfg: HumanConfig, dt: float) -> None:
+    def __init__(self, scene: Scene, cfg: HumanConfig, dt: float,
+                 person_seed: int | None = None) -> None:
         self.scene = scene
         self.cfg = cfg
         self.dt = dt
-        self.persons = make_persons(cfg)
+        self.persons = make_persons(cfg, person_seed)
+        self.prims = link_primitives(scene)
         self.d = mujoco.MjData(scene.model)
 
     def _link_pose(self, q: Array, link: int) -> tuple[Array, Array]:
@@ -129,118 +236,93 @@ class Human:
         b = self.scene.link_body[link]
         return self.d.xpos[b].copy(), self.d.xmat[b].reshape(3, 3).copy()
 
-    def _points_over_time(self, ref: Reference, ks: NDArray[np.int64], links: list[int],
-                          s: float) -> Array:
-        """World centreline points (len(ks), len(links), 3) along the reference motion."""
+    def _link_points(self, ref: Reference, ks: NDArray[np.int64], links: list[int]) -> Array:
+        """World points (len(ks), len(links), 3): the middle of each link's primitives."""
         out = np.empty((ks.size, len(links), 3))
-        segs = [self.scene.files.segments[ARM_LINKS[j]] for j in links]
+        mids = [np.mean([p.pos for p in self.prims[j]], axis=0) for j in links]
         for i, k in enumerate(ks):
             self.d.qpos[:7] = ref.q_ref[k]
             mujoco.mj_kinematics(self.scene.model, self.d)
-            for li, (j, sg) in enumerate(zip(links, segs, strict=True)):
+            for li, j in enumerate(links):
                 b = self.scene.link_body[j]
-                out[i, li] = self.d.xpos[b] + self.d.xmat[b].reshape(3, 3) @ sg.point(s)
+                out[i, li] = self.d.xpos[b] + self.d.xmat[b].reshape(3, 3) @ mids[li]
         return out
 
+    def _touch(self, link: int, q: Array, f_dir: Array, rng: np.random.Generator
+               ) -> tuple[Array, Array, int]:
+        """(point_local, point_world, primitive) where the hand lands for a push along f_dir."""
+        pos, rot = self._link_pose(q, link)
+        prims = self.prims[link]
+        w = np.array([p.area for p in prims])
+        i = int(rng.choice(len(prims), p=w / w.sum()))
+        p_local = surface_point(prims[i], rot.T @ f_dir, self.cfg.surface_spread_deg, rng)
+        return p_local, pos + rot @ p_local, i
+
+    # ------------------------------------------------------------------ the push
     def plan(self, operator: str, ref: Reference, lay: Layout, frames: Array, stride: int,
-             rng: np.random.Generator) -> HumanPlan:
+             rng: np.random.Generator, target: int | None = None) -> HumanPlan:
         cfg = self.cfg
+        prof = cfg.profile(operator)
         person = self.persons[int(rng.integers(len(self.persons)))]
         allowed = [k - 1 for k in cfg.links]
-        lw = np.asarray(person.link_weights)
-        s = float(np.clip(rng.normal(person.s_mean, 0.15), 0.05, 0.95))
-        of = cfg.operator_force(operator)
-        m = alpha = r_s = None
-        target = None
+        lw = np.asarray(person.link_weights) * np.asarray(prof.link_bias)
+        lw = lw / lw.sum()
 
-        # Intent parameters first; duration follows from intent and the person's pace.
-        u = rng.uniform()
+        m = alpha = r_s = None
+        u = float(rng.uniform())
         if operator == "guide":
             m = float(rng.uniform(0.1, 1.0))
             level = m
-            dur_level = 0.3 + 0.7 * m
         elif operator == "yield":
             r_s = float(rng.uniform(0.0, 1.0))
-            level = 0.3 + 0.7 * r_s
-            dur_level = u
+            level = r_s
         elif operator == "slow":
             lo, hi = cfg.speed_scale
             alpha = float(rng.uniform(lo, hi))
-            level = (hi - alpha) / max(hi - lo, 1e-9)  # slower wish -> firmer push
-            dur_level = 0.5 + 0.5 * u
-        elif operator == "stop":
-            level = u
-            dur_level = rng.uniform()
+            level = (hi - alpha) / max(hi - lo, 1e-9)  # a slower wish, a firmer push
         else:
             level = u
-            dur_level = rng.uniform()
-        dur = of.duration[0] + (of.duration[1] - of.duration[0]) * dur_level
-        dur *= person.duration_scale * rng.uniform(0.9, 1.1)
+        dur = rng.uniform(*prof.duration) * person.pace
         dur = float(np.clip(dur, *cfg.contact_duration))
         n = round(dur / self.dt)
-        mag = (of.force[0] + (of.force[1] - of.force[0]) * level) * person.strength
+        mag = (prof.force[0] + (prof.force[1] - prof.force[0]) * level) * person.strength
         mag *= rng.uniform(0.85, 1.15)
+        rise = rng.uniform(*prof.rise) * person.abruptness
+        release = rng.uniform(*prof.release) * person.abruptness
+        squeeze = min(1.0, 0.85 * dur / (rise + release))
+        rise, release = max(rise * squeeze, 0.03), max(release * squeeze, 0.03)
 
         k0, k1 = ref.motion
         span = k1 - k0
-        lo_k = k0 + int(0.08 * span)
-        hi_k = max(lo_k + 1, k1 - n - int(0.04 * span))
-        near_boundary = operator == "yield" or (operator == "guide"
-                                                and rng.uniform() < cfg.guide_near_boundary)
-        if near_boundary:
-            link, k_on = self._yield_onset(ref, lay, allowed, lw, s, lo_k, hi_k, rng)
+        lo_k = k0 + int(prof.onset[0] * span)
+        hi_k = max(lo_k + 1, min(k0 + int(prof.onset[1] * span), k1 - n - int(0.03 * span)))
+        if operator == "stop":
+            hi_k = max(lo_k + 1, min(hi_k, k0 + int(cfg.hold.latest_release * span) - n))
+        near = bool(rng.uniform() < prof.near_hw)
+        if near:
+            link, k_on = self._near_onset(ref, lay, allowed, lw, lo_k, hi_k, rng)
         else:
-            link = allowed[int(rng.choice(len(allowed), p=lw / lw.sum()))]
+            link = allowed[int(rng.choice(len(allowed), p=lw))]
             k_on = int(rng.integers(lo_k, hi_k))
         k_off = min(k_on + n, ref.t.size)
         n = k_off - k_on
 
         e_on = frames[min(k_on // stride, frames.shape[0] - 1)]
-        e1, e2, e3 = e_on[:, 0], e_on[:, 1], e_on[:, 2]
-        pos, rot = self._link_pose(ref.q_ref[k_on], link)
-        seg = self.scene.files.segments[ARM_LINKS[link]]
-        centre_w = pos + rot @ seg.point(s)
-
-        if operator in ("guide", "yield"):
-            # Both are lateral pushes of the same shape (paper Sec. V-B: they are the most
-            # confused pair). Guide picks a side freely; Yield pushes to the side that leads
-            # away from the human's operation space.
-            side = float(rng.choice([-1.0, 1.0]))
-            if operator == "yield":
-                esc = centre_w - lay.hw_centre
-                side = 1.0 if esc @ e2 >= 0 else -1.0
-            psi = np.deg2rad(np.clip(rng.normal(0.0, 20.0), -45.0, 45.0))
-            fwd = np.deg2rad(rng.normal(0.0, 10.0))
-            d = _unit(np.cos(psi) * side * e2 + np.sin(psi) * e3 + np.sin(fwd) * e1)
-        elif operator in ("slow", "stop"):
-            d = _unit(-e1)
-        else:
-            other = 1 - lay.committed
-            target = other if rng.uniform() < cfg.switch_other_prob else lay.committed
-            goal = lay.components[lay.candidates[target]]
-            to_goal = goal - centre_w
-            to_goal[2] = 0.0
-            d = _unit(to_goal)
+        centre = self._link_points(ref, np.array([k_on]), [link])[0, 0]
+        if operator == "switch" and target is None:
+            adm = [i for i in range(2) if lay.state.admissible[i]] or [0, 1]
+            target = int(adm[int(rng.integers(len(adm)))])
+        d = self._intent_direction(prof, e_on, centre, lay, target, rng)
 
         # The applied direction is the intent seen through a person: a fixed per-episode
-        # error, a personal vertical habit, then slow wander during the contact.
-        applied = _rotate_random(d, cfg.direction_noise_deg, rng)
+        # aim error, a personal vertical habit, then slow wander during the contact.
+        applied = _rotate_random(d, person.aim_error_deg, rng)
         applied = _unit(applied + np.array([0.0, 0.0, person.vertical_bias]))
         wander = smooth_noise(n, rng, int(0.25 / self.dt), 3) * np.deg2rad(person.dir_jitter_deg)
         dirs = applied + wander - (wander @ applied)[:, None] * applied
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
 
-        rise = max(person.rise_frac * dur, 0.04)
-        release = max(person.release_frac * dur, 0.04)
-        taps = 0
-        if operator == "stop":
-            rise = max(0.3 * rise, 0.04)  # decisive onset
-            if rng.uniform() < person.tap_prob:
-                taps = int(rng.integers(1, 3))
-        elif operator == "slow":
-            rise = max(rise, 0.3 * dur)  # gentle, sustained
-            release = max(release, 0.25 * dur)
-        env = self._tapped_envelope(n, dur, rise, release, taps, rng)
+        env = envelope(n, self.dt, rise, release)
         t = np.arange(n) * self.dt
         tremor = person.tremor_amp * np.sin(2 * np.pi * person.tremor_hz * t
                                             + rng.uniform(0, 2 * np.pi))
@@ -248,59 +330,99 @@ class Human:
         amp = mag * env * np.clip(1.0 + wobble + tremor, 0.2, None)
         force = dirs * amp[:, None]
 
-        # The hand presses on the side of the capsule that the force points into.
-        axis = _unit(rot @ (seg.b - seg.a))
-        perp = applied - (applied @ axis) * axis
-        if np.linalg.norm(perp) < 1e-6:
-            perp = _unit(np.cross(axis, _unit(rng.standard_normal(3))))
-        point_w = centre_w - seg.radius * _unit(perp)
-        point_local = rot.T @ (point_w - pos)
+        p_local, _, prim = self._touch(link, ref.q_ref[k_on], applied, rng)
+        s, gap = project_on_segment(self.scene.files.segments[ARM_LINKS[link]], p_local)
 
-        return HumanPlan(
-            operator=operator, op_index=OPERATORS.index(operator), person=person.pid, link=link,
-            s=s, point_local=point_local, k_on=k_on, k_off=k_off, force=force, direction=d,
-            direction_canonical=e_on.T @ d, frame_onset=e_on, magnitude=m, safety_margin=r_s,
-            speed_scale=alpha, target=target, peak_force=float(np.max(amp)), taps=taps,
+        plan = HumanPlan(
+            operator=operator, op_index=OPERATORS.index(operator), person=person.pid,
+            link=link, s=s, point_local=p_local, k_on=k_on, k_off=k_off, force=force,
+            direction=d, direction_canonical=e_on.T @ d, frame_onset=e_on, magnitude=m,
+            safety_margin=r_s, speed_scale=alpha, target=target,
+            peak_force=float(np.max(amp)), taps=0, reference=ref, capsule_gap=gap,
+            primitive=prim, near_hw=near,
         )
+        if operator == "stop":
+            self._hold_and_taps(plan, ref, person, allowed, lw, rng)
+        return plan
 
-    def _tapped_envelope(self, n: int, dur: float, rise: float, release: float, taps: int,
-                         rng: np.random.Generator) -> Array:
-        if taps == 0:
-            return envelope(n, self.dt, rise, release)
-        env = np.zeros(n)
-        k = 0
-        for _ in range(taps):
-            tap_n = int(rng.uniform(0.07, 0.14) / self.dt)
-            gap_n = int(rng.uniform(0.08, 0.15) / self.dt)
-            if k + tap_n + gap_n > n // 2:
-                break
-            env[k:k + tap_n] = rng.uniform(0.5, 0.9) * envelope(tap_n, self.dt,
-                                                                tap_n * self.dt / 2,
-                                                                tap_n * self.dt / 2)
-            k += tap_n + gap_n
-        rest = n - k
-        env[k:] = envelope(rest, self.dt, min(rise, 0.4 * rest * self.dt),
-                           min(release, 0.4 * rest * self.dt))
-        return env
+    def _intent_direction(self, prof: OperatorProfile, e_on: Array, centre: Array,
+                          lay: Layout, target: int | None, rng: np.random.Generator) -> Array:
+        h1 = _unit(e_on[:, 0] - (e_on[:, 0] @ Z) * Z)
+        h2 = np.cross(Z, h1)
+        kind = prof.direction
+        if kind == "oppose":
+            return _rotate_random(-e_on[:, 0], prof.cone_deg, rng)
+        if kind == "goal" or (kind == "lateral" and rng.uniform() < prof.toward_goal):
+            k = target if (kind == "goal" and target is not None) else int(rng.integers(2))
+            to_goal = lay.goals()[k] - centre
+            to_goal[2] = 0.0
+            d = _unit(to_goal)
+            if kind == "lateral":
+                d = _yaw_rotate(d, prof.toward_goal_error_deg * rng.standard_normal())
+            return d if prof.cone_deg <= 0 else _rotate_random(d, prof.cone_deg, rng)
+        if kind == "escape":
+            esc = centre - lay.hw_centre
+            esc[2] = 0.0
+            esc = _unit(esc)
+            away = h2 if esc @ h2 >= 0 else -h2
+            b = rng.uniform()
+            return _rotate_random(_unit(b * esc + (1 - b) * away), prof.cone_deg, rng)
+        az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
+        d = np.cos(az) * h1 + np.sin(az) * h2
+        return _rotate_random(d, prof.cone_deg, rng)
 
-    def _yield_onset(self, ref: Reference, lay: Layout, allowed: list[int], lw: Array, s: float,
-                     lo_k: int, hi_k: int, rng: np.random.Generator) -> tuple[int, int]:
-        """Yield happens where the arm skirts the human's space: pick (link, time) with
-        weight = person's link preference x closeness of that link to the boundary."""
+    def _near_onset(self, ref: Reference, lay: Layout, allowed: list[int], lw: Array,
+                    lo_k: int, hi_k: int, rng: np.random.Generator) -> tuple[int, int]:
+        """A (link, time) where that link skirts the boundary of O_hw: weight = the person's
+        link preference x closeness of the link to the boundary. Where O_hw sits along the
+        path is drawn per layout, so this is not tied to any phase of the motion."""
         ks = np.arange(lo_k, hi_k, 20)
         if ks.size == 0:
             ks = np.array([lo_k])
-        pts = self._points_over_time(ref, ks, allowed, s)
+        pts = self._link_points(ref, ks, allowed)
         gap = np.linalg.norm(pts - lay.hw_centre, axis=2) - lay.hw_radius
-        w = np.exp(-0.5 * (gap / 0.04) ** 2) * lw[None, :]
+        w = np.exp(-0.5 * (gap / self.cfg.near_hw_band) ** 2) * lw[None, :]
         w = w.ravel() + 1e-12
         idx = int(rng.choice(w.size, p=w / w.sum()))
         ti, li = divmod(idx, len(allowed))
         return allowed[li], int(ks[ti])
 
+    def _hold_and_taps(self, plan: HumanPlan, ref: Reference, person: Person,
+                       allowed: list[int], lw: Array, rng: np.random.Generator) -> None:
+        """The hold the daemon's Stop makes, after the push is released, and the person's
+        resume taps during it (their own labelled events)."""
+        hc, tr = self.cfg.hold, self.cfg.traits
+        dt = self.dt
+        ramp = round(hc.ramp_s / dt)
+        k_rel = plan.k_off
+        k = k_rel + round(rng.uniform(*hc.taps_after) / dt)
+        n_taps = int(rng.integers(tr.tap_count[0], tr.tap_count[1] + 1))
+        spans = []
+        for _ in range(n_taps):
+            n = round(rng.uniform(*tr.tap_length) / dt)
+            spans.append((k, k + n))
+            k += n + round(rng.uniform(*tr.tap_gap) / dt)
+        k_resume = spans[-1][1] + round(rng.uniform(*hc.resume_after) / dt)
+        held, k_resume = with_hold(ref, k_rel, k_resume - k_rel - ramp, ramp, dt)
+        link = allowed[int(rng.choice(len(allowed), p=lw))]
+        # A tap presses into the surface, roughly toward the arm, at a rest pose.
+        q_rest = held.q_ref[spans[0][0]]
+        pos, _ = self._link_pose(q_rest, link)
+        inward = _rotate_random(_unit(np.array([-pos[0], -pos[1], -0.5])), 25.0, rng)
+        p_local, _, _ = self._touch(link, q_rest, inward, rng)
+        peak = rng.uniform(*tr.tap_force) * person.strength
+        events = []
+        for a, b in spans:
+            env = envelope(b - a, dt, (b - a) * dt / 2, (b - a) * dt / 2)
+            events.append(Touch(link, p_local, a, b, np.outer(peak * env, inward)))
+        plan.tap_events = events
+        plan.taps = n_taps
+        plan.hold = (k_rel, k_resume)
+        plan.reference = held
+
 
 def canonical_frames(ref: Reference, stride: int) -> Array:
-    """E[t] (Eq. 8-11) at the semantic rate from the reference velocity."""
+    """E[t] (Eq. 11-14) at the semantic rate from the reference velocity."""
     return canonical.frames(ref.v_ref[::stride])
 
 
@@ -308,7 +430,8 @@ def scripted_push(scene: Scene, ref: Reference, link: int, s: float, force: Arra
                   duration_s: float, dt: float, ramp_s: float = 0.05,
                   operator: str = "guide") -> HumanPlan:
     """A deterministic push (no person, no noise) for tests and scenarios: constant world
-    force on `link` (0-based) at fraction s of its segment, on the surface the force enters."""
+    force on `link` (0-based) at fraction s of the estimator's segment, on the capsule surface
+    the force enters (the dataset's human uses the MuJoCo geometry instead)."""
     d = mujoco.MjData(scene.model)
     d.qpos[:7] = ref.q_ref[k_on]
     mujoco.mj_kinematics(scene.model, d)
@@ -331,4 +454,5 @@ def scripted_push(scene: Scene, ref: Reference, link: int, s: float, force: Arra
         force=np.outer(env, f)[: max(0, min(n, ref.t.size - k_on))], direction=fhat,
         direction_canonical=fhat, frame_onset=e, magnitude=None, safety_margin=None,
         speed_scale=None, target=None, peak_force=float(np.linalg.norm(f)), taps=0,
+        reference=ref,
     )

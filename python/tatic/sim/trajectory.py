@@ -1,7 +1,8 @@
 """Nominal Cartesian paths between layout targets, solved to joint references by IK.
 
 The path is what a motion planner would hand the executor: a lift-transit-descend arc from
-above the current component to above the committed goal, with a minimum-jerk time law and the
+above the current component to above the planner's nominal target (the committed goal, or the
+neutral waypoint between the candidates while the planner is ambiguous), with a minimum-jerk time law and the
 hand's yaw turning from one object's orientation to the next. IK runs on a σ-grid once per
 trajectory; the 1 kHz joint reference is a cubic Hermite interpolation of that grid.
 """
@@ -134,13 +135,14 @@ def plan_reference(scene: Scene, lay: Layout, cfg: TrajectoryConfig, dt: float,
     """Sample path parameters, solve IK, and return the 1 kHz reference and the σ-grid path."""
     ik = IKSolver(scene)
     _, r_ready = ik.fk(READY_Q)
-    goal = lay.candidates[lay.committed]
+    # The planner's nominal target: the committed goal, or the neutral waypoint between the
+    # candidates while it has not committed (tatic.planner.PlannerState.target).
     h0, h1 = rng.uniform(*cfg.hover_height, 2)
     arch = rng.uniform(*cfg.arch_height)
     p0 = lay.components[lay.start] + np.array([0.0, 0.0, h0])
-    p1 = lay.components[goal] + np.array([0.0, 0.0, h1])
+    p1 = np.asarray(lay.target, float) + np.array([0.0, 0.0, h1])
     y0 = float(_wrap_gripper_yaw(lay.component_yaw[lay.start]))
-    y1 = float(_wrap_gripper_yaw(lay.component_yaw[goal]))
+    y1 = float(_wrap_gripper_yaw(lay.target_yaw))
     dy = float(_wrap_gripper_yaw(y1 - y0))
 
     sg = np.linspace(0.0, 1.0, cfg.ik_waypoints)
@@ -191,3 +193,45 @@ def quat_mul_z(yaw: Array, q: Array) -> Array:
     c, s = np.cos(yaw / 2.0), np.sin(yaw / 2.0)
     w, x, y, z = q
     return np.column_stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])
+
+
+def hold_rate(n: int, k_release: int, k_resume: int, ramp: int) -> Array:
+    """Phase rate r[k] in [0, 1] of a Stop hold: 1, a cosine ramp to 0 after the release,
+    0 until the resume, a cosine ramp back to 1."""
+    r = np.ones(n)
+    k_stop = min(k_release + ramp, n)
+    r[k_release:k_stop] = 0.5 + 0.5 * np.cos(np.pi * np.arange(k_stop - k_release) / ramp)
+    r[k_stop:k_resume] = 0.0
+    k_go = min(k_resume + ramp, n)
+    r[k_resume:k_go] = 0.5 - 0.5 * np.cos(np.pi * np.arange(k_go - k_resume) / ramp)
+    return r
+
+
+def with_hold(ref: Reference, k_release: int, hold_samples: int, ramp: int,
+              dt: float) -> tuple[Reference, int]:
+    """The reference as the daemon's Stop would make it: the phase slows to rest after
+    `k_release`, stays held for `hold_samples`, then resumes; the rest of the motion is
+    unchanged, only later. Returns the new reference and the sample where resuming starts."""
+    n0 = ref.t.size
+    k_resume = k_release + ramp + hold_samples
+    # Lost phase during both ramps is ramp/2 each; extend the recording by what was lost.
+    n = n0 + hold_samples + ramp
+    r = hold_rate(n, k_release, k_resume, ramp)
+    tau = np.concatenate([[0.0], np.cumsum(r[:-1])])  # warped sample index
+    src = np.arange(n0, dtype=float)
+    tau = np.minimum(tau, n0 - 1)
+
+    def warp(a: Array, rate: bool = False) -> Array:
+        out = np.column_stack([np.interp(tau, src, a[:, j]) for j in range(a.shape[1])])
+        return out * r[:, None] if rate else out
+
+    quat = warp(ref.quat_ref)
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    sigma = np.interp(tau, src, ref.sigma)
+    m0, m1 = ref.motion
+    new = Reference(t=np.arange(n) * dt, sigma=sigma, x_ref=warp(ref.x_ref), quat_ref=quat,
+                    v_ref=warp(ref.v_ref, True), q_ref=warp(ref.q_ref),
+                    qd_ref=warp(ref.qd_ref, True),
+                    motion=(m0, m1 + hold_samples + ramp if m1 > k_release else m1),
+                    length=ref.length)
+    return new, k_resume

@@ -1,0 +1,464 @@
+//! Contact evidence accumulated over a whole contact, on the surface of each link's capsule.
+//!
+//! Why: one 20-sample window rarely identifies the touched link or the point (links 1-3 have
+//! fewer joints than unknowns, links 6 and 7 fit each other's pushes). Two physical facts add
+//! constraints. The contact point stays fixed on the link while q changes, so every window of
+//! the contact constrains the same point; and a person pushes *into* the surface, so the force
+//! lies in a friction cone around the inward normal (the idea of the Contact Particle Filter,
+//! Manuelli & Tedrake 2016). A grasp-and-pull is kept as a second hypothesis with a penalty.
+//!
+//! How: for each link, each window is reduced to the normal equations of the whitened
+//! least-squares problem tau = J(p)^T f, as a polynomial in the contact point p (link frame):
+//! with x = (1, p), the rows are g(p) = sum_i x_i G_i, so P(p) = sum_ik x_i x_k S_ik and
+//! b(p) = sum_i x_i beta_i. Each window's cost is then evaluated on a fixed grid of surface
+//! points (a 3x3 solve each, independent of the window length) and added, with a forgetting
+//! factor, to a running cost per (link, point). The running minimum per link is the link's
+//! evidence, and a tempered softmax over links is the posterior. The force is re-fitted per
+//! window (a person's push changes over a contact), the point is not.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::dynamics::Data;
+use crate::model::{JointKind, Model};
+use crate::spatial::Vec3;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurfaceOptions {
+    /// Friction-cone half-angle around the inward normal (rad).
+    pub cone_angle: f64,
+    /// Cost (noise units, per window) that the unconstrained grasp/pull hypothesis pays.
+    pub pull_penalty: f64,
+    /// Per-window forgetting factor of the accumulated costs, in (0, 1].
+    pub forget: f64,
+    /// Cost per window per joint in the candidate's chain: prefers the proximal link when two
+    /// explain the torques equally well (a distal link has more columns to fit noise with).
+    pub link_penalty: f64,
+    /// Tempering of the accumulated costs in the posterior (residuals are correlated in time,
+    /// so one window carries far fewer independent samples than its length).
+    pub temperature: f64,
+    /// Grid points along the segment and around it.
+    pub n_s: usize,
+    pub n_phi: usize,
+    pub f_max: f64,
+    pub reg: f64,
+}
+
+impl Default for SurfaceOptions {
+    fn default() -> Self {
+        Self {
+            cone_angle: 45f64.to_radians(),
+            pull_penalty: 20.0,
+            forget: 0.95,
+            link_penalty: 1.0,
+            temperature: 20.0,
+            n_s: 11,
+            n_phi: 16,
+            f_max: 150.0,
+            reg: 1e-6,
+        }
+    }
+}
+
+/// A window reduced to polynomial normal equations in the contact point.
+#[derive(Clone, Copy, Debug)]
+struct PolyNormal {
+    /// S[i][k] = sum over rows of G_i G_k^T (x_0 = 1, x_1..3 = p).
+    s: [[Matrix3<f64>; 4]; 4],
+    beta: [Vector3<f64>; 4],
+    c: f64,
+}
+
+impl Default for PolyNormal {
+    fn default() -> Self {
+        Self { s: [[Matrix3::zeros(); 4]; 4], beta: [Vector3::zeros(); 4], c: 0.0 }
+    }
+}
+
+impl PolyNormal {
+    #[inline]
+    fn at(&self, p: &Vec3) -> (Matrix3<f64>, Vector3<f64>) {
+        let x = [1.0, p.x, p.y, p.z];
+        let mut pm = Matrix3::zeros();
+        let mut b = Vector3::zeros();
+        for i in 0..4 {
+            b += self.beta[i] * x[i];
+            pm += self.s[i][i] * (x[i] * x[i]);
+            for k in i + 1..4 {
+                let m = self.s[i][k] * (x[i] * x[k]);
+                pm += m + m.transpose();
+            }
+        }
+        (pm, b)
+    }
+}
+
+/// A candidate contact point on a link's capsule, in link coordinates.
+#[derive(Clone, Copy, Debug)]
+struct GridPoint {
+    p: Vec3,
+    /// Unit inward normal (the direction a push points).
+    n: Vec3,
+    s: f64,
+    phi: f64,
+    /// (i_s, i_phi) on the cylinder; None on the end caps.
+    ij: Option<(usize, usize)>,
+}
+
+/// Per-window fit of the force at a fixed point: cone-constrained push or free pull.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointFit {
+    /// Force in the link frame (N).
+    pub f: Vec3,
+    pub cost: f64,
+    pub push: bool,
+}
+
+/// The estimate at the posterior's pick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceEstimate {
+    pub link: usize,
+    /// Position along the segment, 0 = a, 1 = b (beyond [0, 1] on the end caps).
+    pub s: f64,
+    /// Angle around the segment (rad), from the link frame axis most perpendicular to it.
+    pub angle: f64,
+    pub point_link: Vec3,
+    /// Force of the latest window, link frame.
+    pub f_link: Vec3,
+    /// Cost of the latest window at that point (noise units).
+    pub cost: f64,
+    pub push: bool,
+}
+
+fn perp_basis(d: &Vec3) -> (Vec3, Vec3) {
+    let d = if d.norm() > 1e-12 { d.normalize() } else { Vec3::z() };
+    // The link axis least aligned with d gives a well-conditioned first perpendicular.
+    let mut e = Vec3::x();
+    if d.y.abs() < d.x.abs().min(d.z.abs()) {
+        e = Vec3::y();
+    } else if d.z.abs() < d.x.abs().min(d.y.abs()) {
+        e = Vec3::z();
+    } else if d.x.abs() > 0.9 {
+        e = Vec3::y();
+    }
+    let u = (e - d * d.dot(&e)).normalize();
+    let v = d.cross(&u);
+    (u, v)
+}
+
+fn grid_for(model: &Model, link: usize, n_s: usize, n_phi: usize) -> Vec<GridPoint> {
+    let seg = model.contact[link];
+    let d = seg.b - seg.a;
+    let len = d.norm();
+    let (u, v) = perp_basis(&d);
+    let axis = if len > 1e-12 { d / len } else { Vec3::z() };
+    let r = seg.radius;
+    let mut out = Vec::with_capacity(n_s * n_phi + 2 * (n_phi + 1));
+    for i in 0..n_s {
+        let s = if n_s == 1 { 0.5 } else { i as f64 / (n_s - 1) as f64 };
+        for j in 0..n_phi {
+            let phi = 2.0 * std::f64::consts::PI * j as f64 / n_phi as f64;
+            let radial = u * phi.cos() + v * phi.sin();
+            out.push(GridPoint { p: seg.point(s) + radial * r, n: -radial, s, phi, ij: Some((i, j)) });
+        }
+    }
+    // End caps: a ring at 45 degrees and the pole, at each end.
+    let ds = if len > 1e-12 { r / len } else { 0.0 };
+    for (end, sign) in [(seg.a, -1.0), (seg.b, 1.0)] {
+        let s_end = if sign < 0.0 { 0.0 } else { 1.0 };
+        for j in 0..n_phi {
+            let phi = 2.0 * std::f64::consts::PI * j as f64 / n_phi as f64;
+            let radial = (u * phi.cos() + v * phi.sin()) * std::f64::consts::FRAC_1_SQRT_2
+                + axis * (sign * std::f64::consts::FRAC_1_SQRT_2);
+            out.push(GridPoint {
+                p: end + radial * r,
+                n: -radial,
+                s: s_end + sign * ds * std::f64::consts::FRAC_1_SQRT_2,
+                phi,
+                ij: None,
+            });
+        }
+        out.push(GridPoint {
+            p: end + axis * (sign * r),
+            n: -axis * sign,
+            s: s_end + sign * ds,
+            phi: 0.0,
+            ij: None,
+        });
+    }
+    out
+}
+
+/// Euclidean projection onto the cone {f : f.n >= |f| cos(angle)}.
+#[inline]
+fn project_cone(f: &Vec3, n: &Vec3, tan_a: f64) -> Vec3 {
+    let a = f.dot(n);
+    let perp = f - n * a;
+    let rho = perp.norm();
+    if rho <= a * tan_a {
+        return *f;
+    }
+    if tan_a * rho <= -a {
+        return Vec3::zeros();
+    }
+    let t = (a + rho * tan_a) / (1.0 + tan_a * tan_a);
+    n * t + perp * (t * tan_a / rho.max(1e-300))
+}
+
+#[inline]
+fn cost_of(pm: &Matrix3<f64>, b: &Vector3<f64>, c: f64, f: &Vec3) -> f64 {
+    (0.5 * (c - 2.0 * f.dot(b) + f.dot(&(pm * f)))).max(0.0)
+}
+
+#[inline]
+fn clamp_norm(mut f: Vec3, f_max: f64) -> Vec3 {
+    let n = f.norm();
+    if n > f_max {
+        f *= f_max / n;
+    }
+    f
+}
+
+fn fit_point(normal: &PolyNormal, g: &GridPoint, opts: &SurfaceOptions, tan_a: f64) -> PointFit {
+    let (pm, b) = normal.at(&g.p);
+    let reg = pm + Matrix3::identity() * opts.reg;
+    let free = reg.try_inverse().map_or_else(Vector3::zeros, |inv| inv * b);
+    let free = if free.iter().all(|x| x.is_finite()) { clamp_norm(free, opts.f_max) } else { Vec3::zeros() };
+    let push_f = clamp_norm(project_cone(&free, &g.n, tan_a), opts.f_max);
+    let c_push = cost_of(&pm, &b, normal.c, &push_f);
+    let c_pull = cost_of(&pm, &b, normal.c, &free) + opts.pull_penalty;
+    if c_push <= c_pull {
+        PointFit { f: push_f, cost: c_push, push: true }
+    } else {
+        PointFit { f: free, cost: c_pull, push: false }
+    }
+}
+
+/// Running evidence over (link, surface point) for one contact.
+#[derive(Clone, Debug)]
+pub struct SurfaceEvidence {
+    opts: SurfaceOptions,
+    tan_a: f64,
+    grids: Vec<Vec<GridPoint>>,
+    /// Accumulated cost per link and grid point.
+    acc: Vec<Vec<f64>>,
+    /// Accumulated link penalty (same forgetting as the costs).
+    penalty: Vec<f64>,
+    latest: Vec<PolyNormal>,
+    posterior: Vec<f64>,
+    evidence: Vec<f64>,
+    windows: usize,
+    /// Per-sample scratch: joint axes and origins in the world.
+    z: Vec<Vec3>,
+    o: Vec<Vec3>,
+}
+
+impl SurfaceEvidence {
+    pub fn new(model: &Model, opts: SurfaceOptions) -> Self {
+        let n = model.dof();
+        let grids: Vec<Vec<GridPoint>> = (0..n).map(|l| grid_for(model, l, opts.n_s, opts.n_phi)).collect();
+        let acc = grids.iter().map(|g| vec![0.0; g.len()]).collect();
+        Self {
+            tan_a: opts.cone_angle.tan(),
+            opts,
+            grids,
+            acc,
+            penalty: vec![0.0; n],
+            latest: vec![PolyNormal::default(); n],
+            posterior: vec![0.0; n],
+            evidence: vec![0.0; n],
+            windows: 0,
+            z: vec![Vec3::zeros(); n],
+            o: vec![Vec3::zeros(); n],
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.acc.iter_mut().for_each(|a| a.iter_mut().for_each(|x| *x = 0.0));
+        self.penalty.iter_mut().for_each(|x| *x = 0.0);
+        self.posterior.iter_mut().for_each(|x| *x = 0.0);
+        self.windows = 0;
+    }
+
+    pub fn windows(&self) -> usize {
+        self.windows
+    }
+
+    /// Posterior over links (sums to 1 after the first window; zeros before).
+    pub fn posterior(&self) -> &[f64] {
+        &self.posterior
+    }
+
+    /// Adds one window. `rows` yields (q, tau_ext); `w` are the whitening weights (W_tau).
+    /// `data` is scratch (forward kinematics is recomputed per row).
+    pub fn add_window<'a>(
+        &mut self,
+        model: &Model,
+        data: &mut Data,
+        rows: impl Iterator<Item = (&'a [f64], &'a [f64])>,
+        w: &[f64],
+    ) {
+        let n = model.dof();
+        for l in 0..n {
+            self.latest[l] = PolyNormal::default();
+        }
+        for (q, tau) in rows {
+            crate::dynamics::forward_kinematics(model, data, q);
+            for j in 0..n {
+                let b = &model.bodies[j];
+                let m = &data.o_m_i[j];
+                self.z[j] = m.rot * b.axis;
+                self.o[j] = m.pos;
+            }
+            let c_row: f64 = (0..n).map(|j| (w[j] * tau[j]).powi(2)).sum();
+            for l in 0..n {
+                let ml = &data.o_m_i[l];
+                let rt = ml.rot.transpose();
+                let acc = &mut self.latest[l];
+                acc.c += c_row;
+                for j in 0..=l {
+                    let wj = w[j];
+                    if wj == 0.0 {
+                        continue;
+                    }
+                    let zl = rt * self.z[j] * wj;
+                    let g: [Vec3; 4] = match model.bodies[j].kind {
+                        JointKind::Revolute => {
+                            let ol = rt * (self.o[j] - ml.pos);
+                            [ol.cross(&zl), zl.cross(&Vec3::x()), zl.cross(&Vec3::y()), zl.cross(&Vec3::z())]
+                        }
+                        JointKind::Prismatic => [zl, Vec3::zeros(), Vec3::zeros(), Vec3::zeros()],
+                    };
+                    let t = tau[j] * wj;
+                    for i in 0..4 {
+                        acc.beta[i] += g[i] * t;
+                        for k in i..4 {
+                            acc.s[i][k] += g[i] * g[k].transpose();
+                        }
+                    }
+                }
+            }
+        }
+        let lam = if self.windows == 0 { 0.0 } else { self.opts.forget };
+        for l in 0..n {
+            let normal = self.latest[l];
+            let mut best = f64::INFINITY;
+            for (gi, g) in self.grids[l].iter().enumerate() {
+                let c = fit_point(&normal, g, &self.opts, self.tan_a).cost;
+                let a = lam * self.acc[l][gi] + c;
+                self.acc[l][gi] = a;
+                best = best.min(a);
+            }
+            self.penalty[l] = lam * self.penalty[l] + self.opts.link_penalty * (l + 1) as f64;
+            self.evidence[l] = best + self.penalty[l];
+        }
+        self.windows += 1;
+        let e_min = self.evidence.iter().copied().fold(f64::INFINITY, f64::min);
+        let t = self.opts.temperature.max(1e-12);
+        let mut z = 0.0;
+        for l in 0..n {
+            let p = (-(self.evidence[l] - e_min) / t).exp();
+            self.posterior[l] = p;
+            z += p;
+        }
+        for p in self.posterior.iter_mut() {
+            *p /= z;
+        }
+    }
+
+    /// Accumulated evidence per link (min accumulated cost + link penalty; noise units).
+    pub fn evidence(&self) -> &[f64] {
+        &self.evidence
+    }
+
+    /// Link with the highest posterior.
+    pub fn pick(&self) -> Option<usize> {
+        if self.windows == 0 {
+            return None;
+        }
+        let mut best = 0;
+        for l in 1..self.posterior.len() {
+            if self.posterior[l] > self.posterior[best] {
+                best = l;
+            }
+        }
+        Some(best)
+    }
+
+    /// The accumulated-cost minimum on `link`, refined between grid points by a parabola in s
+    /// and in the angle, with the latest window's force at that point.
+    pub fn estimate(&self, model: &Model, link: usize) -> Option<SurfaceEstimate> {
+        if self.windows == 0 {
+            return None;
+        }
+        let grid = &self.grids[link];
+        let acc = &self.acc[link];
+        let (gi, _) =
+            acc.iter().enumerate().fold((0, f64::INFINITY), |b, (i, &c)| if c < b.1 { (i, c) } else { b });
+        let g = grid[gi];
+        let mut point = g;
+        if let Some((i, j)) = g.ij {
+            let (ns, nphi) = (self.opts.n_s, self.opts.n_phi);
+            let at = |i: usize, j: usize| acc[i * nphi + j];
+            let c0 = at(i, j);
+            let mut s = g.s;
+            if i > 0 && i + 1 < ns {
+                s += parabola(at(i - 1, j), c0, at(i + 1, j)) / (ns - 1) as f64;
+            }
+            let phi = g.phi
+                + parabola(at(i, (j + nphi - 1) % nphi), c0, at(i, (j + 1) % nphi))
+                    * 2.0
+                    * std::f64::consts::PI
+                    / nphi as f64;
+            let seg = model.contact[link];
+            let (u, v) = perp_basis(&(seg.b - seg.a));
+            let radial = u * phi.cos() + v * phi.sin();
+            point = GridPoint { p: seg.point(s) + radial * seg.radius, n: -radial, s, phi, ij: g.ij };
+        }
+        let fit = fit_point(&self.latest[link], &point, &self.opts, self.tan_a);
+        Some(SurfaceEstimate {
+            link,
+            s: point.s,
+            angle: point.phi,
+            point_link: point.p,
+            f_link: fit.f,
+            cost: fit.cost,
+            push: fit.push,
+        })
+    }
+}
+
+/// Offset in [-0.5, 0.5] grid steps of the vertex of the parabola through three points.
+#[inline]
+fn parabola(cm: f64, c0: f64, cp: f64) -> f64 {
+    let den = cm - 2.0 * c0 + cp;
+    if den > 1e-300 {
+        (0.5 * (cm - cp) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cone_projection_is_idempotent_and_inside() {
+        let n = Vec3::z();
+        let tan_a = 1.0;
+        for f in [Vec3::new(1.0, 0.0, 2.0), Vec3::new(3.0, 1.0, 0.5), Vec3::new(0.1, 0.0, -5.0)] {
+            let p = project_cone(&f, &n, tan_a);
+            let p2 = project_cone(&p, &n, tan_a);
+            assert!((p - p2).norm() < 1e-12);
+            let perp = (p - n * p.dot(&n)).norm();
+            assert!(perp <= p.dot(&n) * tan_a + 1e-12);
+        }
+    }
+
+    #[test]
+    fn parabola_vertex() {
+        // c(x) = (x - 0.3)^2 sampled at -1, 0, 1.
+        let off = parabola(1.69, 0.09, 0.49);
+        assert!((off - 0.3).abs() < 1e-12);
+    }
+}

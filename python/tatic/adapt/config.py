@@ -1,0 +1,47 @@
+"""Deployment bounds of the adaptation layer (Sec. IV-F): every knob, with its default.
+
+The model's outputs are normalised (taxonomy.ParamDomain); these are the physical limits they
+are mapped into. Whatever the model emits, no command leaves these bounds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tatic.errors import TaticError
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    # Guide, Eq. 26-30
+    m_max: float = 0.08  # m: displacement of a full-magnitude Guide (Eq. 27)
+    deadband: float = 0.002  # m: increments below this are held back (epsilon)
+    beta: float = 5.0  # 1/m: horizon H* = min(beta |dx_sem|, 1 - sigma_r) in path phase (Eq. 29)
+    min_horizon: float = 0.08  # path phase: a tiny push still bends a visible stretch
+    # Yield, Eq. 31: r_bar = r_min + r_hat (r_max - r_min)
+    r_min: float = 0.04  # m
+    r_max: float = 0.14  # m
+    yield_margin: float = 0.02  # m: the path is laid this far outside the inflated zone
+    yield_lead: float = 0.06  # path phase over which the detour blends in from "now"
+    # Slow, Eq. 32
+    alpha_min: float = 0.2
+    alpha_max: float = 1.0
+    slow_tau: float = 0.25  # s: first-order low-pass on the clipped scale
+    # Nominal motion between targets
+    hover_height: float = 0.14  # m above a component
+    arch_height: float = 0.05  # m extra lift mid-path
+    mean_speed: float = 0.14  # m/s along the path
+    min_motion_s: float = 3.0
+    waypoints: int = 101
+    ambiguous_speed: float = 0.6  # speed scale while heading to the neutral waypoint
+
+    def validate(self, where: str) -> None:
+        w = where or "adapt"
+        if not (self.m_max > 0 and self.deadband >= 0 and self.beta > 0):
+            raise TaticError(f"config: [{w}] m_max and beta must be > 0, deadband >= 0")
+        if not 0 <= self.r_min <= self.r_max:
+            raise TaticError(f"config: [{w}] need 0 <= r_min <= r_max")
+        if not 0 < self.alpha_min <= self.alpha_max <= 1.0:
+            raise TaticError(f"config: [{w}] need 0 < alpha_min <= alpha_max <= 1")
+        if self.slow_tau < 0 or self.waypoints < 5:
+            raise TaticError(f"config: [{w}] slow_tau must be >= 0 and waypoints >= 5")

@@ -1,0 +1,108 @@
+"""`tatic daemon` (also `tatic-daemon`) and `tatic demo`."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from typing import Any
+
+from tatic.errors import TaticError
+
+
+def _daemon_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", help="TOML file over the shipped defaults (docs/daemon.md)")
+    p.add_argument("--listen", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help="listen endpoint (repeatable; replaces the config's)")
+    p.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help="connect endpoint (repeatable; replaces the config's)")
+    p.add_argument("--robot", help="robot name: keys live under tatic/ROBOT/")
+    p.add_argument("--engine", choices=("auto", "model", "rule"), help="intent engine")
+    p.add_argument("--model", help="intent model file (default: the shipped one)")
+    p.add_argument("--task", help="a tatic.task/1 JSON file (else it arrives on {prefix}/task)")
+    p.add_argument("--events", help="also append every intent event to this JSON-lines file")
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    svc: dict[str, Any] = {}
+    net: dict[str, Any] = {}
+    if args.listen:
+        net["listen"] = args.listen
+    if args.connect:
+        net["connect"] = args.connect
+        if not args.listen:
+            net["listen"] = []
+    for key, val in (("robot", args.robot), ("engine", args.engine), ("model", args.model),
+                     ("task_file", args.task), ("log_events", args.events)):
+        if val is not None:
+            svc[key] = val
+    out: dict[str, Any] = {}
+    if svc:
+        out["service"] = svc
+    if net:
+        out["network"] = net
+    return out
+
+
+def run_daemon(args: argparse.Namespace) -> int:
+    from tatic.daemon.config import load_config
+    from tatic.daemon.service import Daemon
+
+    cfg = load_config(args.config, _overrides(args))
+    d = Daemon(cfg)
+    d.start()
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    st = d.status()
+    print(f"tatic daemon: {d.prefix} on {', '.join(cfg.network.listen + cfg.network.connect)}"
+          f", engine {st['model_id']}" + (f" (degraded: {'; '.join(st['degraded'])})"
+                                          if st["degraded"] else ""), flush=True)
+    done.wait()
+    d.stop()
+    c = d.c
+    print(f"tatic daemon: stopped after {c.processed} samples, {c.semantic_steps} semantic "
+          f"steps, {c.commits} commits, drops {c.queue_drops}", flush=True)
+    return 0
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    from tatic.daemon.demo import demo
+
+    return demo(args.scenario, args.seed, args.out, quiet=args.quiet,
+                ignore_commands=args.ignore_commands, engine=args.engine)
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("daemon", help="the tatic service: state in, intent and commands "
+                              "out, over Zenoh (loopback)")
+    _daemon_args(p)
+    p.set_defaults(handler=run_daemon)
+    d = subparsers.add_parser("demo", help="closed loop on loopback: `tatic sim` + `tatic "
+                              "daemon` play a scenario, then a report")
+    d.add_argument("--scenario", help="scenario TOML (default: the shipped one)")
+    d.add_argument("--seed", type=int, default=None,
+                   help="randomize the scenario's corrections with this seed")
+    d.add_argument("--out", default="tatic-out/demo", help="report directory")
+    d.add_argument("--engine", choices=("auto", "model", "rule"), default="auto")
+    d.add_argument("--ignore-commands", action="store_true",
+                   help="the robot ignores adaptation commands (a control run)")
+    d.add_argument("--quiet", action="store_true")
+    d.set_defaults(handler=run_demo)
+
+
+def daemon_main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="tatic-daemon", description="the tatic service")
+    _daemon_args(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run_daemon(args)
+    except TaticError as exc:
+        print(f"tatic-daemon: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(daemon_main())

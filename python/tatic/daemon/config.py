@@ -1,0 +1,84 @@
+"""`tatic daemon` settings: shipped defaults (configs/daemon.toml), a user file on top."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tatic import config as tconfig
+from tatic.adapt.config import AdaptConfig
+from tatic.adapt.stop import TapConfig
+from tatic.errors import TaticError
+from tatic.planner import PlannerParams
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    connect: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    robot: str = "arm0"
+    prefix: str = ""  # empty: tatic/{robot}
+    queue_size: int = 4096  # state messages buffered between the Zenoh callback and the worker
+    stale_ms: float = 50.0  # no valid state for this long -> hold + degraded
+    heartbeat_hz: float = 20.0
+    semantic_stride: int = 20  # 1 kHz samples per semantic step
+    engine: str = "auto"  # "model": the shipped/`model` TCN; "rule": the baseline; "auto"
+    model: str = ""  # path to a model (.safetensors/.json); empty: the shipped one
+    task_file: str = ""  # a tatic.task/1 JSON file; else the task arrives on {prefix}/task
+    dwell_s: float = 0.6  # time at a component before the next subtask
+    log_events: str = ""  # optional JSON-lines file of every published intent event
+
+    def validate(self, where: str) -> None:
+        if self.engine not in ("auto", "model", "rule"):
+            raise TaticError(f"config: {where}.engine must be auto, model or rule")
+        if self.queue_size < 1 or self.semantic_stride < 1:
+            raise TaticError(f"config: {where} queue_size and semantic_stride must be >= 1")
+        if not self.stale_ms > 0 or not self.heartbeat_hz > 0:
+            raise TaticError(f"config: {where} stale_ms and heartbeat_hz must be > 0")
+
+    @property
+    def key_prefix(self) -> str:
+        return self.prefix or f"tatic/{self.robot}"
+
+
+@dataclass(frozen=True)
+class RuleConfig:
+    """The rule baseline (used when no trained model is available; see docs/daemon.md)."""
+
+    min_force: float = 6.0  # N: no decision before the push is this firm
+    oppose_cos: float = 0.6  # force against the motion (cos to -e1) above this: Slow/Stop
+    stop_force: float = 22.0  # N peak: Stop above, Slow below
+    near_hw: float = 0.22  # m outside R_hw within which a lateral push escaping O_hw is Yield
+    escape_cos: float = 0.3
+    goal_cos: float = 0.6  # alignment with a candidate goal (at an ambiguous state): Switch
+    goal_gap: float = 0.3
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    service: ServiceConfig = field(default_factory=ServiceConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    estimator: dict[str, Any] = field(default_factory=dict)
+    adapt: AdaptConfig = field(default_factory=AdaptConfig)
+    tap: TapConfig = field(default_factory=TapConfig)
+    rule: RuleConfig = field(default_factory=RuleConfig)
+    planner: PlannerParams = field(default_factory=PlannerParams)
+
+
+def default_config_path() -> Path:
+    return Path(__file__).resolve().parent / "configs" / "daemon.toml"
+
+
+def load_config(path: str | Path | None = None,
+                overrides: dict[str, Any] | None = None) -> DaemonConfig:
+    data = tconfig.load_toml(default_config_path())
+    if path:
+        data = tconfig.merge(data, tconfig.load_toml(path))
+    if overrides:
+        data = tconfig.merge(data, overrides)
+    return tconfig.from_dict(DaemonConfig, data)

@@ -1,0 +1,132 @@
+"""`tatic demo`: `tatic daemon` and `tatic sim` as separate processes on loopback, a report.
+
+The demo process itself is a third Zenoh peer: it records the intent and contact streams the
+way any subscriber would (those recordings are what the report scores), asks the daemon for
+its status at the end, and shuts both processes down.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from tatic.daemon.net import endpoint, free_port, open_session
+from tatic.errors import TaticError
+
+
+def _spawn(args: list[str], log: Path) -> subprocess.Popen[str]:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "tatic", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)
+
+
+def _pump(proc: subprocess.Popen[str], log: Path, echo: bool, prefix: str) -> threading.Thread:
+    def run() -> None:
+        assert proc.stdout is not None
+        with log.open("w") as fh:
+            for line in proc.stdout:
+                fh.write(line)
+                fh.flush()
+                if echo:
+                    print(f"  [{prefix}] {line.rstrip()}", flush=True)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t
+
+
+def _stop(proc: subprocess.Popen[str]) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return int(proc.returncode)
+
+
+def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
+         ignore_commands: bool = False, engine: str = "auto",
+         sim_timeout_s: float = 400.0) -> int:
+    t0 = time.monotonic()
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name in ("events.jsonl", "contact.jsonl", "summary.json", "status.json"):
+        (out_dir / name).unlink(missing_ok=True)
+    ep = endpoint(free_port())
+    say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+    say(f"tatic demo: daemon and sim on {ep} (loopback), report in {out_dir}/")
+    daemon = _spawn(["daemon", "--listen", ep, "--engine", engine], out_dir / "daemon.log")
+    pumps = [_pump(daemon, out_dir / "daemon.log", not quiet, "daemon")]
+    events: list[bytes] = []
+    contacts: list[bytes] = []
+    z = open_session(connect=[ep])
+    sim = None
+    try:
+        prefix = "tatic/arm0"
+        subs = [z.declare_subscriber(f"{prefix}/intent",
+                                     lambda s: events.append(s.payload.to_bytes())),
+                z.declare_subscriber(f"{prefix}/contact",
+                                     lambda s: contacts.append(s.payload.to_bytes()))]
+        deadline = time.monotonic() + 120.0
+        while not list(z.liveliness().get(f"{prefix}/alive/daemon")):
+            if daemon.poll() is not None:
+                raise TaticError(f"the daemon exited (code {daemon.returncode}); see "
+                                 f"{out_dir / 'daemon.log'}")
+            if time.monotonic() > deadline:
+                raise TaticError("the daemon did not come up within 120 s")
+            time.sleep(0.2)
+        args = ["sim", "--connect", ep, "--out", str(out_dir)]
+        if scenario:
+            args += ["--scenario", scenario]
+        if seed is not None:
+            args += ["--seed", str(seed)]
+        if ignore_commands:
+            args += ["--ignore-commands"]
+        say("tatic demo: daemon up; starting the simulated arm (lockstep) and the scenario")
+        sim = _spawn(args, out_dir / "sim.log")
+        pumps.append(_pump(sim, out_dir / "sim.log", not quiet, "sim"))
+        try:
+            sim.wait(timeout=sim_timeout_s)
+        except subprocess.TimeoutExpired:
+            _stop(sim)
+            raise TaticError(f"the sim did not finish within {sim_timeout_s:.0f} s") from None
+        if sim.returncode != 0:
+            raise TaticError(f"the sim failed (code {sim.returncode}); see "
+                             f"{out_dir / 'sim.log'}")
+        time.sleep(0.3)  # the last events in flight
+        status: dict[str, Any] = {}
+        for reply in z.get(f"{prefix}/status", timeout=5.0):
+            if reply.ok is not None:
+                status = json.loads(reply.ok.payload.to_bytes())
+        (out_dir / "status.json").write_text(json.dumps(status, indent=1))
+        for s in subs:
+            s.undeclare()
+    finally:
+        z.close()
+        if sim is not None:
+            _stop(sim)
+        code = _stop(daemon)
+        for p in pumps:
+            p.join(timeout=2.0)
+    (out_dir / "events.jsonl").write_bytes(b"".join(e + b"\n" for e in events))
+    (out_dir / "contact.jsonl").write_bytes(b"".join(c + b"\n" for c in contacts))
+    from tatic.daemon.report import build
+
+    summary = build(out_dir, {"wall_s": round(time.monotonic() - t0, 1),
+                              "daemon_exit_code": code})
+    say(f"tatic demo: success_rate {summary['success_rate']:.2f} over "
+        f"{len(summary['corrections'])} corrections (engine {summary['model_id']}); "
+        f"{summary['wall_s']:.0f} s wall; open {out_dir / 'index.html'}")
+    for r in summary["corrections"]:
+        say(f"  {r['intended']:>6} -> {r['committed'] or '-':>6}  adapted={r['adapted']}  "
+            + ", ".join(f"{k}={v}" for k, v in r["detail"].items()))
+    return 0

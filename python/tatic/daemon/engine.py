@@ -1,0 +1,131 @@
+"""Intent engines: the shipped TCN (tatic.intent) or, when none is available, a rule baseline.
+
+Both consume the same streaming features (tatic.features.online) and emit the same output
+record (probs, target_probs, direction, magnitude, speed_scale, safety_margin), so the daemon
+does not care which one runs; `status` and every summary name the engine's `model_id`.
+
+The rule baseline is a transparent physics reading of one push, not a trained model: a force
+against the motion is Slow or Stop (by its peak), a lateral push escaping the nearby human
+space is Yield, a push aligned with one candidate goal at an ambiguous planner state is
+Switch, anything else is Guide. It exists so the system runs end to end before (or without)
+a trained model, and as the floor a trained model must beat.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tatic.daemon.config import DaemonConfig, RuleConfig
+from tatic.errors import TaticError
+from tatic.features.online import FeatureStep
+from tatic.features.spec import FeatureSpec
+from tatic.intent.decision import DecisionParams
+from tatic.taxonomy import GUIDE, N_OPERATORS, SLOW, STOP, SWITCH, YIELD
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Output:
+    probs: Array
+    target_probs: Array
+    direction: Array
+    magnitude: float
+    speed_scale: float
+    safety_margin: float
+
+
+class Engine(Protocol):
+    model_id: str
+    spec: FeatureSpec
+    decision: DecisionParams
+
+    def reset(self) -> None: ...
+    def step(self, fs: FeatureStep) -> Any: ...
+
+
+class ModelEngine:
+    def __init__(self, path: str | None, est_config: dict[str, Any]) -> None:
+        from tatic.intent import load
+
+        self.model = load(path or None, estimator_config=est_config)
+        self.model_id = self.model.model_id
+        self.spec = self.model.spec
+        self.decision = self.model.decision
+        self._stream = self.model.stream()
+
+    def reset(self) -> None:
+        self._stream.reset()
+
+    def step(self, fs: FeatureStep) -> Any:
+        return self._stream.step(fs.x)
+
+
+class RuleEngine:
+    model_id = "rule-baseline/1"
+
+    def __init__(self, cfg: RuleConfig, speed_range: tuple[float, float] = (0.2, 0.8)) -> None:
+        self.cfg = cfg
+        self.spec = FeatureSpec()
+        self.decision = DecisionParams(threshold=0.6, smoothing=0.5, min_steps=6, max_steps=50)
+        names = self.spec.all_names
+        self._i = {n: names.index(n) for n in names}
+        self.speed_range = speed_range
+        self.reset()
+
+    def reset(self) -> None:
+        self.peak = 0.0
+        self.prev_f = 0.0
+        self.dir_sum = np.zeros(3)
+
+    def step(self, fs: FeatureStep) -> Output:
+        x, i, c = fs.x_all, self._i, self.cfg
+        f = float(x[i["f_norm"]])
+        d = np.array([x[i["f_loc_x"]], x[i["f_loc_y"]], x[i["f_loc_z"]]])
+        # Two consecutive steps must agree on a level: a single-window fit at detection, on a
+        # not yet isolated link, can be far off.
+        self.peak = max(self.peak, min(f, self.prev_f))
+        self.prev_f = f
+        # Recent steps dominate: at low force the fit's direction is mostly model error (the
+        # unknown payload reads as a vertical force), so old, weak estimates fade out.
+        self.dir_sum = 0.5 * self.dir_sum + f * d
+        n = float(np.linalg.norm(self.dir_sum)) if self.peak >= c.min_force else 0.0
+        u = self.dir_sum / n if n > 1e-9 else np.zeros(3)
+        probs = np.full(N_OPERATORS, 0.05)
+        tprobs = np.array([0.5, 0.5])
+        a0, a1 = float(x[i["a_0"]]), float(x[i["a_1"]])
+        lo, hi = self.speed_range
+        alpha = hi - (hi - lo) * np.clip((self.peak - 5.0) / 12.0, 0.0, 1.0)
+        if n <= 1e-9:
+            probs[:] = 0.2
+        elif -u[0] >= c.oppose_cos:
+            probs[STOP if self.peak >= c.stop_force else SLOW] = 0.8
+        elif (x[i["q"]] > 0.5 and max(a0, a1) >= c.goal_cos
+              and abs(a0 - a1) >= c.goal_gap):
+            probs[SWITCH] = 0.8
+            tprobs = np.array([0.9, 0.1]) if a0 > a1 else np.array([0.1, 0.9])
+        elif x[i["d_hw"]] > -c.near_hw and x[i["a_esc"]] >= c.escape_cos:
+            probs[YIELD] = 0.8
+        else:
+            probs[GUIDE] = 0.8
+        return Output(probs=probs / probs.sum(), target_probs=tprobs, direction=u,
+                      magnitude=float(np.clip((self.peak - 6.0) / 20.0, 0.0, 1.0)),
+                      speed_scale=float(alpha),
+                      safety_margin=float(np.clip((self.peak - 10.0) / 16.0, 0.0, 1.0)))
+
+
+def make_engine(cfg: DaemonConfig, est_config: dict[str, Any]) -> tuple[Any, list[str]]:
+    """The configured engine and the degraded reasons it implies (empty when nominal)."""
+    s = cfg.service
+    if s.engine == "rule":
+        return RuleEngine(cfg.rule), []
+    try:
+        return ModelEngine(s.model or None, est_config), []
+    except TaticError as exc:
+        if s.engine == "model":
+            raise
+        return RuleEngine(cfg.rule), [f"intent model unavailable ({exc}); rule baseline in use"]

@@ -1,0 +1,194 @@
+"""Closed-loop scoring: what the intent stream said and what the robot actually did.
+
+Inputs are records, not the script's claims: the intent events as received over Zenoh, the
+simulated robot's executed trajectory (1 kHz log), and per scripted correction only *when*
+the person pushed and what they meant (operator, direction, speed ratio, target), which is
+the ground truth a result is compared with. A correction succeeds when the contact episode it
+caused was committed to the intended operator *and* the executed motion shows the adaptation:
+
+- Guide: after the push is released (compliance gone), the executed end-effector path is
+  displaced from the segment's nominal by >= `guide_min_m` with a direction within 45 deg
+  of the intended one;
+- Yield: from `yield_settle_s` after the commit to the end of that segment, every control
+  point (hand, wrist, forearm; body radius subtracted) stays >= R_hw + r from O_hw, r being the
+  committed safety radius;
+- Slow: the speed scale the robot executes, 1 s after the commit, is within 15 % of the
+  intended ratio;
+- Stop: the reference speed is zero within 100 ms of the commit, the hand is below 5 mm/s
+  300 ms after the push is released, and a `resume` event follows after which it moves again;
+- Switch: at onset the robot had not committed (heading to the neutral waypoint), and the
+  segment that follows the commit ends within 3 cm (horizontally) of the intended component.
+A robot that ignores commands still moves compliantly under a push; none of these criteria can
+be met by that motion alone (each reads the executed path after release, the reference, or the
+robot's own speed scale).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class JudgeParams:
+    match_before_s: float = 0.05  # a contact episode belongs to a correction if it started
+    match_after_s: float = 0.3  # between t_on - before and t_off + after
+    guide_min_m: float = 0.01
+    guide_cos: float = 0.707
+    yield_settle_s: float = 0.5
+    yield_tol_m: float = 0.005
+    slow_tol: float = 0.15
+    stop_ref_s: float = 0.1
+    stop_hand_s: float = 0.3
+    stop_hand_mps: float = 0.005
+    switch_tol_m: float = 0.03
+
+
+class Log:
+    """Column access to the sim's 1 kHz log."""
+
+    def __init__(self, rows: Array, columns: list[str]) -> None:
+        self.r = rows.astype(np.float64)
+        self.c = {n: i for i, n in enumerate(columns)}
+        self.t = self.r[:, self.c["t"]]
+
+    def col(self, name: str) -> Array:
+        return self.r[:, self.c[name]]
+
+    def vec(self, prefix: str) -> Array:
+        return self.r[:, [self.c[f"{prefix}_{a}"] for a in "xyz"]]
+
+    def at(self, t: float) -> int:
+        return int(min(np.searchsorted(self.t, t), self.t.size - 1))
+
+
+def _first(events: list[dict[str, Any]], phase: str, after: float) -> dict[str, Any] | None:
+    for e in events:
+        if e["phase"] == phase and e["stamp"] >= after:
+            return e
+    return None
+
+
+def nominal_at(sim: dict[str, Any], seg: int, sigma: Array) -> Array | None:
+    p = sim["first_paths"].get(str(seg))
+    if p is None:
+        return None
+    p = np.asarray(p, float)
+    sg = np.asarray(sim["first_sigma"][str(seg)], float)
+    return np.stack([np.interp(sigma, sg, p[:, i]) for i in range(3)], axis=-1)
+
+
+def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
+          params: JudgeParams | None = None) -> dict[str, Any]:
+    jp = params or JudgeParams()
+    decisions = [e for e in events if e["phase"] in ("commit", "uncertain")]
+    hw = sim["task"]["hw"]
+    o_hw, r_hw = np.asarray(hw["centre"], float), float(hw["radius"])
+    comps = {c["name"]: np.asarray(c["position"], float) for c in sim["task"]["components"]}
+    radii = [cp["radius"] for cp in sim["control_points"]]
+    ee = log.vec("ee")
+    vref = log.vec("vref")
+    seg_col = log.col("segment")
+    out = []
+    for corr in sim["corrections"]:
+        t_on = float(corr["t_on"])
+        t_off = float(corr.get("t_off", t_on))
+        op = corr["operator"]
+        ev = next((e for e in decisions
+                   if t_on - jp.match_before_s <= float(e.get("onset_stamp", e["stamp"]))
+                   <= t_off + jp.match_after_s), None)
+        res: dict[str, Any] = {"index": corr["index"], "intended": op, "t_on": t_on,
+                               "t_off": t_off, "committed": None, "phase": None,
+                               "correct": False, "adapted": False, "detail": {}}
+        if ev is not None:
+            res["committed"] = ev["operator"]
+            res["phase"] = ev["phase"]
+            res["latency_s"] = float(ev["stamp"]) - t_on
+            res["correct"] = ev["phase"] == "commit" and ev["operator"] == op
+        det = res["detail"]
+        if res["correct"]:
+            tc = float(ev["stamp"])
+            k_c = log.at(tc)
+            seg = int(seg_col[k_c])
+            seg_end = log.t[np.flatnonzero(seg_col == seg)[-1]]
+            if op == "guide":
+                a, b = log.at(t_off + 0.3), log.at(min(t_off + 3.0, seg_end))
+                ks = np.arange(a, max(a + 1, b))
+                ks = ks[seg_col[ks] == seg]
+                nom = nominal_at(sim, seg, log.col("sigma")[ks]) if ks.size else None
+                if nom is not None:
+                    dev = ee[ks] - nom
+                    d = np.asarray(corr["direction"], float)
+                    j = int(np.argmax(dev @ d))
+                    mag = float(np.linalg.norm(dev[j]))
+                    cos = float(dev[j] @ d / max(mag, 1e-12))
+                    det.update(displacement_m=round(mag, 4), cos_to_intended=round(cos, 3))
+                    res["adapted"] = mag >= jp.guide_min_m and cos >= jp.guide_cos
+            elif op == "yield":
+                r = ev["params"].get("safety_radius") or 0.0
+                a = log.at(tc + jp.yield_settle_s)
+                ks = np.arange(a, log.at(seg_end) + 1)
+                pts = np.stack([log.vec(f"cp{i}")[ks] for i in range(len(radii))], axis=1)
+                clear = np.linalg.norm(pts - o_hw, axis=2) - np.asarray(radii)[None, :]
+                need = r_hw + float(r)
+                det.update(min_clearance_m=round(float(clear.min()), 4),
+                           required_m=round(need, 4))
+                res["adapted"] = bool(ks.size) and float(clear.min()) >= need - jp.yield_tol_m
+            elif op == "slow":
+                k = log.at(tc + 1.0)
+                ratio = float(log.col("speed")[k])
+                want = float(corr["speed_scale"])
+                det.update(executed_ratio=round(ratio, 3), intended_ratio=round(want, 3))
+                res["adapted"] = abs(ratio - want) <= jp.slow_tol * want
+            elif op == "stop":
+                ks = np.arange(k_c, log.at(tc + 1.0))
+                v = np.linalg.norm(vref[ks], axis=1)
+                still = np.flatnonzero(v < 1e-3)
+                t_zero = float(log.t[ks[still[0]]] - tc) if still.size else None
+                kh = log.at(t_off + jp.stop_hand_s)
+                hand = float(np.linalg.norm(ee[kh] - ee[kh - 20]) / (log.t[kh] - log.t[kh - 20]))
+                res_ev = _first(events, "resume", t_off)
+                moved_after = False
+                if res_ev is not None:
+                    kr = np.arange(log.at(float(res_ev["stamp"])),
+                                   log.at(float(res_ev["stamp"]) + 1.0))
+                    moved_after = bool(np.any(np.linalg.norm(vref[kr], axis=1) > 0.005))
+                det.update(ref_zero_after_s=t_zero, hand_speed_mps=round(hand, 5),
+                           resumed=res_ev is not None, moved_after_resume=moved_after,
+                           taps=len(corr.get("taps", [])), tap_attempts=corr.get("attempts"))
+                res["adapted"] = (t_zero is not None and t_zero <= jp.stop_ref_s
+                                  and hand < jp.stop_hand_mps and moved_after)
+            elif op == "switch":
+                k_on = log.at(t_on)
+                uncommitted = int(log.col("goal")[k_on]) == -1
+                target = comps.get(corr.get("target") or "")
+                arr = log.col("arrivals")
+                n0 = arr[k_c]
+                done = np.flatnonzero(arr > n0)
+                if target is not None and done.size:
+                    end = ee[done[0]]
+                    dist = float(np.linalg.norm((end - target)[:2]))
+                else:
+                    dist = float("inf")
+                det.update(uncommitted_at_onset=uncommitted, end_to_target_m=round(dist, 4),
+                           target=corr.get("target"), committed_target=ev["params"]["target"])
+                res["adapted"] = uncommitted and dist <= jp.switch_tol_m
+        res["success"] = bool(res["correct"] and res["adapted"])
+        out.append(res)
+    n = len(out)
+    lat = [r["latency_s"] for r in out if r.get("latency_s") is not None and r["correct"]]
+    return {
+        "corrections": out,
+        "success_rate": (sum(r["success"] for r in out) / n) if n else None,
+        "commit_accuracy": (sum(r["correct"] for r in out) / n) if n else None,
+        "onset_to_commit_ms": None if not lat else {
+            "p50": round(1e3 * float(np.percentile(lat, 50)), 1),
+            "p95": round(1e3 * float(np.percentile(lat, 95)), 1), "n": len(lat)},
+        "false_resumes": sum(1 for e in events if e["phase"] == "resume")
+        - sum(1 for r in out if r["intended"] == "stop" and r["detail"].get("resumed")),
+    }

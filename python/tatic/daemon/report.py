@@ -1,0 +1,206 @@
+"""The demo's report directory: figures, summary.json / summary.md and an index.html."""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tatic.daemon.judge import Log, judge
+from tatic.taxonomy import OPERATORS
+
+COLORS = {"guide": "#1f77b4", "yield": "#2ca02c", "slow": "#ff7f0e", "stop": "#d62728",
+          "switch": "#9467bd"}
+
+
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _path_figure(out: Path, sim: dict[str, Any], log: Log, res: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
+    ee = log.vec("ee")
+    hw = sim["task"]["hw"]
+    for ax, (i, j, lab) in zip(axes, [(0, 1, ("x (m)", "y (m)")), (1, 2, ("y (m)", "z (m)"))],
+                               strict=True):
+        for k, p in sim["first_paths"].items():
+            p = np.asarray(p)
+            ax.plot(p[:, i], p[:, j], "--", color="0.55", lw=1.2,
+                    label="nominal (as first planned)" if k == min(sim["first_paths"]) else None)
+        ax.plot(ee[:, i], ee[:, j], "-", color="k", lw=1.6, label="executed (TCP)")
+        for c in sim["task"]["components"]:
+            ax.plot(c["position"][i], c["position"][j], "s", color="#4477aa", ms=6)
+            if i == 0:
+                ax.annotate(c["name"], (c["position"][i], c["position"][j]), fontsize=7,
+                            xytext=(3, 3), textcoords="offset points")
+        ax.add_patch(plt.Circle((hw["centre"][i], hw["centre"][j]), hw["radius"],
+                                color="#e15759", alpha=0.15, label="human space S_hw"))
+        for r in res["corrections"]:
+            k = log.at(r["t_on"])
+            ok = "o" if r["success"] else "x"
+            ax.plot(ee[k, i], ee[k, j], ok, color=COLORS[r["intended"]], ms=9, mew=2,
+                    label=f"onset: {r['intended']} ({'ok' if r['success'] else 'failed'})")
+        ax.set_xlabel(lab[0])
+        ax.set_ylabel(lab[1])
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    axes[0].set_title("top view")
+    axes[1].set_title("side view")
+    h, lab_ = axes[0].get_legend_handles_labels()
+    fig.legend(h, lab_, loc="lower center", ncol=4, fontsize=8)
+    fig.suptitle("Nominal vs adapted end-effector path, contact onsets marked "
+                 "(simulated arm and person)", fontsize=11)
+    fig.tight_layout(rect=(0, 0.1, 1, 0.95))
+    fig.savefig(out / "paths.png", dpi=110)
+    plt.close(fig)
+
+
+def _timeline_figure(out: Path, log: Log, contacts: list[dict[str, Any]],
+                     events: list[dict[str, Any]], res: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(12, 7.5), sharex=True)
+    t = log.t
+    if contacts:
+        tc = np.array([c["stamp"] for c in contacts])
+        for op in OPERATORS:
+            ax[0].plot(tc, [c["probs"][op] for c in contacts], ".", ms=2.5, color=COLORS[op],
+                       label=op)
+    for e in events:
+        if e["phase"] in ("commit", "uncertain", "resume"):
+            ax[0].axvline(e["stamp"], color=COLORS.get(e["operator"], "k"),
+                          ls="-" if e["phase"] == "commit" else ":", lw=1)
+            ax[0].text(e["stamp"], 1.02, e["phase"][0].upper() + ":" + e["operator"],
+                       fontsize=7, rotation=45, color=COLORS.get(e["operator"], "k"))
+    ax[0].set_ylabel("operator posterior")
+    ax[0].set_ylim(0, 1.15)
+    ax[0].legend(ncol=5, fontsize=8, loc="upper right")
+    f_true = np.linalg.norm(log.vec("force"), axis=1)
+    ax[1].plot(t, f_true, color="k", lw=1, label="applied by the person (sim truth)")
+    if contacts:
+        ax[1].plot(tc, [np.linalg.norm(c["force"]) for c in contacts], ".", ms=3,
+                   color="#e15759", label="estimated (tatic_core fit)")
+    ax[1].set_ylabel("contact force (N)")
+    ax[1].legend(fontsize=8)
+    ax[2].plot(t, log.col("speed"), color="#ff7f0e", label="speed scale executed")
+    ax[2].plot(t, np.linalg.norm(log.vec("vref"), axis=1) / 0.2, color="0.4", lw=0.8,
+               label="|v_ref| / 0.2 m/s")
+    hold = log.col("hold") > 0.5
+    ax[2].fill_between(t, 0, 1.1, where=hold, color="#d62728", alpha=0.15, label="hold")
+    for r in res["corrections"]:
+        for a in ax:
+            a.axvspan(r["t_on"], r["t_off"], color=COLORS[r["intended"]], alpha=0.08)
+    ax[2].set_ylabel("speed")
+    ax[2].set_xlabel("time (s, robot clock)")
+    ax[2].legend(fontsize=8, loc="lower right")
+    fig.suptitle("Posteriors, contact force and speed (shaded: scripted pushes; simulated)",
+                 fontsize=11)
+    fig.tight_layout()
+    fig.savefig(out / "timeline.png", dpi=110)
+    plt.close(fig)
+
+
+def build(out_dir: str | Path, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    out = Path(out_dir)
+    sim = json.loads((out / "sim.json").read_text())
+    z = np.load(out / "sim_log.npz")
+    log = Log(z["rows"], [str(c) for c in z["columns"]])
+    events = read_jsonl(out / "events.jsonl")
+    contacts = read_jsonl(out / "contact.jsonl")
+    status = json.loads((out / "status.json").read_text()) if (out / "status.json").is_file() \
+        else {}
+    res = judge(sim, log, events)
+    summary: dict[str, Any] = {
+        "schema": "tatic.demo-summary/1",
+        "data": "simulated (MuJoCo arm, simulated person); not a hardware result",
+        "scenario": sim["scenario"], "model_id": status.get("model_id"),
+        "ignore_commands": sim["ignore_commands"],
+        "success_rate": res["success_rate"], "commit_accuracy": res["commit_accuracy"],
+        "onset_to_commit_ms": res["onset_to_commit_ms"],
+        "false_resumes": res["false_resumes"],
+        "corrections": res["corrections"],
+        "daemon": {k: status.get(k) for k in ("step_ms", "counters", "degraded",
+                                              "commit_latency_ms", "rates_hz")},
+        "sim": {k: sim[k] for k in ("mode", "samples", "sim_time_s", "wall_s",
+                                    "realtime_factor", "jitter_ms", "counts")},
+        "intent_events": len(events),
+    }
+    if extra:
+        summary.update(extra)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    try:
+        _path_figure(out, sim, log, res)
+        _timeline_figure(out, log, contacts, events, res)
+        figs = True
+    except ImportError:
+        figs = False
+    md = _markdown(summary)
+    (out / "summary.md").write_text(md)
+    (out / "index.html").write_text(_html(summary, md, figs))
+    return summary
+
+
+def _markdown(s: dict[str, Any]) -> str:
+    lines = [f"# tatic demo: {s['scenario']}", "",
+             f"*{s['data']}.* Intent engine: `{s['model_id']}`"
+             + (" — **robot ignoring commands (control run)**" if s["ignore_commands"] else ""),
+             "", f"**success_rate = {s['success_rate']:.2f}** (committed correctly and adapted),"
+             f" commit accuracy {s['commit_accuracy']:.2f}", "",
+             "| # | intended | committed | latency (ms) | adapted | success | detail |",
+             "|---|---|---|---|---|---|---|"]
+    for r in s["corrections"]:
+        lat = r.get("latency_s")
+        lines.append(f"| {r['index']} | {r['intended']} | {r['committed'] or '-'}"
+                     f"{'' if r['phase'] in (None, 'commit') else ' (' + r['phase'] + ')'} | "
+                     f"{'-' if lat is None else f'{1e3 * lat:.0f}'} | "
+                     f"{'yes' if r['adapted'] else 'no'} | {'yes' if r['success'] else 'no'} | "
+                     + ", ".join(f"{k}={v}" for k, v in r["detail"].items()) + " |")
+    d = s["daemon"]
+    step = d.get("step_ms") or {}
+    c = d.get("counters") or {}
+    oc = s["onset_to_commit_ms"] or {}
+    lines += ["", "## Latency and load", "",
+              f"- contact onset (person's first force) to commit, robot clock: p50 "
+              f"{oc.get('p50')} ms, p95 {oc.get('p95')} ms",
+              f"- daemon per-semantic-step processing (wall): p50 {_f(step.get('p50'))} ms, "
+              f"p95 {_f(step.get('p95'))} ms, p99 {_f(step.get('p99'))} ms",
+              f"- state samples: {c.get('processed')} processed, queue drops "
+              f"{c.get('queue_drops')}, late {c.get('late')}, malformed {c.get('malformed')}, "
+              f"non-finite {c.get('nonfinite')}, duplicates {c.get('duplicate')}, "
+              f"out of order {c.get('out_of_order')}",
+              f"- sim: {s['sim']['mode']}, {s['sim']['sim_time_s']:.1f} s simulated in "
+              f"{s['sim']['wall_s']:.1f} s wall",
+              f"- false resumes: {s['false_resumes']}",
+              f"- degraded: {'; '.join(d.get('degraded') or []) or 'none'}", "",
+              "How each adaptation is judged: `tatic/daemon/judge.py` (docs/daemon.md)."]
+    return "\n".join(lines) + "\n"
+
+
+def _f(x: Any) -> str:
+    return "-" if x is None else f"{x:.2f}"
+
+
+def _html(s: dict[str, Any], md: str, figs: bool) -> str:
+    body = html.escape(md)
+    imgs = ('<h2>Paths</h2><img src="paths.png" style="max-width:100%">'
+            '<h2>Timeline</h2><img src="timeline.png" style="max-width:100%">') if figs else ""
+    return (f"<!doctype html><html><head><meta charset='utf-8'><title>tatic demo</title>"
+            f"<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto}}"
+            f"pre{{background:#f6f6f6;padding:1em;white-space:pre-wrap}}</style></head><body>"
+            f"<h1>tatic demo — success_rate {s['success_rate']:.2f}</h1>"
+            f"<p>{html.escape(s['data'])}</p>{imgs}<h2>Summary</h2><pre>{body}</pre>"
+            f"<p>Files: <a href='summary.json'>summary.json</a>, "
+            f"<a href='events.jsonl'>events.jsonl</a></p></body></html>")

@@ -1,0 +1,456 @@
+"""The daemon: robot state in, intent events and bounded commands out, over Zenoh.
+
+Threads: Zenoh's own callback threads only enqueue (a bounded queue; what does not fit is
+dropped and counted); one worker runs everything else in order: the 1 kHz estimator per
+sample, and per semantic step the features and query monitor, the intent engine, the commit
+rule and the adaptation layer; a timer thread publishes heartbeats and watches for stale
+state. Nothing here imports the simulator.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tatic.adapt import MotionAdapter, sanitize
+from tatic.daemon import wire
+from tatic.daemon.config import DaemonConfig
+from tatic.daemon.engine import make_engine
+from tatic.daemon.mission import Mission
+from tatic.daemon.net import open_session
+from tatic.errors import TaticError
+from tatic.features.estimated import SemanticSampler, default_estimator_config, default_robot
+from tatic.features.online import OnlineFeatures, SemanticInput
+from tatic.intent.decision import COMMIT, ONSET, RELEASE, CommitRule, ContactSegmenter
+from tatic.planner import Task
+from tatic.taxonomy import OPERATORS, SWITCH
+
+FLAG_LOCKSTEP = 8  # state flag: the robot runs on a virtual clock (no wall-clock watchdog)
+
+
+@dataclass
+class Counters:
+    received: int = 0  # state records seen
+    processed: int = 0
+    queue_drops: int = 0  # messages the callback could not enqueue
+    malformed: int = 0  # messages of a bad size, or records with a bad header
+    nonfinite: int = 0
+    duplicate: int = 0
+    out_of_order: int = 0
+    gaps: int = 0  # stamp jumps > stale_ms between consecutive valid samples
+    late: int = 0  # processed more than one semantic step after arrival
+    semantic_steps: int = 0
+    commits: int = 0
+    uncertain: int = 0
+    resumes: int = 0
+    stale_holds: int = 0
+    commands: int = 0
+
+
+@dataclass
+class Episode:
+    onset_stamp: float
+    onset_wall: float
+    operator: str | None = None
+    decided: bool = False
+    steps: int = 0
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+def _pct(v: deque[float], q: float) -> float | None:
+    return float(np.percentile(np.asarray(v), q)) if v else None
+
+
+class Daemon:
+    def __init__(self, cfg: DaemonConfig) -> None:
+        self.cfg = cfg
+        s = cfg.service
+        self.prefix = s.key_prefix
+        self.robot_model = default_robot()
+        self.est_cfg = dict(cfg.estimator) or default_estimator_config()
+        import tatic_core as tc
+
+        try:
+            self.est = tc.ContactEstimator(self.robot_model, self.est_cfg)
+        except ValueError as exc:
+            raise TaticError(f"estimator config rejected: {exc}") from None
+        self.engine, reasons = make_engine(cfg, self.est_cfg)
+        self.degraded: dict[str, str] = {f"model{i}": r for i, r in enumerate(reasons)}
+        spec = self.engine.spec
+        self.stride = spec.semantic_stride
+        self.sampler = SemanticSampler(self.robot_model, self.est_cfg, self.stride)
+        self.features = OnlineFeatures(spec)
+        self.segmenter = ContactSegmenter(spec.release_steps)
+        self.rule = CommitRule(self.engine.decision)
+        self.adapter = MotionAdapter(cfg.adapt, cfg.tap,
+                                     float(self.est_cfg.get("threshold", 1.5)))
+        self.mission: Mission | None = None
+        self.task: Task | None = None
+        self._task_payload: bytes | None = None
+        if s.task_file:
+            from pathlib import Path
+
+            try:
+                self.task = Task.from_json(Path(s.task_file).read_text())
+            except OSError as exc:
+                raise TaticError(f"cannot read task file {s.task_file}: {exc.strerror}") \
+                    from None
+        self.q: queue.Queue[tuple[float, bytes]] = queue.Queue(maxsize=s.queue_size)
+        self.c = Counters()
+        self.lock = threading.Lock()
+        self.last_seq: int | None = None
+        self.last_stamp: float | None = None
+        self.last_rec: Any = None
+        self.last_valid_wall = time.monotonic()
+        self.lockstep = False
+        self.stale_hold = False
+        self.fresh_after_stale = 0
+        self.episode: Episode | None = None
+        self.intent_seq = 0
+        self.cmd_seq = 0
+        self.step_ms: deque[float] = deque(maxlen=5000)
+        self.commit_ms: deque[float] = deque(maxlen=1000)
+        self.t_start = time.monotonic()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.session: Any = None
+        self.events_log = open(s.log_events, "a") if s.log_events else None  # noqa: SIM115
+        self.last_out: Any = None
+
+    # ------------------------------------------------------------------ Zenoh side
+    def start(self) -> None:
+        n = self.cfg.network
+        self.session = open_session(n.listen, n.connect)
+        p = self.prefix
+        z = self.session
+        self.pub_cmd = z.declare_publisher(f"{p}/command")
+        self.pub_intent = z.declare_publisher(f"{p}/intent")
+        self.pub_contact = z.declare_publisher(f"{p}/contact")
+        self.subs = [z.declare_subscriber(f"{p}/state", self._on_state),
+                     z.declare_subscriber(f"{p}/task", self._on_task)]
+        self.queryable = z.declare_queryable(f"{p}/status", self._on_status)
+        self.token = z.liveliness().declare_token(f"{p}/alive/daemon")
+        for fn in (self._worker, self._timer):
+            t = threading.Thread(target=fn, daemon=True, name=f"tatic-{fn.__name__}")
+            t.start()
+            self._threads.append(t)
+
+    def _on_state(self, sample: Any) -> None:
+        # Zenoh thread: copy the bytes and enqueue; never block, never compute.
+        try:
+            self.q.put_nowait((time.monotonic(), sample.payload.to_bytes()))
+        except queue.Full:
+            self.c.queue_drops += 1
+
+    def _on_task(self, sample: Any) -> None:
+        self._task_payload = sample.payload.to_bytes()
+
+    def _on_status(self, query: Any) -> None:
+        query.reply(f"{self.prefix}/status", json.dumps(self.status()))
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        if self.session is not None:
+            self.token.undeclare()
+            self.session.close()
+            self.session = None
+        if self.events_log:
+            self.events_log.close()
+
+    # ------------------------------------------------------------------ status
+    def status(self) -> dict[str, Any]:
+        with self.lock:
+            c = dict(self.c.__dict__)
+            up = time.monotonic() - self.t_start
+            st = {
+                "schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
+                "model_id": self.engine.model_id, "uptime_s": round(up, 3),
+                "counters": c,
+                "rates_hz": {"state": round(c["processed"] / max(up, 1e-9), 2),
+                             "semantic": round(c["semantic_steps"] / max(up, 1e-9), 2)},
+                "step_ms": {"p50": _pct(self.step_ms, 50), "p95": _pct(self.step_ms, 95),
+                            "p99": _pct(self.step_ms, 99), "max": max(self.step_ms, default=None)},
+                "commit_latency_ms": {"p50": _pct(self.commit_ms, 50),
+                                      "p95": _pct(self.commit_ms, 95)},
+                "degraded": sorted(self.degraded.values()),
+                "hold": bool(self.adapter.hold.active or self.stale_hold),
+                "task": self.task is not None,
+                "mission": None if self.mission is None else {
+                    "phase": self.mission.phase, "segment": self.mission.segment,
+                    "history": list(self.mission.task.history)},
+                "lockstep": self.lockstep,
+            }
+        return st
+
+    # ------------------------------------------------------------------ publishing
+    def _stamp(self) -> float:
+        return float(self.last_stamp) if self.last_stamp is not None else 0.0
+
+    def send(self, body: dict[str, Any]) -> None:
+        kind = body.pop("kind")
+        msg = wire.command(kind, self.cmd_seq, self._stamp(), self.cfg.service.robot, **body)
+        self.cmd_seq += 1
+        self.c.commands += 1
+        if self.session is not None:
+            self.pub_cmd.put(wire.dumps(msg))
+
+    def emit(self, phase: str, operator: str, probs: Any, params: dict[str, Any],
+             contact: dict[str, Any] | None, query: int, latency_ms: float,
+             **extra: Any) -> dict[str, Any]:
+        ev = wire.intent_event(robot=self.cfg.service.robot, seq=self.intent_seq,
+                               stamp=self._stamp(), phase=phase, operator=operator,
+                               probs=probs, params=params, contact=contact, query=query,
+                               latency_ms=latency_ms, model_id=self.engine.model_id, **extra)
+        self.intent_seq += 1
+        data = wire.dumps(ev)
+        if self.session is not None:
+            self.pub_intent.put(data)
+        if self.events_log:
+            self.events_log.write(data.decode() + "\n")
+            self.events_log.flush()
+        return ev
+
+    # ------------------------------------------------------------------ timer thread
+    def _timer(self) -> None:
+        period = 1.0 / self.cfg.service.heartbeat_hz
+        stale = self.cfg.service.stale_ms / 1000.0
+        nxt = time.monotonic()
+        while not self._stop.wait(max(0.0, min(nxt - time.monotonic(), stale / 4))):
+            now = time.monotonic()
+            with self.lock:
+                if (not self.lockstep and self.last_seq is not None and not self.stale_hold
+                        and now - self.last_valid_wall > stale):
+                    self._enter_stale("no valid state for more than "
+                                      f"{self.cfg.service.stale_ms:.0f} ms")
+                if now >= nxt:
+                    self.send({"kind": "heartbeat", "ack": int(self.last_seq or 0),
+                               "hold": bool(self.adapter.hold.active or self.stale_hold)})
+                    nxt = now + period
+
+    def _enter_stale(self, why: str) -> None:
+        self.stale_hold = True
+        self.fresh_after_stale = 0
+        self.c.stale_holds += 1
+        self.degraded["stale"] = why
+        self.send({"kind": "hold", "reason": "stale"})
+
+    # ------------------------------------------------------------------ worker
+    def _worker(self) -> None:
+        while not self._stop.is_set():
+            if self._task_payload is not None:
+                payload, self._task_payload = self._task_payload, None
+                with self.lock:
+                    self._load_task(payload)
+            try:
+                t_in, payload = self.q.get(timeout=0.02)
+            except queue.Empty:
+                continue
+            with self.lock:
+                self._message(t_in, payload)
+
+    def _load_task(self, payload: bytes) -> None:
+        try:
+            task = Task.from_json(payload)
+        except TaticError as exc:
+            self.degraded["task"] = f"bad task message: {exc}"
+            return
+        self.degraded.pop("task", None)
+        if self.mission is None or self.mission.phase in ("idle", "done"):
+            self.task = task
+            self.mission = None
+            if self.last_rec is not None:
+                self._start_mission(self.last_rec)
+
+    def _start_mission(self, rec: Any) -> None:
+        assert self.task is not None
+        m = Mission(self.task, self.cfg.planner, self.cfg.adapt, self.cfg.service.dwell_s)
+        m.quat = np.asarray(rec["quat_ee"], float)
+        self.mission = m
+        nxt = m.next_segment(np.asarray(rec["x_ref"], float), float(rec["stamp"]))
+        if nxt is not None:
+            for cmd in self.adapter.new_path(*nxt):
+                self.send(cmd)
+
+    def _message(self, t_in: float, payload: bytes) -> None:
+        try:
+            recs = wire.decode_state(payload)
+        except wire.DecodeError:
+            self.c.malformed += 1
+            return
+        self.c.received += len(recs)
+        ok = wire.valid_mask(recs)
+        header_ok = ((recs["magic"] == wire.STATE_MAGIC) & (recs["version"] == wire.STATE_VERSION)
+                     & (recs["ndof"] == wire.NDOF))
+        self.c.malformed += int(np.sum(~header_ok))
+        self.c.nonfinite += int(np.sum(header_ok & ~ok))
+        processed_any = False
+        for i in np.flatnonzero(ok):
+            rec = recs[i]
+            seq, stamp = int(rec["seq"]), float(rec["stamp"])
+            if self.last_seq is not None:
+                if seq == self.last_seq:
+                    self.c.duplicate += 1
+                    continue
+                if seq < self.last_seq or stamp <= float(self.last_stamp or 0.0):
+                    self.c.out_of_order += 1
+                    continue
+                if stamp - float(self.last_stamp or 0.0) > self.cfg.service.stale_ms / 1000.0:
+                    # A hole in the stream: the observer's integration and the window are no
+                    # longer valid, so start them afresh, and hold until data is fresh again.
+                    self.c.gaps += 1
+                    self.est.reset()
+                    self.sampler.reset()
+                    if not self.stale_hold:
+                        gap_ms = 1e3 * (stamp - float(self.last_stamp or 0.0))
+                        self._enter_stale(f"state stream gap of {gap_ms:.0f} ms")
+            self.lockstep = bool(int(rec["flags"]) & FLAG_LOCKSTEP)
+            self.last_seq, self.last_stamp, self.last_rec = seq, stamp, rec
+            self.last_valid_wall = time.monotonic()
+            self._sample(rec, t_in)
+            processed_any = True
+        if processed_any and self.lockstep:
+            # The lockstep robot advances when it sees its last sample acknowledged.
+            self.send({"kind": "heartbeat", "ack": int(self.last_seq),
+                       "hold": bool(self.adapter.hold.active or self.stale_hold)})
+
+    def _sample(self, rec: Any, t_in: float) -> None:
+        self.c.processed += 1
+        if self.stale_hold:
+            self.fresh_after_stale += 1
+            if self.fresh_after_stale >= self.stride:
+                # Fresh, valid data for a whole semantic step: lift the stale hold (a Stop
+                # hold, if any, stays until its taps).
+                self.stale_hold = False
+                self.degraded.pop("stale", None)
+                if not self.adapter.hold.active:
+                    self.send({"kind": "resume", "reason": "fresh state"})
+        stamp = float(rec["stamp"])
+        r = self.est.step(rec["q"], rec["qd"], rec["tau"])
+        for cmd in self.adapter.sample(stamp, float(r.eta_bar)):
+            self.send(cmd)
+            self.c.resumes += 1
+            self.emit("resume", "stop", np.eye(len(OPERATORS))[3], {}, None, 0,
+                      1e3 * (time.monotonic() - t_in))
+        inp = self.sampler.push(stamp, np.asarray(rec["q"]), np.asarray(r.tau_ext),
+                                bool(r.contact), int(r.link), np.asarray(rec["v_ref"]))
+        if inp is not None:
+            if time.monotonic() - t_in > self.stride / 1000.0 and not self.lockstep:
+                self.c.late += 1
+            t0 = time.perf_counter()
+            self._semantic(inp, rec, t_in)
+            self.step_ms.append(1e3 * (time.perf_counter() - t0))
+
+    # ------------------------------------------------------------------ semantic step
+    def _contact_json(self, inp: SemanticInput) -> dict[str, Any]:
+        names = self.robot_model.link_names
+        lk = int(inp.link)
+        return {"link": names[lk] if lk >= 0 else None, "link_index": lk,
+                "s": float(inp.s) if lk >= 0 else None,
+                "force": [float(x) for x in inp.force],
+                "point": [float(x) for x in inp.point] if lk >= 0 else None}
+
+    def _semantic(self, inp: SemanticInput, rec: Any, t_in: float) -> None:
+        self.c.semantic_steps += 1
+        if self.mission is None and self.task is not None:
+            self._start_mission(rec)
+        m = self.mission
+        if m is None:
+            self.degraded["task"] = "no task yet (tatic.task/1 on {prefix}/task)"
+            return
+        seg, sigma = int(rec["segment"]), float(rec["sigma"])
+        nxt = m.on_state(seg, sigma, np.asarray(rec["x_ref"], float), float(rec["stamp"]))
+        if nxt is not None:
+            for cmd in self.adapter.new_path(*nxt):
+                self.send(cmd)
+        ctx = m.context()
+        if ctx is None:
+            return
+        fs = self.features.step(inp, ctx)
+        ev = self.segmenter.step(inp.contact)
+        contact = self._contact_json(inp)
+        if ev == ONSET:
+            self.engine.reset()
+            self.rule.reset()
+            self.episode = Episode(float(rec["stamp"]), t_in)
+        ep = self.episode
+        if ep is not None:
+            ep.steps += 1
+            out = sanitize(self.engine.step(fs))
+            self.last_out = out
+            lat = 1e3 * (time.monotonic() - t_in)
+            if self.session is not None:
+                self.pub_contact.put(wire.dumps({
+                    "schema": wire.CONTACT_SCHEMA, "robot": self.cfg.service.robot,
+                    "stamp": float(rec["stamp"]), "episode_onset": ep.onset_stamp,
+                    **contact, "q": int(fs.q), "valid": out.valid,
+                    "probs": {n: round(float(v), 4) for n, v in zip(OPERATORS, out.probs,
+                                                                   strict=True)}}))
+            if self.adapter.hold.active and not ep.decided:
+                # Contact during a Stop hold is the resume gesture (or the Stop push itself):
+                # the tap detector owns it; no new decision is made on it.
+                ep.decided = True
+            elif not ep.decided:
+                d = self.rule.step(out.probs) if out.valid else None
+                if d is not None:
+                    self._decide(d, out, fs, rec, ep, contact, lat)
+            elif ep.operator is not None:
+                eff = self.adapter.update(ep.operator, out, fs.E, sigma)
+                if eff.acted:
+                    for cmd in eff.commands:
+                        self.send(cmd)
+                    self.emit("update", ep.operator, out.probs, eff.params, contact, fs.q, lat,
+                              onset_stamp=ep.onset_stamp)
+            if ev == RELEASE:
+                if not ep.decided:
+                    d = self.rule.finish()
+                    if d is not None:
+                        self._decide(d, out, fs, rec, ep, contact, lat)
+                if ep.operator is not None:
+                    self.emit("release", ep.operator, out.probs, ep.params, contact, fs.q, lat,
+                              onset_stamp=ep.onset_stamp)
+                self.adapter.release()
+                self.episode = None
+        for cmd in self.adapter.tick(self.stride / 1000.0):
+            self.send(cmd)
+
+    def _decide(self, d: Any, out: Any, fs: Any, rec: Any, ep: Episode,
+                contact: dict[str, Any], lat: float) -> None:
+        ep.decided = True
+        op = OPERATORS[d.operator]
+        if d.kind != COMMIT:
+            self.c.uncertain += 1
+            self.emit("uncertain", op, d.probs, {}, contact, fs.q, lat,
+                      onset_stamp=ep.onset_stamp, acted=False)
+            return
+        m = self.mission
+        assert m is not None
+        ctx = m.context()
+        sigma = float(rec["sigma"])
+        eff = self.adapter.commit(op, out, fs.E, sigma, float(rec["stamp"]),
+                                  ctx.hw_centre, ctx.hw_radius, ctx.admissible)
+        if d.operator == SWITCH and eff.acted:
+            k = int(eff.params["target"])
+            path = m.switch(k, np.asarray(rec["x_ref"], float), float(rec["stamp"]))
+            if path is None:
+                eff.acted = False
+                eff.note = "the planner was already committed"
+            else:
+                eff.commands = self.adapter.new_path(path, 1.0)
+        for cmd in eff.commands:
+            self.send(cmd)
+        self.c.commits += 1
+        ep.operator = op
+        ep.params = eff.params
+        self.commit_ms.append(1e3 * (time.monotonic() - ep.onset_wall))
+        self.emit("commit", op, d.probs, eff.params, contact, fs.q, lat,
+                  onset_stamp=ep.onset_stamp, acted=eff.acted, note=eff.note,
+                  segment=m.segment)

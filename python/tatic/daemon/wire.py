@@ -1,0 +1,197 @@
+"""Wire formats: the binary robot state, and the JSON commands, intent and contact messages.
+
+State (`{prefix}/state`, robot -> daemon), format `tatic.state/1`. A message is one or more
+fixed-size little-endian records back to back (a 1 kHz driver sends one per sample; a
+lockstep simulator sends a semantic step's worth at once). Each record, for n = 7 joints:
+
+    offset size type     field
+    0      4    u32      magic 0x31535454 ("TTS1" in memory order)
+    4      2    u16      version = 1
+    6      2    u16      ndof = 7
+    8      8    u64      seq: +1 per sample, never repeats (a restart starts a new stream)
+    16     8    f64      stamp: robot clock, s, strictly increasing
+    24     4    u32      flags: bit0 holding, bit1 watchdog hold, bit2 moving
+    28     4    i32      segment: id of the path segment being executed (-1: none)
+    32     56   f64[7]   q         measured joint positions, rad
+    88     56   f64[7]   qd        joint velocities (the robot's own filtered estimate), rad/s
+    144    56   f64[7]   tau_meas  measured joint torques, N m, sign: M qdd + h = tau + tau_ext
+    200    24   f64[3]   x_ref     reference TCP position, world, m
+    224    24   f64[3]   v_ref     reference TCP velocity, world, m/s (after speed scaling)
+    248    8    f64      sigma     phase of the executed segment in [0, 1]
+    256    8    f64      speed     speed scale the robot applies now
+    264    24   f64[3]   p_ee      measured TCP position, world, m
+    288    32   f64[4]   quat_ee   measured TCP orientation, w x y z
+    320                            record size
+
+`decode_state` is one `np.frombuffer` call over the whole message; validation is vectorized.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tatic.taxonomy import OPERATORS
+
+STATE_MAGIC = 0x31535454
+STATE_VERSION = 1
+NDOF = 7
+COMMAND_SCHEMA = "tatic.command/1"
+INTENT_SCHEMA = "tatic.intent/1"
+CONTACT_SCHEMA = "tatic.contact/1"
+STATUS_SCHEMA = "tatic.status/1"
+COMMAND_KINDS = ("path", "speed", "hold", "resume", "heartbeat")
+PHASES = ("commit", "update", "release", "uncertain", "resume")
+
+FLAG_HOLD = 1
+FLAG_WATCHDOG = 2
+FLAG_MOVING = 4
+
+
+def state_dtype(ndof: int = NDOF) -> np.dtype:
+    return np.dtype([
+        ("magic", "<u4"), ("version", "<u2"), ("ndof", "<u2"), ("seq", "<u8"),
+        ("stamp", "<f8"), ("flags", "<u4"), ("segment", "<i4"),
+        ("q", "<f8", (ndof,)), ("qd", "<f8", (ndof,)), ("tau", "<f8", (ndof,)),
+        ("x_ref", "<f8", (3,)), ("v_ref", "<f8", (3,)), ("sigma", "<f8"), ("speed", "<f8"),
+        ("p_ee", "<f8", (3,)), ("quat_ee", "<f8", (4,)),
+    ])
+
+
+STATE_DTYPE = state_dtype()
+STATE_SIZE = STATE_DTYPE.itemsize
+_FLOAT_FIELDS = ("stamp", "q", "qd", "tau", "x_ref", "v_ref", "sigma", "speed", "p_ee",
+                 "quat_ee")
+
+
+def empty_states(n: int) -> NDArray[Any]:
+    rec = np.zeros(n, STATE_DTYPE)
+    rec["magic"] = STATE_MAGIC
+    rec["version"] = STATE_VERSION
+    rec["ndof"] = NDOF
+    rec["segment"] = -1
+    rec["speed"] = 1.0
+    rec["quat_ee"][:, 0] = 1.0
+    return rec
+
+
+def encode_state(rec: NDArray[Any]) -> bytes:
+    return np.ascontiguousarray(rec, STATE_DTYPE).tobytes()
+
+
+class DecodeError(ValueError):
+    """The message as a whole is unusable (wrong size); counted as malformed."""
+
+
+def decode_state(payload: bytes | bytearray | memoryview) -> NDArray[Any]:
+    """One vectorized call: bytes -> structured array of records (no copy)."""
+    if len(payload) == 0 or len(payload) % STATE_SIZE:
+        raise DecodeError(f"state message of {len(payload)} bytes is not a whole number of "
+                          f"{STATE_SIZE}-byte records")
+    return np.frombuffer(payload, dtype=STATE_DTYPE)
+
+
+def valid_mask(rec: NDArray[Any]) -> NDArray[np.bool_]:
+    """Header and finiteness checks per record (ordering is checked by the consumer)."""
+    ok = (rec["magic"] == STATE_MAGIC) & (rec["version"] == STATE_VERSION)
+    ok &= rec["ndof"] == NDOF
+    for f in _FLOAT_FIELDS:
+        v = rec[f]
+        fin = np.isfinite(v)
+        ok &= fin if fin.ndim == 1 else fin.all(axis=1)
+    return ok
+
+
+# ---------------------------------------------------------------------- JSON messages
+def _clean(x: Any) -> Any:
+    """JSON-safe: numpy to Python, non-finite floats to null (JSON has no NaN)."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def dumps(msg: dict[str, Any]) -> bytes:
+    return json.dumps(_clean(msg), separators=(",", ":"), allow_nan=False).encode()
+
+
+def command(kind: str, seq: int, stamp: float, robot: str, **body: Any) -> dict[str, Any]:
+    if kind not in COMMAND_KINDS:
+        raise ValueError(f"unknown command kind {kind!r}")
+    return {"schema": COMMAND_SCHEMA, "robot": robot, "seq": int(seq), "stamp": float(stamp),
+            "kind": kind, **body}
+
+
+def parse_command(payload: bytes | str) -> dict[str, Any] | None:
+    """A robot-side parser: None for anything that is not a well-formed tatic.command/1."""
+    try:
+        msg = json.loads(payload)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    if not isinstance(msg, dict) or msg.get("schema") != COMMAND_SCHEMA:
+        return None
+    if msg.get("kind") not in COMMAND_KINDS or not isinstance(msg.get("seq"), int):
+        return None
+    if msg["kind"] == "path":
+        try:
+            sig = np.asarray(msg["sigma"], float)
+            t = np.asarray(msg["t"], float)
+            p = np.asarray(msg["p"], float)
+            quat = np.asarray(msg["quat"], float)
+        except (KeyError, TypeError, ValueError):
+            return None
+        n = sig.size
+        if (n < 2 or t.shape != (n,) or p.shape != (n, 3) or quat.shape != (4,)
+                or not (np.all(np.isfinite(p)) and np.all(np.isfinite(t)))
+                or np.any(np.diff(sig) <= 0) or np.any(np.diff(t) < 0)):
+            return None
+        msg["sigma"], msg["t"], msg["p"], msg["quat"] = sig, t, p, quat
+        zones = []
+        for z in msg.get("keep_out") or []:
+            try:
+                c = np.asarray(z["centre"], float)
+                r = float(z["radius"])
+            except (KeyError, TypeError, ValueError):
+                return None
+            if c.shape != (3,) or not np.all(np.isfinite(c)) or not (r > 0 and r < 2.0):
+                return None
+            zones.append((c, r))
+        msg["keep_out"] = zones
+    if msg["kind"] == "speed":
+        s = msg.get("scale")
+        if not isinstance(s, (int, float)) or not (0.0 <= float(s) <= 1.0):
+            return None
+    return msg
+
+
+def intent_event(*, robot: str, seq: int, stamp: float, phase: str, operator: str,
+                 probs: NDArray[np.float64], params: dict[str, Any],
+                 contact: dict[str, Any] | None, query: int, latency_ms: float,
+                 **extra: Any) -> dict[str, Any]:
+    """`tatic.intent/1` exactly as DESIGN.md specifies (extra keys are additive)."""
+    if phase not in PHASES:
+        raise ValueError(f"unknown phase {phase!r}")
+    p = {name: round(float(v), 6) for name, v in zip(OPERATORS, probs, strict=True)}
+    full = {"direction": None, "magnitude": None, "speed_scale": None, "safety_radius": None,
+            "target": None}
+    full.update({k: v for k, v in params.items() if k in full})
+    ev = {"schema": INTENT_SCHEMA, "robot": robot, "seq": int(seq), "stamp": float(stamp),
+          "phase": phase, "operator": operator, "confidence": p.get(operator, 0.0),
+          "probs": p, "params": full, "contact": contact, "query": int(query),
+          "latency_ms": round(float(latency_ms), 3)}
+    ev.update(extra)
+    return ev

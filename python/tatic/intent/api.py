@@ -1,0 +1,169 @@
+"""Loading and running a trained intent model: the inference path the daemon uses.
+
+    from tatic.intent import load
+    model = load()                      # the shipped model (python/tatic/models/intent/)
+    stream = model.stream()             # reset it at every detected contact onset
+    out = stream.step(x)                # x: OnlineFeatures(model.spec).step(...).x
+    out.probs, out.direction, ...
+
+Imports numpy and safetensors only (the TCN runs in the numpy kernel of `stream.py` on
+BN-folded weights): it loads on any machine, no GPU, no torch needed at run time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tatic.errors import TaticError
+from tatic.features.spec import FeatureSpec
+from tatic.intent.decision import DecisionParams
+from tatic.intent.stream import Kernel, StreamState
+
+CARD_SCHEMA = "tatic.intent-model/1"
+SHIPPED_DIR = Path(__file__).resolve().parents[1] / "models" / "intent"
+SHIPPED_NAME = "tcn"
+
+F64 = NDArray[np.float64]
+
+
+@dataclass
+class IntentOutput:
+    """One semantic step's estimate (Eq. 9), calibrated, parameters in their domains."""
+
+    probs: F64  # (5,) operator posterior, tatic.taxonomy.OPERATORS order (temperature-scaled)
+    target_probs: F64  # (2,) posterior over the two candidate targets
+    direction: F64  # (3,) unit Guide direction in the canonical frame E[t] (world if the
+    #                 model's representation is "world")
+    magnitude: float  # Guide m in [0, 1]
+    speed_scale: float  # Slow alpha_v in [0, 1]
+    safety_margin: float  # Yield r_s in [0, 1]
+
+
+def _softmax(z: np.ndarray) -> F64:
+    z = np.asarray(z, dtype=float)
+    e = np.exp(z - z.max(axis=-1, keepdims=True))
+    return e / e.sum(axis=-1, keepdims=True)
+
+
+class IntentStream:
+    """Streaming inference: one `step` per semantic step; `reset` at each contact onset."""
+
+    def __init__(self, model: IntentModel) -> None:
+        self.model = model
+        self._state: StreamState = model.kernel.stream()
+
+    def reset(self) -> None:
+        self._state.reset()
+
+    def step(self, x: np.ndarray) -> IntentOutput:
+        m = self.model
+        xv = np.asarray(x, dtype=float)
+        if xv.shape != (m.spec.dim,):
+            raise ValueError(f"feature vector has shape {xv.shape}, model expects "
+                             f"({m.spec.dim},)")
+        raw = self._state.step((xv - m.mean) / m.std)
+        return m.output(raw)
+
+
+class IntentModel:
+    """A trained TCN with its card: feature spec, normalisation, calibration, decision rule."""
+
+    def __init__(self, card: dict[str, Any], weights: dict[str, np.ndarray]) -> None:
+        self.card = card
+        self.spec = FeatureSpec.from_dict(card["feature_spec"])
+        arch = card["architecture"]
+        self.kernel = Kernel(weights, int(arch["kernel"]), list(arch["dilations"]))
+        norm = card["normalization"]
+        self.mean = np.asarray(norm["mean"], dtype=float)
+        self.std = np.asarray(norm["std"], dtype=float)
+        if self.mean.shape != (self.spec.dim,) or self.std.shape != (self.spec.dim,):
+            raise TaticError("model card: normalization statistics do not match the feature "
+                             f"spec's {self.spec.dim} features")
+        cal = card["calibration"]
+        self.temperature = float(cal["temperature"])
+        self.decision = DecisionParams(**card["decision"])
+        self.abstain_threshold = self.decision.threshold
+        self.model_id = str(card["model_id"])
+
+    def stream(self) -> IntentStream:
+        return IntentStream(self)
+
+    def output(self, raw: dict[str, np.ndarray]) -> IntentOutput:
+        return IntentOutput(
+            probs=_softmax(raw["op"] / self.temperature), target_probs=_softmax(raw["tgt"]),
+            direction=np.asarray(raw["dir"], dtype=float), magnitude=float(raw["mag"]),
+            speed_scale=float(raw["spd"]), safety_margin=float(raw["saf"]))
+
+    def forward(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Whole sequence (N, D) of raw features -> raw per-step outputs (numpy)."""
+        return self.kernel.forward((np.asarray(x, dtype=float) - self.mean) / self.std)
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def paths(path: str | Path | None) -> tuple[Path, Path]:
+    """(weights .safetensors, card .json) for a model path given either way, or the shipped."""
+    if path is None:
+        base = SHIPPED_DIR / SHIPPED_NAME
+    else:
+        p = Path(path)
+        base = p.with_suffix("") if p.suffix in (".safetensors", ".json") else p
+    return base.with_suffix(".safetensors"), base.with_suffix(".json")
+
+
+def load(path: str | Path | None = None, estimator_config: dict[str, Any] | None = None
+         ) -> IntentModel:
+    """Load a model (None: the shipped one). Clear TaticError on any mismatch.
+
+    With `estimator_config`, warns when it differs from the one the training features came
+    from (the model then sees features from a different estimator than it was trained on).
+    """
+    from safetensors.numpy import load_file
+
+    wpath, cpath = paths(path)
+    for p in (wpath, cpath):
+        if not p.is_file():
+            raise TaticError(f"intent model file not found: {p}")
+    try:
+        card = json.loads(cpath.read_text())
+    except json.JSONDecodeError as exc:
+        raise TaticError(f"model card {cpath} is not valid JSON: {exc}") from None
+    if card.get("schema") != CARD_SCHEMA:
+        raise TaticError(f"model card {cpath} has schema {card.get('schema')!r}, "
+                         f"expected {CARD_SCHEMA!r}")
+    digest = sha256(wpath)
+    if card.get("weights", {}).get("sha256") != digest:
+        raise TaticError(f"weights {wpath.name} do not match the card {cpath.name} "
+                         "(sha256 differs): the two files are from different trainings")
+    try:
+        weights = load_file(str(wpath))
+    except Exception as exc:  # safetensors raises its own error types
+        raise TaticError(f"cannot read weights {wpath}: {exc}") from None
+    expected = set(card["weights"]["tensors"])
+    if set(weights) != expected:
+        raise TaticError(f"weights {wpath.name} hold tensors {sorted(set(weights) ^ expected)} "
+                         "the card does not describe")
+    model = IntentModel(card, weights)
+    d_in = weights["enc1.w"].shape[1]
+    if d_in != model.spec.dim:
+        raise TaticError(f"weights take {d_in} features, the card's feature spec has "
+                         f"{model.spec.dim}")
+    if estimator_config is not None:
+        from tatic.features.estimated import config_fingerprint
+
+        trained = card.get("estimator", {}).get("fingerprint")
+        if trained is not None and trained != config_fingerprint(estimator_config):
+            warnings.warn(f"intent model {model.model_id} was trained on features from a "
+                          "different estimator config; its figures may not hold",
+                          stacklevel=2)
+    return model

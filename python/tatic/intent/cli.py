@@ -1,0 +1,118 @@
+"""`tatic train`, `tatic evaluate`, `tatic reproduce`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from tatic.errors import TaticError
+
+
+def _est_config(arg: str | None) -> dict:
+    from tatic.features.estimated import default_estimator_config
+
+    if arg is None:
+        return default_estimator_config()
+    import tomllib
+
+    p = Path(arg)
+    if not p.is_file():
+        raise TaticError(f"estimator config file not found: {p}")
+    try:
+        d = tomllib.loads(p.read_text()) if p.suffix == ".toml" else json.loads(p.read_text())
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise TaticError(f"estimator config {p}: {exc}") from None
+    return dict(d.get("estimator", d))
+
+
+def _check_data(path: str) -> Path:
+    d = Path(path)
+    if not (d / "manifest.json").is_file():
+        raise TaticError(f"{d} is not a dataset (no manifest.json); make one with "
+                         "`tatic dataset generate`")
+    return d
+
+
+def _train(args: argparse.Namespace) -> int:
+    from tatic.intent.train import load_config, train
+
+    overrides = {}
+    if args.epochs is not None:
+        overrides["epochs"] = args.epochs
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    cfg = load_config(args.config, overrides)
+    card = train(_check_data(args.data), args.out, cfg, _est_config(args.estimator_config),
+                 progress=not args.quiet)
+    print(f"wrote {card['weights']['file']} + card ({card['model_id']}, "
+          f"{card['architecture']['parameters']:,} parameters, "
+          f"{card['training']['train_seconds']:.0f} s)")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from tatic.intent.api import load
+    from tatic.intent.evaluate import evaluate, summary_text, write_outputs
+
+    est = _est_config(args.estimator_config)
+    model = load(args.model, estimator_config=est)
+    res = evaluate(model, _check_data(args.data), est, subset=args.subset,
+                   progress=not args.quiet)
+    write_outputs(res, Path(args.out))
+    print(summary_text(res))
+    print(f"wrote {Path(args.out) / 'metrics.json'} and plots")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from tatic.intent.reproduce import reproduce
+
+    reproduce(Path(args.out), id_data=args.id_data, ood_data=args.ood_data,
+              persons_data=args.persons_data, quick=args.quick, seeds=args.seeds,
+              est_config=_est_config(args.estimator_config))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("train", help="train the intent TCN on a dataset's train split")
+    p.add_argument("--data", required=True, help="dataset directory (train + val parts)")
+    p.add_argument("--out", required=True, help="model path (writes FILE.safetensors + .json)")
+    p.add_argument("--config", help="TOML with a [train] table (tatic/intent/train.toml keys)")
+    p.add_argument("--estimator-config", help="estimator TOML/JSON (default: shipped)")
+    p.add_argument("--epochs", type=int, help="override [train] epochs")
+    p.add_argument("--seed", type=int, help="override [train] seed")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(handler=_train)
+
+    p = sub.add_parser("evaluate", help="episode- and window-level metrics of a model")
+    p.add_argument("--model", help="model path (default: the shipped model)")
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--out", required=True, help="output directory (metrics.json, PNGs)")
+    p.add_argument("--subset", default="test",
+                   help="manifest part to score: test (default), val, train or all")
+    p.add_argument("--estimator-config", help="estimator TOML/JSON (default: shipped)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(handler=_evaluate)
+
+    p = sub.add_parser("reproduce", help="the paper's tables (I-IV) on tatic's simulated data")
+    p.add_argument("--out", default="reproduce", help="output directory")
+    p.add_argument("--id-data", help="ID dataset (default: generated into OUT/data)")
+    p.add_argument("--ood-data", help="OOD dataset (default: generated into OUT/data)")
+    p.add_argument("--persons-data", help="new-persons dataset (optional)")
+    p.add_argument("--quick", action="store_true", help="one seed, fewer epochs (<= 10 min)")
+    p.add_argument("--seeds", type=int, default=3, help="seeds per configuration (full mode)")
+    p.add_argument("--estimator-config", help="estimator TOML/JSON (default: shipped)")
+    p.set_defaults(handler=_reproduce)
+
+
+def main() -> int:  # pragma: no cover - convenience
+    parser = argparse.ArgumentParser(prog="tatic")
+    register(parser.add_subparsers())
+    args = parser.parse_args()
+    return int(args.handler(args))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,241 @@
+"""Datasets -> cached estimated features + labels -> contact-episode sequences.
+
+Cache: one .npz per (dataset, representation, estimator config, feature code version) under
+$TATIC_CACHE (default ~/.cache/tatic/features). Features come from tatic_core's estimates;
+ground truth is read only for labels and for scoring.
+
+Labels (T = spec.window, the receptive field). The sequence of a contact episode starts at
+the detected onset (the first semantic step the detector flags) and ends when the segmenter
+releases it (spec.release_steps quiet steps). A step t is labelled with the episode's
+operator when its window's last sample is at or after the true onset: the window ending at t
+then contains the correction, and since T exceeds every contact plus release, it still does
+after release. Steps before the true onset (an early detection) carry no label, and a commit
+there counts as an error in evaluation. A Stop's preparatory taps belong to the Stop
+contact. The simulated reference is never adapted to the human (docs/dataset.md), so no hold
+or slowdown in the data can reveal a label.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tatic.errors import TaticError
+from tatic.features.spec import FeatureSpec
+from tatic.intent.decision import segments
+from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
+
+FEATURE_VERSION = 1  # bump when feature code changes what it computes
+WARMUP_STEPS = 10  # the estimator's filters start from rest: detections in the first 0.2 s
+#                    are ignored, as `tatic dataset evaluate` does
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("TATIC_CACHE", Path.home() / ".cache" / "tatic")) / "features"
+
+
+@dataclass
+class Table:
+    """A dataset's features and labels, episodes concatenated (row ranges in `start`)."""
+
+    names: list[str]
+    part: NDArray[np.str_]  # per episode: train / val / test
+    trajectory: NDArray[np.int64]
+    person: NDArray[np.int64]
+    op: NDArray[np.int64]
+    onset_step: NDArray[np.int64]  # first step whose window's last sample >= true onset
+    offset_step: NDArray[np.int64]  # first step whose window starts at/after the true offset
+    direction: NDArray[np.float64]  # (E, 3) world
+    magnitude: NDArray[np.float64]
+    speed: NDArray[np.float64]
+    safety: NDArray[np.float64]
+    target: NDArray[np.int64]
+    start: NDArray[np.int64]  # (E+1,) row offsets
+    x_all: NDArray[np.float64]  # (R, D_all)
+    E: NDArray[np.float64]  # (R, 3, 3)
+    contact: NDArray[np.bool_]  # (R,)
+    meta: dict[str, Any]
+
+    def __len__(self) -> int:
+        return int(self.op.size)
+
+    def rows(self, i: int) -> slice:
+        return slice(int(self.start[i]), int(self.start[i + 1]))
+
+
+def _manifest(data: Path) -> dict[str, Any]:
+    m = data / "manifest.json"
+    if not m.is_file():
+        raise TaticError(f"{data} has no manifest.json: not a dataset written by "
+                         "`tatic dataset generate`")
+    return json.loads(m.read_text())
+
+
+def dataset_fingerprint(data: Path) -> str:
+    return hashlib.sha256((data / "manifest.json").read_bytes()).hexdigest()[:16]
+
+
+def _part_of(manifest: dict[str, Any], entry: dict[str, Any]) -> str:
+    return str(entry.get("part", "test"))
+
+
+def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
+          progress: bool = True) -> Table:
+    from tatic.features.dataset import episode_features, read_recording
+    from tatic.features.estimated import config_fingerprint
+
+    import h5py
+
+    m = _manifest(data)
+    entries = [e for e in m["episodes"] if (data / e["file"]).is_file()]
+    if not entries:
+        raise TaticError(f"no episode files in {data}")
+    cols: dict[str, list[Any]] = {k: [] for k in (
+        "part", "trajectory", "person", "op", "onset_step", "offset_step", "direction",
+        "magnitude", "speed", "safety", "target")}
+    xs, es, cs = [], [], []
+    start = [0]
+    stride = spec.semantic_stride
+    t0 = time.time()
+    for n, e in enumerate(entries, 1):
+        path = data / e["file"]
+        rec = read_recording(path)
+        ef = episode_features(rec, spec, robot, est_config)
+        with h5py.File(path, "r") as f:
+            tr = f["truth"].attrs
+            on, off = int(tr["onset"]), int(tr["offset"])
+            cols["person"].append(int(tr["person"]))
+            cols["op"].append(int(tr["operator_index"]))
+            cols["direction"].append(f["truth/direction"][:].astype(float))
+            cols["magnitude"].append(float(tr["magnitude"]))
+            cols["speed"].append(float(tr["speed_scale"]))
+            cols["safety"].append(float(tr["safety_margin"]))
+            cols["target"].append(int(tr["target"]))
+        cols["part"].append(_part_of(m, e))
+        cols["trajectory"].append(int(e["trajectory"]))
+        # Step t covers samples [t S, (t+1) S).
+        cols["onset_step"].append(on // stride)
+        cols["offset_step"].append((off + stride - 1) // stride)
+        xs.append(ef.x_all)
+        es.append(ef.E)
+        cs.append(ef.contact)
+        start.append(start[-1] + ef.x_all.shape[0])
+        if progress and (n % 25 == 0 or n == len(entries)):
+            rate = n / max(time.time() - t0, 1e-9)
+            print(f"\r  features {data.name}: {n}/{len(entries)} episodes "
+                  f"({rate:.1f}/s)", end="\n" if n == len(entries) else "",
+                  file=sys.stderr, flush=True)
+    meta = {"data": str(data), "fingerprint": dataset_fingerprint(data),
+            "representation": spec.representation, "feature_version": FEATURE_VERSION,
+            "estimator_fingerprint": config_fingerprint(est_config),
+            "split": m.get("split"), "episodes": len(entries)}
+    return Table(
+        names=list(spec.all_names), part=np.array(cols["part"]),
+        trajectory=np.array(cols["trajectory"], dtype=np.int64),
+        person=np.array(cols["person"], dtype=np.int64),
+        op=np.array(cols["op"], dtype=np.int64),
+        onset_step=np.array(cols["onset_step"], dtype=np.int64),
+        offset_step=np.array(cols["offset_step"], dtype=np.int64),
+        direction=np.array(cols["direction"]), magnitude=np.array(cols["magnitude"]),
+        speed=np.array(cols["speed"]), safety=np.array(cols["safety"]),
+        target=np.array(cols["target"], dtype=np.int64), start=np.array(start, dtype=np.int64),
+        x_all=np.concatenate(xs), E=np.concatenate(es), contact=np.concatenate(cs), meta=meta)
+
+
+def load_table(data: str | Path, spec: FeatureSpec, est_config: dict[str, Any],
+               robot: Any = None, progress: bool = True, use_cache: bool = True) -> Table:
+    """Features + labels of a dataset directory, from the cache when it is current."""
+    from tatic.features.estimated import config_fingerprint, default_robot
+
+    import tatic_core
+
+    d = Path(data)
+    key = hashlib.sha256(json.dumps(
+        [dataset_fingerprint(d) if (d / "manifest.json").is_file() else str(d),
+         spec.representation, spec.semantic_stride, spec.f_min, str(spec.canonical),
+         str(spec.query), config_fingerprint(est_config), FEATURE_VERSION,
+         tatic_core.__version__]).encode()).hexdigest()[:16]
+    path = cache_dir() / f"{d.name}-{spec.representation}-{key}.npz"
+    if use_cache and path.is_file():
+        z = np.load(path, allow_pickle=False)
+        meta = json.loads(str(z["meta"]))
+        fields = {k: z[k] for k in z.files if k not in ("meta", "names")}
+        return Table(names=list(z["names"]), meta=meta, **fields)
+    tab = build(d, spec, est_config, robot if robot is not None else default_robot(), progress)
+    if use_cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        arrays = {k: getattr(tab, k) for k in Table.__dataclass_fields__
+                  if k not in ("meta", "names")}
+        np.savez(tmp, names=np.array(tab.names), meta=np.array(json.dumps(tab.meta)), **arrays)
+        tmp.replace(path)
+    return tab
+
+
+@dataclass
+class Sequence:
+    """One detected contact episode of one recorded episode, ready for the model."""
+
+    episode: int
+    rows: slice  # rows of the table (the stream from detected onset to release)
+    start_step: int  # step index of the detected onset within the episode
+    label_from: int  # first labelled position within the sequence (true onset); may be 0
+
+
+def contact_sequence(tab: Table, i: int, release_steps: int) -> tuple[list[tuple[int, int]],
+                                                                      Sequence | None]:
+    """Detected contact episodes of episode i that start before its true offset; and the one
+    overlapping the true contact (None: missed detection)."""
+    r = tab.rows(i)
+    segs = [(a, b) for a, b in segments(tab.contact[r], release_steps)
+            if WARMUP_STEPS <= a < tab.offset_step[i]]
+    hit = None
+    for a, b in segs:
+        if b > tab.onset_step[i]:
+            hit = Sequence(episode=i, rows=slice(r.start + a, r.start + b), start_step=a,
+                           label_from=max(int(tab.onset_step[i]) - a, 0))
+            break
+    return segs, hit
+
+
+def targets(tab: Table, seq: Sequence, representation: str) -> dict[str, np.ndarray]:
+    """Per-step labels and masks of a sequence (numpy, length n)."""
+    i = seq.episode
+    n = seq.rows.stop - seq.rows.start
+    lab = np.zeros(n, bool)
+    lab[seq.label_from:] = True
+    op = int(tab.op[i])
+    d = tab.direction[i]
+    if representation == "canonical":
+        d_seq = np.einsum("nji,j->ni", tab.E[seq.rows], d)  # E[t]^T d
+    else:
+        d_seq = np.tile(d, (n, 1))
+
+    def mask(cond: bool, value: float) -> np.ndarray:
+        return lab & cond & np.isfinite(value)
+
+    return {
+        "op": np.full(n, op), "op_mask": lab,
+        "tgt": np.full(n, max(int(tab.target[i]), 0)), "tgt_mask": lab & (op == SWITCH),
+        "dir": d_seq, "dir_mask": lab & (op == GUIDE),
+        "mag": np.full(n, np.nan_to_num(tab.magnitude[i])),
+        "mag_mask": mask(op == GUIDE, tab.magnitude[i]),
+        "spd": np.full(n, np.nan_to_num(tab.speed[i])),
+        "spd_mask": mask(op == SLOW, tab.speed[i]),
+        "saf": np.full(n, np.nan_to_num(tab.safety[i])),
+        "saf_mask": mask(op == YIELD, tab.safety[i]),
+    }
+
+
+def class_counts(tab: Table, idx: np.ndarray) -> dict[str, int]:
+    c = np.bincount(tab.op[idx], minlength=N_OPERATORS)
+    return {OPERATORS[k]: int(c[k]) for k in range(N_OPERATORS)}

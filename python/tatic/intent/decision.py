@@ -1,0 +1,134 @@
+"""The committed decision per contact episode: segmentation and the streaming commit rule.
+
+Used by both the episode-level evaluation and the daemon, so the figures describe what the
+robot acts on.
+
+Contact episodes (`ContactSegmenter`): a detected contact episode starts at the first
+semantic step whose window the detector flags, and ends after `release_steps` steps without
+detection (so a Stop's preparatory taps, or a flicker of the detector, stay one episode).
+
+Commit rule (`CommitRule`), per contact episode, on the calibrated operator posterior:
+    p_bar[n] = p[n]                                   n = 0 (the detection step)
+    p_bar[n] = p_bar[n-1] + smoothing (p[n] - p_bar[n-1])
+    commit at the first n >= min_steps with max(p_bar[n]) >= threshold: operator argmax;
+    if none by n = max_steps (or the episode ends first): "uncertain" (abstain), with the
+    best guess argmax(p_bar) attached. `threshold` is the model's abstain threshold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+COMMIT = "commit"
+UNCERTAIN = "uncertain"
+
+
+@dataclass(frozen=True)
+class DecisionParams:
+    threshold: float = 0.7  # smoothed max posterior needed to commit (the abstain threshold)
+    smoothing: float = 0.5  # EMA gain per semantic step on the posterior
+    min_steps: int = 2  # earliest commit: this many steps after the detection step
+    max_steps: int = 50  # deadline (1 s at 50 Hz) after which the episode is "uncertain"
+
+
+@dataclass(frozen=True)
+class Decision:
+    kind: str  # COMMIT or UNCERTAIN
+    operator: int  # committed operator, or the best guess when uncertain
+    confidence: float  # max of the smoothed posterior at that step
+    step: int  # semantic steps since the detection step (0 = the detection step)
+    probs: NDArray[np.float64]  # the smoothed posterior at that step
+
+
+class CommitRule:
+    """Feed the posterior of each semantic step of one contact episode; at most one Decision."""
+
+    def __init__(self, params: DecisionParams | None = None) -> None:
+        self.p = params or DecisionParams()
+        self.reset()
+
+    def reset(self) -> None:
+        self._bar: NDArray[np.float64] | None = None
+        self._n = -1
+        self.decision: Decision | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.decision is not None
+
+    def step(self, probs: ArrayLike) -> Decision | None:
+        """The Decision if this step makes it (once per episode), else None."""
+        if self.decision is not None:
+            return None
+        p = np.asarray(probs, dtype=float)
+        self._n += 1
+        self._bar = p.copy() if self._bar is None else \
+            self._bar + self.p.smoothing * (p - self._bar)
+        conf = float(self._bar.max())
+        if self._n >= self.p.min_steps and conf >= self.p.threshold:
+            self.decision = Decision(COMMIT, int(self._bar.argmax()), conf, self._n,
+                                     self._bar.copy())
+        elif self._n >= self.p.max_steps:
+            self.decision = Decision(UNCERTAIN, int(self._bar.argmax()), conf, self._n,
+                                     self._bar.copy())
+        return self.decision
+
+    def finish(self) -> Decision | None:
+        """The contact episode ended: "uncertain" if nothing was committed yet."""
+        if self.decision is None and self._bar is not None:
+            self.decision = Decision(UNCERTAIN, int(self._bar.argmax()),
+                                     float(self._bar.max()), self._n, self._bar.copy())
+            return self.decision
+        return None
+
+
+ONSET, ACTIVE, RELEASE, IDLE = "onset", "active", "release", "idle"
+
+
+class ContactSegmenter:
+    """Detected contact flag per semantic step -> onset / active / release / idle events."""
+
+    def __init__(self, release_steps: int = 10) -> None:
+        self.release_steps = release_steps
+        self.reset()
+
+    def reset(self) -> None:
+        self.active = False
+        self._quiet = 0
+
+    def step(self, contact: bool) -> str:
+        if not self.active:
+            if contact:
+                self.active, self._quiet = True, 0
+                return ONSET
+            return IDLE
+        self._quiet = 0 if contact else self._quiet + 1
+        if self._quiet >= self.release_steps:
+            self.active = False
+            return RELEASE
+        return ACTIVE
+
+
+def segments(contact: ArrayLike, release_steps: int) -> list[tuple[int, int]]:
+    """Contact episodes of a whole recording as [start, end) semantic-step ranges.
+
+    `end` is the step at which the segmenter reports the release (exclusive), or the
+    recording's length if it is still in contact at the end.
+    """
+    seg = ContactSegmenter(release_steps)
+    out: list[tuple[int, int]] = []
+    start = -1
+    c = np.asarray(contact, dtype=bool)
+    for t, flag in enumerate(c):
+        ev = seg.step(bool(flag))
+        if ev == ONSET:
+            start = t
+        elif ev == RELEASE:
+            out.append((start, t))
+            start = -1
+    if start >= 0:
+        out.append((start, c.size))
+    return out

@@ -1,0 +1,110 @@
+"""Numpy inference kernel for the TCN: the streaming step and the whole-sequence pass.
+
+Loads the BN-folded weights that `net.export_inference` writes (safetensors), so inference
+needs numpy only: no torch import, no GPU. The streaming path keeps, per convolution, a ring
+of its last (k-1) d + 1 inputs; its output at each step equals the whole-sequence causal pass
+(and the window pass over the last T = receptive-field steps), tested against torch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+F32 = NDArray[np.float32]
+
+
+def _relu(x: F32) -> F32:
+    return np.maximum(x, 0.0, dtype=np.float32)
+
+
+def _sigmoid(x: F32) -> F32:
+    return (1.0 / (1.0 + np.exp(-x))).astype(np.float32)
+
+
+class Kernel:
+    """Immutable weights plus layer geometry; `stream()` makes per-sequence state."""
+
+    def __init__(self, w: dict[str, np.ndarray], kernel: int, dilations: list[int]) -> None:
+        self.w = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in w.items()}
+        self.k = kernel
+        self.dilations = list(dilations)
+        # Per conv: (C_out, k*C_in) with taps ordered oldest..newest, for one matvec per step.
+        self.conv: list[tuple[F32, F32, int]] = []
+        for i, d in enumerate(self.dilations):
+            for j in (1, 2):
+                wc = self.w[f"block{i}.conv{j}.w"]  # (C_out, C_in, k)
+                flat = np.ascontiguousarray(wc.transpose(0, 2, 1).reshape(wc.shape[0], -1))
+                self.conv.append((flat, self.w[f"block{i}.conv{j}.b"], d))
+        self.channels = self.w["enc2.w"].shape[0]
+
+    @property
+    def receptive_field(self) -> int:
+        return 1 + 2 * (self.k - 1) * sum(self.dilations)
+
+    def _heads(self, h: F32) -> dict[str, F32]:
+        w = self.w
+        hc = _relu(h @ w["neck_cls.w"].T + w["neck_cls.b"])
+        hr = _relu(h @ w["neck_reg.w"].T + w["neck_reg.b"])
+        d = hr @ w["head_dir.w"].T + w["head_dir.b"]
+        n = np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-6)
+        sc = _sigmoid(hr @ w["head_scalar.w"].T + w["head_scalar.b"])
+        return {"op": hc @ w["head_op.w"].T + w["head_op.b"],
+                "tgt": hc @ w["head_tgt.w"].T + w["head_tgt.b"],
+                "dir": (d / n).astype(np.float32), "mag": sc[..., 0], "spd": sc[..., 1],
+                "saf": sc[..., 2]}
+
+    def _encode(self, x: F32) -> F32:
+        w = self.w
+        h = _relu(x @ w["enc1.w"].T + w["enc1.b"])
+        return _relu(h @ w["enc2.w"].T + w["enc2.b"])
+
+    def forward(self, x: np.ndarray) -> dict[str, F32]:
+        """Whole causal sequence: x (N, D) standardized -> per-step outputs (N, ...)."""
+        h = self._encode(np.asarray(x, dtype=np.float32))
+        n, c = h.shape
+        for idx in range(0, len(self.conv), 2):
+            res = h
+            for flat, b, d in self.conv[idx:idx + 2]:
+                pad = np.concatenate([np.zeros(((self.k - 1) * d, c), np.float32), h])
+                taps = np.concatenate([pad[j * d:j * d + n] for j in range(self.k)], axis=1)
+                h = _relu(taps @ flat.T + b)
+            h = _relu(res + h)
+        return self._heads(h)
+
+    def stream(self) -> StreamState:
+        return StreamState(self)
+
+
+class StreamState:
+    """Per-layer ring buffers: one `step` per semantic step, O(1) work per step."""
+
+    def __init__(self, kernel: Kernel) -> None:
+        self.kern = kernel
+        self.reset()
+
+    def reset(self) -> None:
+        c, k = self.kern.channels, self.kern.k
+        self._bufs = [np.zeros(((k - 1) * d + 1, c), np.float32) for _, _, d in self.kern.conv]
+        self._pos = [0] * len(self._bufs)
+        self.steps = 0
+
+    def step(self, x: np.ndarray) -> dict[str, F32]:
+        kern = self.kern
+        h = kern._encode(np.asarray(x, dtype=np.float32)[None, :])[0]
+        k = kern.k
+        for idx in range(0, len(kern.conv), 2):
+            res = h
+            for li in (idx, idx + 1):
+                flat, b, d = kern.conv[li]
+                buf = self._bufs[li]
+                size = buf.shape[0]
+                p = self._pos[li]
+                buf[p] = h
+                # Taps oldest..newest: positions t-(k-1)d, ..., t-d, t in the ring.
+                taps = np.concatenate([buf[(p - (k - 1 - j) * d) % size] for j in range(k)])
+                self._pos[li] = (p + 1) % size
+                h = _relu(flat @ taps + b)
+            h = _relu(res + h)
+        self.steps += 1
+        return {key: v[0] for key, v in kern._heads(h[None, :]).items()}

@@ -1,0 +1,381 @@
+"""`tatic dataset audit`: a benchmark card for a generated dataset.
+
+It asks of the data what an outside reviewer would: with ground-truth features, one decision
+per contact episode and a strong non-temporal learner, how separable are the operators, which
+single cue gives a class away, how much does each feature block (Eq. 17: kinematic, workspace,
+alignment, context, localization) add, does the canonical frame (Eq. 11-14) matter out of
+distribution, and can a trivial rule name the Switch target? A benchmark that a threshold on
+one cue solves says nothing about a method; this command is how the simulator is kept honest.
+
+Features are episode summaries of the truth arrays (docs/benchmark-card.md lists them). The
+learner is scikit-learn's HistGradientBoostingClassifier (an optional extra, imported lazily).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+from numpy.typing import NDArray
+
+from tatic.errors import TaticError
+from tatic.taxonomy import OPERATORS
+
+Array = NDArray[np.float64]
+BLOCKS = ("kin", "ws", "alg", "ctx", "loc")
+KIN = ("v_onset", "v_peak", "f_loc_x", "f_loc_y", "f_loc_z", "peak_force", "mean_force",
+       "rise50", "t_peak", "fall50", "duration")
+KIN_WORLD = ("v_onset", "v_peak", "f_w_x", "f_w_y", "f_w_z", "v_w_x", "v_w_y", "v_w_z",
+             "peak_force", "mean_force", "rise50", "t_peak", "fall50", "duration")
+WS = ("d_hw",)
+ALG = ("a_esc", "a0", "a1", "da")
+CTX = ("q",)
+LOC = tuple(f"link{j}" for j in range(7)) + ("s",)
+# Cues reported but not given to the learner (not in the paper's feature vector).
+EXTRA = ("phase_onset", "taps_in_push", "link_index")
+CUE_BLOCK = {**{k: "kin" for k in KIN + KIN_WORLD + ("phase_onset", "taps_in_push")},
+             **{k: "ws" for k in WS}, **{k: "alg" for k in ALG}, **{k: "ctx" for k in CTX},
+             **{k: "loc" for k in LOC + ("link_index",)}}
+# The direction-versus-motion angle defines {Guide, Yield, Switch} against {Slow, Stop}.
+EXEMPT_CUE = "f_loc_x"
+LATERAL = {"guide", "yield", "switch"}
+OPPOSING = {"slow", "stop"}
+
+
+def _unit(v: Array) -> Array:
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def _cos(a: Array, b: Array) -> float:
+    return float(_unit(a) @ _unit(b))
+
+
+def episode_features(path: Path) -> dict[str, Any]:
+    with h5py.File(path, "r") as f:
+        tr = f["truth"]
+        on, off = int(tr.attrs["onset"]), int(tr.attrs["offset"])
+        force = tr["force"][on:off].astype(float)
+        point = tr["point"][on:off].astype(float)
+        dt = float(f.attrs["dt"])
+        v_ref = f["reference/v_ref"][on:off].astype(float)
+        sigma_on = float(f["reference/sigma"][on])
+        ee = f["ee/pos"][on:off].astype(float)
+        e_all = f["canonical/E"][:]
+        stride = int(f["canonical/index"][1]) if f["canonical/index"].shape[0] > 1 else 20
+        goals = f["layout/goals"][:]
+        o_hw = f["layout/hw_centre"][:]
+        r_hw = float(f["layout"].attrs["hw_radius"])
+        q = int(f["planner/q"][on]) if "planner/q" in f else int(f["planner"].attrs["query"])
+        pl = dict(f["planner"].attrs)
+        active = tr["force_active"][on:off]
+        row = {
+            "name": str(f.attrs["name"]), "trajectory": int(f.attrs["trajectory"]),
+            "operator": str(tr.attrs["operator"]), "target": int(tr.attrs["target"]),
+            "link": int(tr.attrs["link"]), "s": float(tr.attrs["s"]),
+            "person": int(tr.attrs["person"]),
+            "preferred": int(pl.get("preferred", pl.get("committed", 0))),
+            "capsule_gap": float(tr.attrs["capsule_gap"]) if "capsule_gap" in tr.attrs
+            else float("nan"),
+        }
+    fn = np.linalg.norm(force, axis=1)
+    kp = int(np.argmax(fn))
+    peak = float(fn[kp])
+    above = np.flatnonzero(fn >= 0.5 * peak)
+    fm = _unit(force.sum(axis=0))
+    e = e_all[min((on + kp) // stride, e_all.shape[0] - 1)]
+    f_loc = e.T @ fm
+    v_dir = _unit(v_ref[kp]) if np.linalg.norm(v_ref[kp]) > 1e-6 else e[:, 0]
+    pc = point[kp]
+    gaps = np.diff(active.astype(int))
+    row.update({
+        "v_onset": float(np.linalg.norm(v_ref[0])), "v_peak": float(np.linalg.norm(v_ref[kp])),
+        "f_loc_x": float(f_loc[0]), "f_loc_y": float(f_loc[1]), "f_loc_z": float(f_loc[2]),
+        "f_w_x": float(fm[0]), "f_w_y": float(fm[1]), "f_w_z": float(fm[2]),
+        "v_w_x": float(v_dir[0]), "v_w_y": float(v_dir[1]), "v_w_z": float(v_dir[2]),
+        "peak_force": peak, "mean_force": float(fn.mean()),
+        "rise50": float(above[0] * dt), "t_peak": float(kp * dt),
+        "fall50": float((fn.size - 1 - above[-1]) * dt), "duration": float(fn.size * dt),
+        "d_hw": float(r_hw - np.linalg.norm(pc - o_hw)),
+        "a_esc": _cos(fm, pc - o_hw),
+        "a0": _cos(fm, goals[0] - ee[kp]), "a1": _cos(fm, goals[1] - ee[kp]),
+        "q": float(q), "phase_onset": sigma_on,
+        "taps_in_push": float(max(int((gaps > 0).sum()), 0)),
+        "link_index": float(row["link"]),
+        # The Switch-target rules: the goal the path was heading to at onset.
+        "heading": int(np.argmax([_cos(v_dir, g - ee[0]) for g in goals])),
+    })
+    row["da"] = row["a0"] - row["a1"]
+    for j in range(7):
+        row[f"link{j}"] = float(row["link"] == j)
+    return row
+
+
+def load_split(data: Path) -> list[dict[str, Any]]:
+    man_path = data / "manifest.json"
+    if not man_path.is_file():
+        raise TaticError(f"{data}: no manifest.json (not a `tatic dataset generate` directory)")
+    man = json.loads(man_path.read_text())
+    rows = []
+    for ep in man["episodes"]:
+        p = data / ep["file"]
+        if not p.is_file():
+            raise TaticError(f"{data}: episode {ep['file']} listed in the manifest is missing")
+        rows.append(episode_features(p))
+    if not rows:
+        raise TaticError(f"{data}: the manifest lists no episodes")
+    return rows
+
+
+def _matrix(rows: list[dict[str, Any]], cols: tuple[str, ...]) -> Array:
+    return np.array([[r[c] for c in cols] for r in rows], float)
+
+
+def block_columns(blocks: tuple[str, ...], frame: str) -> tuple[str, ...]:
+    parts = {"kin": KIN if frame == "canonical" else KIN_WORLD, "ws": WS, "alg": ALG,
+             "ctx": CTX, "loc": LOC}
+    return tuple(c for b in blocks for c in parts[b])
+
+
+def auc(x: Array, y: NDArray[np.bool_]) -> float:
+    """Rank AUC of score x for positives y, folded to >= 0.5 (either direction separates)."""
+    from scipy.stats import rankdata
+
+    pos, neg = int(y.sum()), int((~y).sum())
+    if pos == 0 or neg == 0:
+        return float("nan")
+    r = rankdata(x)
+    a = (r[y].sum() - pos * (pos + 1) / 2) / (pos * neg)
+    return float(max(a, 1 - a))
+
+
+def _learner(seed: int) -> Any:
+    try:
+        from sklearn.ensemble import HistGradientBoostingClassifier
+    except ImportError:
+        raise TaticError("tatic dataset audit needs scikit-learn: pip install 'tatic[audit]' "
+                         "(or pip install scikit-learn)") from None
+    return HistGradientBoostingClassifier(max_iter=200, learning_rate=0.08,
+                                          random_state=seed)
+
+
+def _macro_f1(y: NDArray[np.int64], p: NDArray[np.int64]) -> tuple[float, list[float]]:
+    per = []
+    for c in range(len(OPERATORS)):
+        tp = int(((p == c) & (y == c)).sum())
+        fp = int(((p == c) & (y != c)).sum())
+        fn = int(((p != c) & (y == c)).sum())
+        per.append(2 * tp / (2 * tp + fp + fn) if tp + fp + fn else float("nan"))
+    return float(np.nanmean(per)), per
+
+
+def _cv_predict(x: Array, y: NDArray[np.int64], groups: NDArray[np.int64], folds: int,
+                seed: int) -> NDArray[np.int64]:
+    uniq = np.unique(groups)
+    perm = np.random.default_rng(seed).permutation(uniq)
+    fold_of = {int(g): i % folds for i, g in enumerate(perm)}
+    fid = np.array([fold_of[int(g)] for g in groups])
+    pred = np.empty_like(y)
+    for k in range(folds):
+        tr, te = fid != k, fid == k
+        if not te.any():
+            continue
+        pred[te] = _learner(seed).fit(x[tr], y[tr]).predict(x[te])
+    return pred
+
+
+ABLATION = (("kin",), ("kin", "ws"), ("kin", "ws", "alg"), ("kin", "ws", "alg", "ctx", "loc"),
+            ("kin", "ws", "alg", "ctx"), ("kin", "ws", "alg", "loc"))
+
+
+def ablation(rows: list[dict[str, Any]], ood: list[dict[str, Any]] | None, folds: int,
+             seed: int) -> list[dict[str, Any]]:
+    y = np.array([OPERATORS.index(r["operator"]) for r in rows])
+    g = np.array([r["trajectory"] for r in rows])
+    yo = np.array([OPERATORS.index(r["operator"]) for r in ood]) if ood else None
+    out = []
+    for frame in ("canonical", "world"):
+        for blocks in ABLATION:
+            cols = block_columns(blocks, frame)
+            x = _matrix(rows, cols)
+            pred = _cv_predict(x, y, g, folds, seed)
+            f1, per = _macro_f1(y, pred)
+            res: dict[str, Any] = {"frame": frame, "blocks": "+".join(blocks), "id_cv_f1": f1,
+                                   "id_per_class": per,
+                                   "id_confusion": _confusion(y, pred)}
+            if ood:
+                model = _learner(seed).fit(x, y)
+                po = model.predict(_matrix(ood, cols))
+                res["ood_f1"], res["ood_per_class"] = _macro_f1(yo, po)  # type: ignore[arg-type]
+            out.append(res)
+    return out
+
+
+def _confusion(y: NDArray[np.int64], p: NDArray[np.int64]) -> list[list[int]]:
+    n = len(OPERATORS)
+    m = np.zeros((n, n), int)
+    for a, b in zip(y, p, strict=True):
+        m[a, b] += 1
+    return m.tolist()
+
+
+def cue_table(rows: list[dict[str, Any]]) -> dict[str, dict[str, list[float]]]:
+    cues = KIN + KIN_WORLD[2:8] + WS + ALG + CTX + ("s", "phase_onset", "taps_in_push",
+                                                    "link_index")
+    out: dict[str, dict[str, list[float]]] = {}
+    for c in dict.fromkeys(cues):
+        out[c] = {}
+        for op in OPERATORS:
+            v = np.array([r[c] for r in rows if r["operator"] == op], float)
+            out[c][op] = [float(v.mean()), float(v.std())] if v.size else [float("nan")] * 2
+    return out
+
+
+def pairwise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    cues = tuple(dict.fromkeys(KIN + KIN_WORLD[2:8] + WS + ALG + CTX + LOC + EXTRA))
+    ops = np.array([r["operator"] for r in rows])
+    out = []
+    for i, a in enumerate(OPERATORS):
+        for b in OPERATORS[i + 1:]:
+            sel = (ops == a) | (ops == b)
+            y = ops[sel] == a
+            best: dict[str, tuple[str, float]] = {}
+            for c in cues:
+                if c == EXEMPT_CUE and ({a, b} & LATERAL) and ({a, b} & OPPOSING):
+                    continue
+                v = auc(np.array([r[c] for r, s in zip(rows, sel, strict=True) if s]), y)
+                blk = CUE_BLOCK[c]
+                if np.isfinite(v) and (blk not in best or v > best[blk][1]):
+                    best[blk] = (c, v)
+            top = max(best.items(), key=lambda kv: kv[1][1])
+            out.append({"pair": f"{a}-{b}", "best_cue": top[1][0], "block": top[0],
+                        "auc": top[1][1],
+                        "per_block": {k: {"cue": v[0], "auc": v[1]} for k, v in best.items()}})
+    return out
+
+
+def switch_rules(rows: list[dict[str, Any]]) -> dict[str, float]:
+    sw = [r for r in rows if r["operator"] == "switch" and r["target"] >= 0]
+    if not sw:
+        return {}
+    t = np.array([r["target"] for r in sw])
+    heading = np.array([r["heading"] for r in sw])
+    return {
+        "n": float(len(sw)),
+        "heading": float((heading == t).mean()),
+        "preferred": float((np.array([r["preferred"] for r in sw]) == t).mean()),
+        "other": float(((1 - heading) == t).mean()),
+        "best_aligned": float((np.array([int(r["a1"] > r["a0"]) for r in sw]) == t).mean()),
+    }
+
+
+def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
+    ab = {(r["frame"], r["blocks"]): r for r in res["ablation"]}
+    kin = ab[("canonical", "kin")]["id_cv_f1"]
+    ws = ab[("canonical", "kin+ws")]["id_cv_f1"]
+    alg = ab[("canonical", "kin+ws+alg")]["id_cv_f1"]
+    full = ab[("canonical", "kin+ws+alg+ctx+loc")]["id_cv_f1"]
+    out = [
+        {"target": "kinematic-only macro-F1 <= 0.70", "value": kin, "pass": kin <= 0.70},
+        {"target": "each block adds (kin < +ws < +alg < full)", "value": [kin, ws, alg, full],
+         "pass": kin < ws < alg < full},
+        {"target": "full - kinematic >= +0.15", "value": full - kin, "pass": full - kin >= 0.15},
+        {"target": "0.85 <= full <= 0.97", "value": full, "pass": 0.85 <= full <= 0.97},
+    ]
+    if "ood_f1" in ab[("canonical", "kin+ws+alg+ctx+loc")]:
+        c = ab[("canonical", "kin+ws+alg+ctx+loc")]["ood_f1"]
+        w = ab[("world", "kin+ws+alg+ctx+loc")]["ood_f1"]
+        out.append({"target": "OOD canonical - world >= +0.10", "value": c - w,
+                    "pass": c - w >= 0.10})
+    worst = max(res["pairwise"], key=lambda p: p["auc"])
+    out.append({"target": "no single cue AUC > 0.90 (angle exempt for lateral vs opposing)",
+                "value": [worst["pair"], worst["best_cue"], worst["auc"]],
+                "pass": worst["auc"] <= 0.90})
+    sr = res["switch_rules"]
+    if sr:
+        m = max(sr["heading"], sr["preferred"], sr["other"])
+        out.append({"target": "Switch rules heading / preferred / other each <= 0.65",
+                    "value": [sr["heading"], sr["preferred"], sr["other"]], "pass": m <= 0.65})
+    return out
+
+
+def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0
+          ) -> dict[str, Any]:
+    rows = load_split(Path(data))
+    orows = load_split(Path(ood)) if ood else None
+    _learner(seed)  # fail early, with the install hint, if scikit-learn is missing
+    gaps = np.array([r["capsule_gap"] for r in rows])
+    res: dict[str, Any] = {
+        "data": str(data), "ood": str(ood) if ood else None, "episodes": len(rows),
+        "ood_episodes": len(orows) if orows else 0,
+        "note": "simulated data (tatic's MuJoCo benchmark), ground-truth features",
+        "counts": {op: sum(r["operator"] == op for r in rows) for op in OPERATORS},
+        "cues": cue_table(rows), "pairwise": pairwise(rows),
+        "ablation": ablation(rows, orows, folds, seed), "switch_rules": switch_rules(rows),
+        "capsule_gap_m": {"mean": float(np.nanmean(gaps)), "p5": float(np.nanpercentile(gaps, 5)),
+                          "p95": float(np.nanpercentile(gaps, 95)),
+                          "abs_max": float(np.nanmax(np.abs(gaps)))},
+    }
+    if orows:
+        res["ood_switch_rules"] = switch_rules(orows)
+    res["targets"] = targets(res)
+    return res
+
+
+def _f(x: Any) -> str:
+    if isinstance(x, float):
+        return f"{x:.3f}"
+    if isinstance(x, list):
+        return ", ".join(_f(v) for v in x)
+    return str(x)
+
+
+def markdown(res: dict[str, Any]) -> str:
+    ops = OPERATORS
+    lines = [f"Audit of `{res['data']}`" + (f" (OOD: `{res['ood']}`)" if res["ood"] else "")
+             + f": {res['episodes']} episodes" + (f", {res['ood_episodes']} OOD"
+                                                  if res["ood"] else "")
+             + ". Simulated data; ground-truth features; one decision per contact episode.", ""]
+    lines += ["| target | value | met |", "|---|---|---|"]
+    for t in res["targets"]:
+        lines.append(f"| {t['target']} | {_f(t['value'])} | {'yes' if t['pass'] else 'NO'} |")
+    lines += ["", "Ablation (HistGradientBoosting, trajectory-grouped 5-fold CV on ID; trained on "
+              "all ID for OOD), macro-F1:", "",
+              "| frame | blocks | ID CV | OOD | per-class ID (" + " / ".join(ops) + ") |",
+              "|---|---|---|---|---|"]
+    for r in res["ablation"]:
+        lines.append(f"| {r['frame']} | {r['blocks']} | {r['id_cv_f1']:.3f} | "
+                     f"{_f(r.get('ood_f1', float('nan')))} | {_f(r['id_per_class'])} |")
+    full = next(r for r in res["ablation"]
+                if r["frame"] == "canonical" and r["blocks"] == "kin+ws+alg+ctx+loc")
+    lines += ["", "Confusion of the full canonical model (rows truth, columns predicted, "
+              + ", ".join(ops) + "):", ""]
+    lines += ["| | " + " | ".join(ops) + " |", "|---" * (len(ops) + 1) + "|"]
+    for op, row in zip(ops, full["id_confusion"], strict=True):
+        lines.append(f"| {op} | " + " | ".join(str(v) for v in row) + " |")
+    lines += ["", "Best single cue per class pair (folded AUC; per block in brackets):", "",
+              "| pair | best cue | AUC | kin | ws | alg | ctx | loc |", "|---|---|---|---|---|---|---|---|"]
+    for p in res["pairwise"]:
+        cells = []
+        for b in BLOCKS:
+            v = p["per_block"].get(b)
+            cells.append(f"{v['cue']} {v['auc']:.2f}" if v else "")
+        lines.append(f"| {p['pair']} | {p['best_cue']} | {p['auc']:.3f} | " + " | ".join(cells)
+                     + " |")
+    sr = res["switch_rules"]
+    if sr:
+        lines += ["", f"Switch-target rules on ID ({int(sr['n'])} Switches), accuracy: heading "
+                  f"{sr['heading']:.3f}, planner-preferred {sr['preferred']:.3f}, other goal "
+                  f"{sr['other']:.3f}, best-aligned {sr['best_aligned']:.3f}."]
+    lines += ["", "Per-class cues, mean ± std:", "",
+              "| cue | " + " | ".join(ops) + " |", "|---" * (len(ops) + 1) + "|"]
+    for c, per in res["cues"].items():
+        lines.append(f"| {c} | " + " | ".join(f"{per[o][0]:.3f} ± {per[o][1]:.3f}" for o in ops)
+                     + " |")
+    g = res["capsule_gap_m"]
+    lines += ["", f"Contact point vs. the estimator's capsule (distance outside it, m): mean "
+              f"{g['mean']:.4f}, 5-95 % [{g['p5']:.4f}, {g['p95']:.4f}], max |.| "
+              f"{g['abs_max']:.4f}."]
+    return "\n".join(lines)

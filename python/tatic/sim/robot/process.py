@@ -1,0 +1,359 @@
+"""`tatic sim`: the MuJoCo arm as a robot process on Zenoh (the default robot of tatic).
+
+It publishes `{prefix}/state` (tatic.state/1, tatic.daemon.wire) and the cell's task, consumes
+`{prefix}/command`, and plays a scenario's simulated person. Two clocks:
+- realtime: 1 kHz paced to the wall clock, one state record per message; the tick jitter is
+  measured and reported. A watchdog holds the arm when commands (heartbeats included) stop
+  for `watchdog_ms` or the daemon's liveliness token disappears.
+- lockstep: a virtual clock. The sim sends one semantic step of samples (`stride`) in one
+  message and advances only once the daemon has acknowledged the last of them (heartbeat
+  `ack`), applying the commands that came before that acknowledgement. Same inputs, same run:
+  nothing depends on wall-clock timing. Tests use it.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from tatic.daemon import wire
+from tatic.daemon.net import open_session
+from tatic.errors import TaticError
+from tatic.sim.config import load_config as load_generator_config
+from tatic.sim.robot.executor import CONTROL_POINTS, Executor, ExecutorConfig
+from tatic.sim.robot.human import ScenarioHuman
+from tatic.sim.robot.scenario import Scenario
+from tatic.sim.robot.sensors import StreamingSensors
+from tatic.sim.scene import MAX_COMPONENTS, READY_Q, build_scene
+from tatic.sim.trajectory import IKSolver
+
+FLAG_LOCKSTEP = 8
+
+
+@dataclass(frozen=True)
+class SimNetConfig:
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    listen: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    robot: str = "arm0"
+    prefix: str = ""
+    mode: str = "lockstep"  # or "realtime"
+    stride: int = 20  # samples per lockstep message (one semantic step)
+    watchdog_ms: float = 200.0  # realtime: hold when no command for this long
+    ack_timeout_s: float = 20.0  # lockstep: give up when the daemon does not answer
+    seed: int = 0
+    hover_height: float = 0.14  # start pose above the current component (m)
+    ignore_commands: bool = False  # a control robot: nominal segments only, no adaptation
+    network: SimNetConfig = field(default_factory=SimNetConfig)
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+
+    def validate(self, where: str) -> None:
+        if self.mode not in ("lockstep", "realtime"):
+            raise TaticError(f"config: {where or 'sim'}.mode must be lockstep or realtime")
+
+    @property
+    def key_prefix(self) -> str:
+        return self.prefix or f"tatic/{self.robot}"
+
+
+class RobotProcess:
+    def __init__(self, cfg: SimConfig, scenario: Scenario, out_dir: str | Path | None = None,
+                 progress: bool = True) -> None:
+        self.cfg = cfg
+        self.sc = scenario
+        self.out = Path(out_dir) if out_dir else None
+        self.progress = progress
+        g = load_generator_config()
+        self.gcfg = g
+        self.scene = build_scene(g)
+        self.dt = g.robot.timestep
+        m = self.scene.model
+        self.d = mujoco.MjData(m)
+        task = scenario.task_message()
+        self.task = task
+        comps = np.array([c["position"] for c in task["components"]], float)
+        start = task["current"] if task["current"] is not None else task["history"][-1]
+        p_start = comps[start] + np.array([0.0, 0.0, cfg.hover_height])
+        ik = IKSolver(self.scene)
+        _, r_ready = ik.fk(READY_Q)
+        q0 = READY_Q.copy()
+        q0[0] = np.arctan2(p_start[1], p_start[0])
+        q0 = ik.solve(p_start, r_ready, q0, iters=300)
+        self.d.qpos[:7] = q0
+        mujoco.mj_forward(m, self.d)
+        for k in range(MAX_COMPONENTS):
+            pos = comps[k] + np.array([0, 0, 0.015]) if k < len(comps) else np.array([0, 0, -5])
+            self.d.mocap_pos[self.scene.component_mocap[k]] = pos
+        hw = task["hw"]
+        self.d.mocap_pos[self.scene.hw_mocap] = hw["centre"]
+        m.geom_size[self.scene.hw_geom, 0] = hw["radius"]
+        self.ex = Executor(self.scene, q0, self.dt, cfg.executor)
+        self.human = ScenarioHuman(self.scene, scenario, self.dt)
+        rng = np.random.default_rng(cfg.seed)
+        self.sensors = StreamingSensors(g.sensors, self.dt, rng)
+        self.cmds: deque[dict[str, Any]] = deque()
+        self.ack = -1
+        self.ack_cv = threading.Condition()
+        self.last_cmd_wall = time.monotonic()
+        self.daemon_alive = False
+        self.seq = 0
+        self.k = 0
+        self.counts = {"commands": 0, "rejected": 0, "ignored": 0, "watchdog_holds": 0}
+        self.jitter: list[float] = []
+        self.rows: list[np.ndarray] = []
+        self.cmd_log: list[dict[str, Any]] = []
+        self.idle_since: float | None = None
+        self.tail_s = scenario.scenario.tail_s
+
+    # ------------------------------------------------------------------ Zenoh side
+    def _on_command(self, sample: Any) -> None:
+        msg = wire.parse_command(sample.payload.to_bytes())
+        if msg is None:
+            self.counts["rejected"] += 1
+            return
+        self.last_cmd_wall = time.monotonic()
+        if msg["kind"] == "heartbeat":
+            with self.ack_cv:
+                self.cmds.append(msg)
+                self.ack = max(self.ack, int(msg.get("ack", -1)))
+                self.ack_cv.notify_all()
+            return
+        self.cmds.append(msg)
+
+    def _on_alive(self, sample: Any) -> None:
+        import zenoh
+
+        self.daemon_alive = sample.kind == zenoh.SampleKind.PUT
+
+    def _apply_commands(self) -> None:
+        ex = self.ex
+        while self.cmds:
+            msg = self.cmds.popleft()
+            kind = msg["kind"]
+            if kind == "heartbeat":
+                continue
+            self.counts["commands"] += 1
+            self.cmd_log.append({"t": self.k * self.dt, "kind": kind, "seq": msg["seq"],
+                                 **({"segment": msg["segment"], "goal": msg.get("goal")}
+                                    if kind == "path" else {}),
+                                 **({"scale": msg["scale"]} if kind == "speed" else {})})
+            if self.cfg.ignore_commands:
+                # A robot that ignores tatic: it runs each planned segment as first sent and
+                # nothing else (no deformation, detour, speed, hold, or mid-motion goal change).
+                if kind == "path" and msg["segment"] != ex.segment and not ex.moving():
+                    msg["keep_out"] = []
+                    ex.set_path(msg)
+                else:
+                    self.counts["ignored"] += 1
+                continue
+            if kind == "path":
+                ex.set_path(msg)
+            elif kind == "speed":
+                ex.speed_cmd = float(msg["scale"])
+            elif kind == "hold":
+                ex.hold = True
+            elif kind == "resume":
+                ex.hold = False
+
+    # ------------------------------------------------------------------ physics
+    def _tick(self) -> np.ndarray:
+        m, d, ex = self.scene.model, self.d, self.ex
+        t = self.k * self.dt
+        ex.step()
+        mujoco.mj_step1(m, d)
+        hand_v = self._hand_speed()
+        act = self.human.step(t, d, ex, hand_v)
+        d.qfrc_applied[:] = 0.0
+        force = np.zeros(3)
+        link = -1
+        if act is not None:
+            body, p, f = act
+            mujoco.mj_applyFT(m, d, f, np.zeros(3), p, body, d.qfrc_applied)
+            force = f
+            link = int(np.flatnonzero(self.scene.link_body == body)[0])
+        d.ctrl[:7] = ex.q_ref
+        d.ctrl[7:14] = ex.qd_ref
+        mujoco.mj_step2(m, d)
+        q_true = d.qpos[:7].copy()
+        qm, qdm, taum = self.sensors.measure(q_true, d.qfrc_actuator[:7].copy())
+        rec = wire.empty_states(1)
+        r = rec[0]
+        r["seq"] = self.seq
+        r["stamp"] = t
+        flags = FLAG_LOCKSTEP if self.cfg.mode == "lockstep" else 0
+        flags |= wire.FLAG_HOLD if ex.hold else 0
+        flags |= wire.FLAG_WATCHDOG if ex.watchdog else 0
+        flags |= wire.FLAG_MOVING if ex.moving() else 0
+        r["flags"] = flags
+        r["segment"] = ex.segment
+        r["q"], r["qd"], r["tau"] = qm, qdm, taum
+        r["x_ref"], r["v_ref"] = ex.x_ref, ex.v_ref
+        r["sigma"], r["speed"] = ex.sigma, ex.speed
+        r["p_ee"] = d.site_xpos[self.scene.tcp_site]
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, d.site_xmat[self.scene.tcp_site])
+        r["quat_ee"] = quat
+        pts = ex.control_points_of(d)
+        zone_r = ex.zones[0][1] if ex.zones else 0.0
+        self.rows.append(np.concatenate([
+            [t, ex.segment, ex.sigma, ex.speed, float(ex.hold), float(ex.watchdog), link,
+             zone_r, ex.goal, ex.arrivals], d.site_xpos[self.scene.tcp_site], ex.x_ref,
+            ex.x_des, ex.v_ref, force, pts.reshape(-1)]).astype(np.float64))
+        self.seq += 1
+        self.k += 1
+        return rec
+
+    def _hand_speed(self) -> float:
+        v = np.zeros(6)
+        mujoco.mj_objectVelocity(self.scene.model, self.d, mujoco.mjtObj.mjOBJ_SITE,
+                                 self.scene.tcp_site, v, 0)
+        return float(np.linalg.norm(v[3:]))
+
+    def finished(self) -> bool:
+        t = self.k * self.dt
+        if t >= self.sc.scenario.max_time_s:
+            return True
+        if (self.human.done and not self.ex.moving() and self.ex.arrivals > 0
+                and not any(m["kind"] != "heartbeat" for m in self.cmds)):
+            self.idle_since = self.idle_since if self.idle_since is not None else t
+            return t - self.idle_since >= self.tail_s
+        self.idle_since = None
+        return False
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> dict[str, Any]:
+        c = self.cfg
+        p = c.key_prefix
+        z = open_session(c.network.listen, c.network.connect)
+        try:
+            pub = z.declare_publisher(f"{p}/state")
+            self._subs = [z.declare_subscriber(f"{p}/command", self._on_command)]
+            self._alive = z.liveliness().declare_subscriber(f"{p}/alive/daemon", self._on_alive,
+                                                           history=True)
+            token = z.liveliness().declare_token(f"{p}/alive/robot")
+            task_json = json.dumps(self.task)
+            t_wall0 = time.monotonic()
+            if c.mode == "lockstep":
+                self._run_lockstep(z, pub, task_json)
+            else:
+                self._run_realtime(z, pub, task_json)
+            wall = time.monotonic() - t_wall0
+            token.undeclare()
+        finally:
+            z.close()
+        return self._write(wall)
+
+    def _wait_ack(self, seq: int) -> bool:
+        deadline = time.monotonic() + self.cfg.ack_timeout_s
+        with self.ack_cv:
+            while self.ack < seq:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.ack_cv.wait(left)
+        return True
+
+    def _run_lockstep(self, z: Any, pub: Any, task_json: str) -> None:
+        c = self.cfg
+        # Start: the task, then one step at rest until the daemon answers with a path.
+        deadline = time.monotonic() + c.ack_timeout_s
+        while True:
+            z.put(f"{c.key_prefix}/task", task_json)
+            recs = np.concatenate([self._tick() for _ in range(c.stride)])
+            pub.put(wire.encode_state(recs))
+            if not self._wait_ack(int(recs["seq"][-1])):
+                raise TaticError(f"no answer from a daemon on {c.key_prefix} within "
+                                 f"{c.ack_timeout_s:.0f} s (is `tatic daemon` running?)")
+            if any(m["kind"] == "path" for m in self.cmds):
+                break
+            if time.monotonic() > deadline:
+                raise TaticError("the daemon answered but sent no path: did it get the task?")
+            time.sleep(0.05)
+        last_report = 0.0
+        while not self.finished():
+            self._apply_commands()
+            recs = np.concatenate([self._tick() for _ in range(c.stride)])
+            pub.put(wire.encode_state(recs))
+            if not self._wait_ack(int(recs["seq"][-1])):
+                self.ex.watchdog = True
+                self.counts["watchdog_holds"] += 1
+                raise TaticError("the daemon stopped answering (lockstep ack timeout)")
+            t = self.k * self.dt
+            if self.progress and t - last_report >= 2.0:
+                last_report = t
+                print(f"sim: t={t:5.1f} s  corrections done {len(self.human.log)}/"
+                      f"{len(self.sc.correction)}", flush=True)
+        self._apply_commands()
+
+    def _run_realtime(self, z: Any, pub: Any, task_json: str) -> None:
+        c = self.cfg
+        t0 = time.monotonic()
+        task_every = 500
+        wd = c.watchdog_ms / 1000.0
+        while not self.finished():
+            if self.k % task_every == 0 and self.ex.segment < 0:
+                z.put(f"{c.key_prefix}/task", task_json)
+            self._apply_commands()
+            now = time.monotonic()
+            bad = (now - self.last_cmd_wall > wd) or not self.daemon_alive
+            if bad and not self.ex.watchdog:
+                self.counts["watchdog_holds"] += 1
+            self.ex.watchdog = bad and self.k > 1000  # grace while the daemon starts
+            due = t0 + self.k * self.dt
+            while True:
+                now = time.monotonic()
+                if now >= due:
+                    break
+                if due - now > 0.0015:
+                    time.sleep(due - now - 0.001)
+            self.jitter.append(now - due)
+            pub.put(wire.encode_state(self._tick()))
+            if self.progress and self.k % 2000 == 0:
+                print(f"sim: t={self.k * self.dt:5.1f} s  corrections done "
+                      f"{len(self.human.log)}/{len(self.sc.correction)}", flush=True)
+
+    def _write(self, wall: float) -> dict[str, Any]:
+        rows = np.asarray(self.rows)
+        j = np.asarray(self.jitter) * 1e3
+        summary = {
+            "mode": self.cfg.mode, "samples": int(self.k), "sim_time_s": self.k * self.dt,
+            "wall_s": wall, "realtime_factor": self.k * self.dt / max(wall, 1e-9),
+            "counts": self.counts, "ignore_commands": self.cfg.ignore_commands,
+            "jitter_ms": None if j.size == 0 else {
+                "p50": float(np.percentile(j, 50)), "p99": float(np.percentile(j, 99)),
+                "max": float(j.max()), "late_over_1ms": int(np.sum(j > 1.0))},
+            "corrections": self.human.log, "scenario": self.sc.scenario.name,
+            "task": self.task, "commands": self.cmd_log,
+            # The nominal of every segment as first received (what the person saw coming), so
+            # the executed path can be compared with it afterwards.
+            "first_paths": {str(k): np.round(v, 5).tolist()
+                            for k, v in self.ex.first_path.items()},
+            "first_sigma": {str(k): np.round(v, 6).tolist()
+                            for k, v in self.ex.first_sigma.items()},
+            "control_points": [{"name": n, "radius": r} for n, r in CONTROL_POINTS],
+        }
+        if self.out is not None:
+            self.out.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(self.out / "sim_log.npz", rows=rows.astype(np.float32),
+                                columns=np.array(LOG_COLUMNS))
+            (self.out / "sim.json").write_text(json.dumps(summary, indent=1))
+        return summary
+
+
+LOG_COLUMNS = (["t", "segment", "sigma", "speed", "hold", "watchdog", "human_link", "zone_r",
+                "goal", "arrivals"]
+               + [f"ee_{a}" for a in "xyz"] + [f"xref_{a}" for a in "xyz"]
+               + [f"xdes_{a}" for a in "xyz"] + [f"vref_{a}" for a in "xyz"]
+               + [f"force_{a}" for a in "xyz"]
+               + [f"cp{i}_{a}" for i in range(5) for a in "xyz"])

@@ -1,0 +1,146 @@
+"""The adaptation layer (Sec. IV-F): each operator's effect and its bounds, any model output."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tatic.adapt import AdaptConfig, MotionAdapter, TapConfig, TapDetector, arc_path, sanitize
+from tatic.adapt.cbf import barrier_rows, filter_step
+from tatic.adapt.guide import GuideDeformer, bump
+from tatic.adapt.yield_ import detour, inflate
+
+CFG = AdaptConfig()
+QUAT = np.array([0.0, 1.0, 0.0, 0.0])
+E = np.eye(3)
+
+
+def _path():
+    return arc_path(0, np.array([0.4, -0.3, 0.2]), np.array([0.4, 0.3, 0.2]), QUAT, 1, CFG)
+
+
+class Out:
+    def __init__(self, probs, tprobs=(0.5, 0.5), direction=(0, 1, 0), magnitude=0.5,
+                 speed_scale=0.5, safety_margin=0.5):
+        self.probs = probs
+        self.target_probs = tprobs
+        self.direction = direction
+        self.magnitude = magnitude
+        self.speed_scale = speed_scale
+        self.safety_margin = safety_margin
+
+
+def test_bump_shape():
+    xi = np.linspace(0, 1, 101)
+    b = bump(xi)
+    assert b[0] == 0 and b[-1] == 0 and abs(b[50] - 1.0) < 1e-12
+    assert np.all(b >= 0) and np.all(b <= 1 + 1e-12)
+
+
+def test_guide_moves_future_only_toward_direction_and_keeps_endpoint():
+    p = _path()
+    g = GuideDeformer(CFG)
+    d = np.array([0.0, 0.0, 1.0])
+    g.update(p, 0.3, 0.5, E, d)
+    moved = p.deform @ d
+    assert moved.max() > 0.8 * CFG.m_max * 0.5
+    assert np.all(np.abs(p.deform[p.sigma <= 0.3]) < 1e-12)  # the past and "now" stay put
+    assert np.allclose(p.deform[-1], 0.0)  # endpoint preserved
+    # Incremental injection: the same prediction again adds nothing (no drift, Eq. 28).
+    before = p.deform.copy()
+    g.update(p, 0.32, 0.5, E, d)
+    assert np.allclose(before, p.deform)
+    # A larger magnitude injects only the difference.
+    g.update(p, 0.32, 0.75, E, d)
+    assert p.deform[:, 2].max() > moved.max()
+
+
+def test_guide_deadband_holds_back_small_increments():
+    p = _path()
+    g = GuideDeformer(CFG)
+    small = CFG.deadband / CFG.m_max * 0.5
+    assert not np.any(g.update(p, 0.2, small, E, np.array([1.0, 0, 0])))
+    assert not np.any(p.deform)
+
+
+def test_yield_detour_clears_inflated_zone():
+    p = _path()
+    zone = inflate(np.array([0.4, 0.0, 0.1]), 0.15, 0.5, CFG)
+    assert abs(zone.radius - (0.15 + CFG.r_min + 0.5 * (CFG.r_max - CFG.r_min))) < 1e-12
+    inside_before = np.linalg.norm(p.executed - zone.centre, axis=1).min()
+    assert inside_before < zone.radius
+    detour(p, zone, 0.0, CFG)
+    dist = np.linalg.norm(p.executed - zone.centre, axis=1)
+    core = (p.sigma > CFG.yield_lead) & (p.sigma < 1 - CFG.yield_lead)
+    assert dist[core].min() >= zone.radius
+    assert np.allclose(p.deform[0], 0) and np.allclose(p.deform[-1], 0)
+
+
+def test_cbf_filter_blocks_motion_into_ball():
+    centre, radius = np.zeros(3), 0.2
+    pts = np.array([[0.21, 0.0, 0.0]])
+    jac = np.zeros((1, 3, 3))
+    jac[0] = np.eye(3)
+    a, b = barrier_rows(pts, jac, centre, radius, gamma=0.5, activate=0.05)
+    dq = filter_step(np.array([-0.05, 0.01, 0.0]), a, b)
+    assert np.linalg.norm(pts[0] + dq - centre) - radius >= 0.5 * 0.01 - 1e-9
+    assert abs(dq[1] - 0.01) < 1e-12  # tangential motion is untouched
+
+
+def test_taps_resume_but_a_push_does_not():
+    det = TapDetector(TapConfig(), threshold=1.0)
+    t = 0.0
+
+    def run(level, dur):
+        nonlocal t
+        hit = False
+        for _ in range(int(dur * 1000)):
+            t += 0.001
+            hit |= det.step(t, level)
+        return hit
+
+    assert not run(5.0, 0.6)  # the Stop push itself
+    assert not run(0.0, 0.5)  # quiet: arms
+    assert not run(5.0, 0.8)  # a long push is not a tap
+    assert not run(0.0, 0.5)
+    assert not run(5.0, 0.08)
+    assert not run(0.0, 0.15)
+    assert run(5.0, 0.08) or run(0.0, 0.05)  # second tap completes the gesture
+
+
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=150, deadline=None)
+@given(probs=st.lists(floats, min_size=0, max_size=6), tp=st.lists(floats, min_size=0,
+       max_size=3), d=st.lists(floats, min_size=0, max_size=4), m=floats, a=floats, r=floats,
+       op=st.sampled_from(["guide", "yield", "slow", "stop", "switch"]),
+       sigma=st.floats(-1, 2), reps=st.integers(1, 5))
+def test_commands_stay_in_bounds_whatever_the_model_says(probs, tp, d, m, a, r, op, sigma,
+                                                         reps):
+    ad = MotionAdapter(CFG)
+    ad.new_path(_path())
+    hw, rhw = np.array([0.4, 0.0, 0.0]), 0.15
+    out = sanitize(Out(probs, tp, d, m, a, r))
+    assert np.isfinite(out.probs).all() and abs(out.probs.sum() - 1) < 1e-9
+    cmds = []
+    eff = ad.commit(op, out, E, sigma, 1.0, hw, rhw, np.array([True, False]))
+    cmds += eff.commands
+    for _ in range(reps):
+        cmds += ad.update(op, out, E, sigma).commands
+        cmds += ad.tick(0.02)
+    for c in cmds:
+        if c["kind"] == "speed":
+            assert CFG.alpha_min <= c["scale"] <= 1.0
+        if c["kind"] == "path":
+            p = np.asarray(c["p"])
+            assert np.all(np.isfinite(p))
+            dev = np.linalg.norm(p - ad.path.nominal, axis=1)
+            assert dev.max() <= max(CFG.m_max, CFG.r_max + rhw + CFG.yield_margin) + 1e-9
+            assert np.allclose(p[-1], ad.path.nominal[-1])
+            for z in c["keep_out"]:
+                assert rhw + CFG.r_min - 1e-12 <= z["radius"] <= rhw + CFG.r_max + 1e-12
+    if op == "switch":
+        assert eff.params.get("target") in (None, 0)  # never the inadmissible goal
+    assert CFG.alpha_min <= ad.speed() <= 1.0
