@@ -67,7 +67,7 @@ def test_features_use_no_ground_truth(episodes: list[Path], tmp_path: Path) -> N
     ref = episode_features(read_recording(episodes[0]), spec, robot, cfg).x_all
     rng = np.random.default_rng(0)
     with h5py.File(path, "r+") as f:
-        for name, ds in f["truth"].items():
+        for ds in f["truth"].values():
             ds[...] = rng.normal(size=ds.shape).astype(ds.dtype)
         for key in ("onset", "offset", "operator_index", "link"):
             f["truth"].attrs[key] = 1

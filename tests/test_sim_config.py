@@ -29,7 +29,7 @@ def test_partial_user_file_overrides_one_key(tmp_path: Path) -> None:
     ("[dataset]\nidtrajectories = 3\n", "unknown key 'dataset.idtrajectories'"),
     ("[robot]\nstiffness = [1.0]\n", "must have 7"),
     ("[dataset]\nsplit = [0.5, 0.5, 0.5]\n", "sum"),
-    ("[human]\nassignment = 'x'\n", "balanced"),
+    ("[human.guide]\ndirection = 'x'\n", "lateral, escape, goal or oppose"),
     ("[dataset\n", "not valid TOML"),
 ])
 def test_config_errors_are_one_clear_line(tmp_path: Path, text: str, needle: str) -> None:
@@ -68,9 +68,33 @@ def test_default_plan_sizes_split_and_balance() -> None:
     assert [len(parts[k]) for k in ("train", "val", "test")] == [70, 15, 15]
     assert sorted(parts["train"] + parts["val"] + parts["test"]) == list(range(100))
     assert Counter(s.operator for s in specs) == {op: 100 for op in OPERATORS}
-    ood, oparts = dataset.plan_split(cfg, "ood")
-    assert len(ood) == 250 and oparts["test"] == list(range(50))
-    assert Counter(s.operator for s in ood) == {op: 50 for op in OPERATORS}
+    for split, nt in (("ood", 50), ("persons", 50)):
+        other, oparts = dataset.plan_split(cfg, split)
+        assert len(other) == 5 * nt and oparts["test"] == list(range(nt))
+        assert Counter(s.operator for s in other) == {op: nt for op in OPERATORS}
+
+
+@pytest.mark.parametrize("split", ["id", "ood", "persons"])
+def test_switch_only_at_ambiguous_states_with_balanced_targets(split: str) -> None:
+    cfg = GeneratorConfig()
+    kinds = dataset.trajectory_kinds(cfg, split)
+    specs, _ = dataset.plan_split(cfg, split)
+    sw = [s for s in specs if s.operator == "switch"]
+    assert all(kinds[s.trajectory] == "ambiguous" for s in sw)
+    assert Counter(s.target for s in sw) == {0: len(sw) // 2, 1: len(sw) // 2}
+    # Every other operator also happens where the planner is ambiguous.
+    amb_ops = {s.operator for s in specs if kinds[s.trajectory] == "ambiguous"}
+    assert amb_ops == set(OPERATORS)
+    assert all(s.target == -1 for s in specs if s.operator != "switch")
+
+
+def test_evaluate_rejects_a_negative_max(capsys: pytest.CaptureFixture[str]) -> None:
+    from tatic.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["dataset", "evaluate", "somewhere", "--max", "-2"])
+    assert exc.value.code == 2
+    assert "must be >= 1" in capsys.readouterr().err
 
 
 def test_shards_are_disjoint_and_cover_the_split() -> None:

@@ -111,14 +111,91 @@ def test_shards_partition_the_split(generated: Path, small_cfg: Path, tmp_path: 
     assert {**d0, **d1} == _digests(generated)
 
 
-def test_other_seed_differs_and_ood_generates(small_cfg: Path, tmp_path: Path) -> None:
+def test_other_seed_differs_and_ood_generates(generated: Path, small_cfg: Path,
+                                              tmp_path: Path) -> None:
     _gen(tmp_path / "seed", small_cfg, "--seed", "5", "--episodes", "1")
     _gen(tmp_path / "ood", small_cfg, "--episodes", "1", split="ood")
-    a = (tmp_path / "seed" / "episodes" / "id_t000_e0.h5").read_bytes()
+    name = "id_t000_e0.h5"
+    with h5py.File(generated / "episodes" / name, "r") as a, \
+            h5py.File(tmp_path / "seed" / "episodes" / name, "r") as b:
+        assert a.attrs["seed"] == 0 and b.attrs["seed"] == 5
+        ta, tb = a["signals/tau_meas"][:], b["signals/tau_meas"][:]
+        assert ta.shape != tb.shape or not np.allclose(ta, tb)
+        assert not np.allclose(a["layout/components"][:], b["layout/components"][:])
     with h5py.File(tmp_path / "ood" / "episodes" / "ood_t000_e0.h5", "r") as f:
-        yaw = abs(f["layout"].attrs["yaw"])
-        assert np.rad2deg(yaw) >= GeneratorConfig().layout.ood_yaw_deg[0] - 1e-9
-    assert len(a) > 0
+        yaw = np.rad2deg(f["layout"].attrs["yaw"]) % 360.0
+        lo, hi = GeneratorConfig().layout.ood_yaw_deg
+        assert lo - 1e-6 <= yaw <= hi + 1e-6
+
+
+def test_labels_hold_and_task_are_recorded(generated: Path, small_cfg: Path) -> None:
+    from tatic.planner import Task, plan
+
+    cfg = load_config(small_cfg)
+    seen_stop = False
+    for path in sorted((generated / "episodes").glob("*.h5")):
+        with h5py.File(path, "r") as f:
+            tr = f["truth"]
+            on, off = tr.attrs["onset"], tr.attrs["offset"]
+            act = tr["op_active"][:]
+            assert (act[on:off] == tr.attrs["operator_index"]).all()
+            assert (np.delete(act, np.arange(on, off)) == -1).all()
+            taps = tr["taps"][:]
+            assert taps.sum() == 0 or taps[:off].sum() == 0  # taps never inside the push
+            if tr.attrs["operator"] == "stop":
+                seen_stop = True
+                hs, he = tr.attrs["hold_start"], tr.attrs["hold_end"]
+                assert hs == off and he > hs
+                onsets = list(tr.attrs["tap_onsets"])
+                assert len(onsets) == tr.attrs["taps"] >= 2
+                assert all(hs < k < he for k in onsets) and taps[onsets].all()
+                assert np.abs(f["reference/v_ref"][onsets[0]]).max() < 1e-6
+                assert (tr["hold"][hs:he] == 1).all()
+            pl = f["planner"]
+            task = Task.from_json(pl.attrs["task"])
+            st = plan(task, cfg.planner.params())
+            np.testing.assert_allclose(st.costs, pl.attrs["costs"])
+            assert st.admissible.astype(int).tolist() == list(pl.attrs["admissible"])
+            assert st.query_raw == pl.attrs["query"] == f["planner/q"][on]
+            np.testing.assert_allclose(task.positions()[list(task.goals)], f["layout/goals"][:])
+    assert seen_stop
+
+
+def test_rerun_replaces_cleanly_and_foreign_dirs_are_refused(small_cfg: Path,
+                                                             tmp_path: Path) -> None:
+    out = tmp_path / "re"
+    _gen(out, small_cfg)
+    first = _digests(out)
+    _gen(out, small_cfg)  # the README's first command, run twice
+    assert _digests(out) == first
+    _gen(out, small_cfg, "--episodes", "1")  # a different plan: stale episodes are removed
+    assert set(_digests(out)) == {"id_t000_e0.h5"}
+    keep = out / "notes.txt"
+    keep.write_text("mine")
+    _gen(out, small_cfg)
+    assert keep.read_text() == "mine" and set(_digests(out)) == set(first)
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "x.txt").write_text("x")
+    assert main(["dataset", "generate", "--split", "id", "--out", str(foreign), "--config",
+                 str(small_cfg), "--quiet"]) == 2
+    _gen(foreign, small_cfg, "--force", "--episodes", "1")
+    assert (foreign / "x.txt").is_file()
+
+
+def test_persons_split_uses_new_people(small_cfg: Path, tmp_path: Path) -> None:
+    from tatic.sim.human import make_persons
+
+    _gen(tmp_path / "p", small_cfg, "--episodes", "2", split="persons")
+    man = json.loads((tmp_path / "p" / "manifest.json").read_text())
+    assert man["split"] == "persons" and man["splits"]["train"] == []
+    h = GeneratorConfig().human
+    id_strength = {round(p.strength, 9) for p in make_persons(h)}
+    new = {round(p.strength, 9) for p in make_persons(h, h.new_person_seed)}
+    with h5py.File(tmp_path / "p" / "episodes" / "persons_t000_e0.h5", "r") as f:
+        assert f.attrs["split"] == "persons"
+        pid = int(f["truth"].attrs["person"])
+    assert round(make_persons(h, h.new_person_seed)[pid].strength, 9) in new - id_strength
 
 
 def test_a_second_config_in_the_same_process_does_not_inherit_the_first(

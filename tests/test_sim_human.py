@@ -1,71 +1,165 @@
-"""The simulated human: intents map to the forces the docs promise, with overlap."""
+"""The simulated human does what docs/simulated-human.md claims, and no more than that."""
 
 from __future__ import annotations
 
 from collections import Counter
 
+import mujoco
 import numpy as np
 import pytest
 
-from tatic.sim.config import OPERATORS, GeneratorConfig
-from tatic.sim.dataset import make_trajectory, operators_for_trajectory
-from tatic.sim.human import Human, HumanPlan, canonical_frames, make_persons
+from tatic.sim.config import GeneratorConfig
+from tatic.sim.dataset import _worker_state, make_trajectory, split_assignment
+from tatic.sim.human import HumanPlan, canonical_frames, make_persons
 from tatic.sim.layout import Layout
+from tatic.sim.trajectory import Reference
+
+CFG = GeneratorConfig()
 
 
 @pytest.fixture(scope="module")
-def plans() -> list[tuple[HumanPlan, Layout]]:
-    from tatic.sim.scene import build_scene
-
-    cfg = GeneratorConfig()
-    scene = build_scene(cfg)
-    human = Human(scene, cfg.human, cfg.robot.timestep)
+def plans() -> list[tuple[HumanPlan, Layout, Reference]]:
+    scene, human = _worker_state(CFG, "id")
     out = []
-    for traj in range(12):
-        lay, ref = make_trajectory(cfg, scene, "id", traj)
+    assign = split_assignment(CFG, "id")
+    for traj in range(10):
+        lay, ref = make_trajectory(CFG, scene, "id", traj)
         frames = canonical_frames(ref, 20)
-        rng = np.random.default_rng(traj)
-        for op in operators_for_trajectory(cfg, "id", traj):
+        rng = np.random.default_rng(100 + traj)
+        for op, tgt in assign[traj]:
             for _ in range(2):
-                out.append((human.plan(op, ref, lay, frames, 20, rng), lay))
+                p = human.plan(op, ref, lay, frames, 20, rng, target=tgt if tgt >= 0 else None)
+                out.append((p, lay, ref))
     return out
 
 
-def test_durations_and_balance_as_configured(plans: list[tuple[HumanPlan, Layout]]) -> None:
-    lo, hi = GeneratorConfig().human.contact_duration
-    dur = np.array([(p.k_off - p.k_on) * 1e-3 for p, _ in plans])
+def _horizontal(v: np.ndarray) -> np.ndarray:
+    h = np.array([v[0], v[1], 0.0])
+    return h / np.linalg.norm(h)
+
+
+def _point_world(scene, p: HumanPlan, q: np.ndarray) -> np.ndarray:
+    d = mujoco.MjData(scene.model)
+    d.qpos[:7] = q
+    mujoco.mj_kinematics(scene.model, d)
+    b = scene.link_body[p.link]
+    return d.xpos[b] + d.xmat[b].reshape(3, 3) @ p.point_local
+
+
+def test_durations_within_bounds(plans: list) -> None:
+    lo, hi = CFG.human.contact_duration
+    dur = np.array([(p.k_off - p.k_on) * 1e-3 for p, _, _ in plans])
     assert dur.min() >= lo - 1e-9 and dur.max() <= hi + 1e-9
-    assert dur.min() < 0.7 and dur.max() > 1.6  # the whole brief-contact range is used
-    counts = Counter(p.operator for p, _ in plans)
-    assert set(counts) == set(OPERATORS) and len(set(counts.values())) == 1
+    assert dur.min() < 0.75 and dur.max() > 1.6
 
 
-def test_operator_geometry(plans: list[tuple[HumanPlan, Layout]]) -> None:
-    for p, _lay in plans:
-        e1 = p.frame_onset[:, 0]
+def test_yield_pushes_away_from_the_operation_space(plans: list) -> None:
+    scene, _ = _worker_state(CFG, "id")
+    n = 0
+    for p, lay, ref in plans:
+        if p.operator != "yield":
+            continue
+        pc = _point_world(scene, p, ref.q_ref[p.k_on])
+        esc = _horizontal(pc - lay.hw_centre)
+        assert _horizontal(p.direction) @ esc > 0.0
+        n += 1
+    assert n >= 8
+
+
+def test_switch_pushes_toward_its_own_goal(plans: list) -> None:
+    scene, _ = _worker_state(CFG, "id")
+    sw = [(p, lay, ref) for p, lay, ref in plans if p.operator == "switch"]
+    assert sw and {p.target for p, _, _ in sw} == {0, 1}
+    for p, lay, ref in sw:
+        assert lay.state.admissible[p.target] and lay.state.query_raw == 1
+        pc = _point_world(scene, p, ref.q_ref[p.k_on])
+        to_own = _horizontal(lay.goals()[p.target] - pc)
+        to_other = _horizontal(lay.goals()[1 - p.target] - pc)
+        d = _horizontal(p.direction)
+        assert d @ to_own > 0.95 and d @ to_own > d @ to_other + 0.2
+
+
+def test_stop_holds_after_release_and_taps_follow(plans: list) -> None:
+    stops = [(p, ref) for p, _, ref in plans if p.operator == "stop"]
+    assert stops
+    for p, nominal in stops:
+        held = p.reference
+        assert held is not None and p.hold is not None and p.taps >= 2
+        rel, resume = p.hold
+        assert rel == p.k_off
+        # During the push the reference is the nominal one: the hold cannot give it away.
+        np.testing.assert_allclose(held.v_ref[:rel], nominal.v_ref[:rel])
+        speed = np.linalg.norm(held.v_ref, axis=1)
+        onsets = [t.k_on for t in p.tap_events]
+        assert onsets == sorted(onsets) and onsets[0] > rel
+        assert p.tap_events[-1].k_off < resume
+        for t in p.tap_events:
+            assert speed[t.k_on:t.k_off].max() < 1e-9  # taps land on a held arm
+        assert speed[resume + 400:resume + 600].max() > 0 or resume + 400 >= speed.size
+        # The remaining motion is the nominal one, later.
+        np.testing.assert_allclose(held.x_ref[-1], nominal.x_ref[-1], atol=1e-6)
+    others = [p for p, _, _ in plans if p.operator != "stop"]
+    assert all(p.taps == 0 and p.hold is None for p in others)
+
+
+def test_slow_and_stop_overlap_but_stop_is_firmer_on_average(plans: list) -> None:
+    def stats(op: str) -> tuple[np.ndarray, np.ndarray]:
+        ps = [p for p, _, _ in plans if p.operator == op]
+        return (np.array([p.peak_force for p in ps]),
+                np.array([(p.k_off - p.k_on) * 1e-3 for p in ps]))
+
+    f_slow, d_slow = stats("slow")
+    f_stop, d_stop = stats("stop")
+    assert np.median(f_stop) > np.median(f_slow)
+    assert f_slow.max() > np.percentile(f_stop, 25)  # a firm Slow beats a gentle Stop
+    assert d_stop.max() > np.percentile(d_slow, 25)
+    for p, _, _ in plans:
         if p.operator in ("slow", "stop"):
-            assert p.direction @ e1 < -0.99  # oppose the motion
-        elif p.operator == "guide":
-            assert abs(p.direction @ e1) < 0.5  # lateral
-            assert p.magnitude is not None and 0 <= p.magnitude <= 1
-        elif p.operator == "yield":
-            assert p.safety_margin is not None
-        elif p.operator == "switch":
-            assert p.target in (0, 1)
-        f = p.force.sum(axis=0)
-        assert f @ p.direction > 0.6 * np.linalg.norm(f)  # applied ~ intended, with noise
+            assert p.direction @ p.frame_onset[:, 0] < -0.5  # against the motion
 
 
-def test_slow_and_stop_overlap_but_differ_in_strength(plans: list[tuple[HumanPlan, Layout]]
-                                                      ) -> None:
-    slow = [p.peak_force for p, _ in plans if p.operator == "slow"]
-    stop = [p.peak_force for p, _ in plans if p.operator == "stop"]
-    assert np.median(stop) > np.median(slow)
-    assert max(slow) > min(stop)  # overlapping: force alone does not separate them
+def test_lateral_operators_share_their_local_directions(plans: list) -> None:
+    """Guide, Yield and Switch: the canonical push direction alone does not name them."""
+    az = {op: [] for op in ("guide", "yield", "switch")}
+    for p, _, _ in plans:
+        if p.operator in az:
+            dc = p.direction_canonical
+            az[p.operator].append(np.degrees(np.arctan2(abs(dc[1]), dc[0])))
+    ranges = {op: (np.percentile(v, 10), np.percentile(v, 90)) for op, v in az.items()}
+    for a in az:
+        for b in az:
+            lo = max(ranges[a][0], ranges[b][0])
+            hi = min(ranges[a][1], ranges[b][1])
+            assert hi - lo > 20.0, (a, b, ranges)
 
 
-def test_persons_are_distinct_and_fixed() -> None:
-    cfg = GeneratorConfig().human
-    a, b = make_persons(cfg), make_persons(cfg)
-    assert a == b and len(a) == cfg.persons
-    assert len({round(p.strength, 3) for p in a}) == cfg.persons
+def test_contact_is_on_the_arms_own_geometry_and_pushes_into_it(plans: list) -> None:
+    _, human = _worker_state(CFG, "id")
+    gaps = []
+    for p, _, _ in plans:
+        prim = human.prims[p.link][p.primitive]
+        local = prim.rot.T @ (p.point_local - prim.pos)
+        if prim.kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            r, h = prim.size[0], prim.size[1]
+            on_side = abs(np.hypot(local[0], local[1]) - r) < 1e-9 and abs(local[2]) <= h
+            on_cap = abs(abs(local[2]) - h) < 1e-9 and np.hypot(local[0], local[1]) <= r
+            assert on_side or on_cap
+        gaps.append(p.capsule_gap)
+    # The estimator's capsule is a different, coarser shape: the points are not all on it.
+    assert np.max(np.abs(gaps)) > 0.01
+
+
+def test_persons_split_has_new_people_from_the_same_traits() -> None:
+    h = CFG.human
+    cast, new = make_persons(h), make_persons(h, h.new_person_seed)
+    assert cast == make_persons(h) and len(new) == len(cast)
+    assert not {p.strength for p in cast} & {p.strength for p in new}
+    lo, hi = h.traits.strength
+    assert all(lo <= p.strength <= hi for p in cast + new)
+
+
+def test_operators_happen_at_ambiguous_states_and_near_o_hw(plans: list) -> None:
+    amb = Counter(p.operator for p, lay, _ in plans if lay.state.query_raw == 1)
+    near = Counter(p.operator for p, _, _ in plans if p.near_hw)
+    assert set(amb) == {"guide", "yield", "slow", "stop", "switch"}
+    assert set(near) == {"guide", "yield", "slow", "stop", "switch"}

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::DMatrix;
 use tatic_core::dynamics::{self, Data};
-use tatic_core::estimator::{ContactEstimator, EstimatorConfig, Observer, StepOutput};
+use tatic_core::estimator::{ContactEstimator, EstimatorConfig, Isolation, Observer, StepOutput};
 use tatic_core::fit::{self, FitOptions, FitWorkspace, IsolationCriterion};
 use tatic_core::{robot_file, urdf, Model};
 
@@ -83,6 +83,34 @@ fn estimator_benches(c: &mut Criterion) {
     }
 }
 
+/// One semantic step (a 20-sample block) from the streaming API: free motion, and in contact
+/// with every per-window computation (Eq. 5, fit rule over 7 links, the paper's fit, surface
+/// evidence and posterior). Every in-contact block contains exactly one window end.
+fn block_benches(c: &mut Criterion) {
+    let model = panda();
+    let n = model.dof();
+    let rows = 10_000;
+    let (q, qd, tau) = signals(n, rows);
+    for (name, contact) in [("free", false), ("contact_posterior", true)] {
+        let mut cfg = EstimatorConfig::defaults(n);
+        cfg.observer = Observer::Momentum;
+        cfg.isolation = Isolation::Posterior;
+        cfg.threshold = if contact { 1e-12 } else { 1e12 };
+        cfg.n_on = 1;
+        let mut est = ContactEstimator::new(model.clone(), cfg).expect("config");
+        let mut k = 0;
+        c.bench_function(&format!("step_block_20_{name}"), |b| {
+            b.iter(|| {
+                let s = (k % (rows / 20)) * 20 * n;
+                k += 1;
+                let o =
+                    est.step_block(&q[s..s + 20 * n], &qd[s..s + 20 * n], &tau[s..s + 20 * n], None, None);
+                black_box(o.expect("block"))
+            })
+        });
+    }
+}
+
 fn fit_benches(c: &mut Criterion) {
     let model = panda();
     let n = model.dof();
@@ -114,5 +142,5 @@ fn fit_benches(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, dynamics_benches, estimator_benches, fit_benches);
+criterion_group!(benches, dynamics_benches, estimator_benches, block_benches, fit_benches);
 criterion_main!(benches);

@@ -133,7 +133,7 @@ pub struct EstimatorConfig {
     pub settle_windows: usize,
     /// Time constant (s) of the free-motion bias estimate subtracted from tau_ext; 0 = off.
     /// Tracks slowly varying model error (pose-dependent gravity and friction mismatch) while
-    /// no contact is detected, frozen during a contact.
+    /// no contact is detected and no joint exceeds tau_th; frozen otherwise.
     pub bias_time: f64,
     /// The bias subtracted is the estimate from this long ago (s), so the slow start of a push
     /// (a person ramps up over 0.1-0.5 s) is not absorbed into the bias before detection.
@@ -806,9 +806,11 @@ impl ContactEstimator {
             }
         }
         self.qd_prev.copy_from_slice(qd);
-        // The bias follows the residual only while nobody touches the arm; what is subtracted
-        // is its value bias_delay ago, from before a push that is still ramping up.
-        if self.config.bias_time > 0.0 && !self.contact {
+        // The bias follows the residual only while nobody touches the arm (no contact, and no
+        // joint above its Eq. 5 activity threshold tau_th); what is subtracted is its value
+        // bias_delay ago, from before a push that is still ramping up.
+        let quiet = (0..n).all(|j| (self.tau_raw[j] - self.bias_now[j]).abs() <= self.config.tau_th[j]);
+        if self.config.bias_time > 0.0 && !self.contact && (quiet || self.bias_count == 0) {
             // A plain mean until bias_time has passed, so the estimate starts up quickly.
             self.bias_count += 1;
             let a = (dt / self.config.bias_time).max(1.0 / self.bias_count as f64).min(1.0);

@@ -72,8 +72,8 @@ impl PyStepResult {
             dt: o.dt,
             samples: block.map_or(1, |b| b.samples),
             contact_samples: block.map_or(o.contact as usize, |b| b.contact_samples),
-            onset: block.map_or(false, |b| b.onset),
-            release: block.map_or(false, |b| b.release),
+            onset: block.is_some_and(|b| b.onset),
+            release: block.is_some_and(|b| b.release),
             eta_bar_max: block.map_or(o.eta_bar, |b| b.eta_bar_max),
         }
     }

@@ -21,7 +21,8 @@ class AdaptConfig:
     # Yield, Eq. 31: r_bar = r_min + r_hat (r_max - r_min)
     r_min: float = 0.04  # m
     r_max: float = 0.14  # m
-    yield_margin: float = 0.02  # m: the path is laid this far outside the inflated zone
+    yield_margin: float = 0.05  # m: the path is laid this far outside the inflated zone (the
+    # hand around the TCP must fit too, so the robot-side CBF does not have to fight the path)
     yield_lead: float = 0.06  # path phase over which the detour blends in from "now"
     # Slow, Eq. 32
     alpha_min: float = 0.2

@@ -79,20 +79,23 @@ class RuleEngine:
 
     def reset(self) -> None:
         self.peak = 0.0
-        self.prev_f = 0.0
+        self.recent: list[float] = []
         self.dir_sum = np.zeros(3)
 
     def step(self, fs: FeatureStep) -> Output:
         x, i, c = fs.x_all, self._i, self.cfg
         f = float(x[i["f_norm"]])
         d = np.array([x[i["f_loc_x"]], x[i["f_loc_y"]], x[i["f_loc_z"]]])
-        # Two consecutive steps must agree on a level: a single-window fit at detection, on a
-        # not yet isolated link, can be far off.
-        self.peak = max(self.peak, min(f, self.prev_f))
-        self.prev_f = f
-        # Recent steps dominate: at low force the fit's direction is mostly model error (the
-        # unknown payload reads as a vertical force), so old, weak estimates fade out.
-        self.dir_sum = 0.5 * self.dir_sum + f * d
+        # The median of the last three steps: a single-window fit at detection or at release,
+        # on a not yet (or no longer) isolated link, can be far off.
+        self.recent = (self.recent + [f])[-3:]
+        self.peak = max(self.peak, float(np.median(self.recent)) if len(self.recent) == 3
+                        else 0.0)
+        # The direction is read where the push is firm (>= 70 % of its peak so far): at low
+        # force the fit's direction is mostly model error (the unknown payload reads as a
+        # vertical force), which also rules out the fading end of a push.
+        if c.min_force <= f <= 1.5 * max(self.peak, c.min_force) and f >= 0.7 * self.peak:
+            self.dir_sum = 0.5 * self.dir_sum + f * d
         n = float(np.linalg.norm(self.dir_sum)) if self.peak >= c.min_force else 0.0
         u = self.dir_sum / n if n > 1e-9 else np.zeros(3)
         probs = np.full(N_OPERATORS, 0.05)

@@ -6,9 +6,9 @@ the person pushed and what they meant (operator, direction, speed ratio, target)
 the ground truth a result is compared with. A correction succeeds when the contact episode it
 caused was committed to the intended operator *and* the executed motion shows the adaptation:
 
-- Guide: after the push is released (compliance gone), the executed end-effector path is
-  displaced from the segment's nominal by >= `guide_min_m` with a direction within 45 deg
-  of the intended one;
+- Guide: the path the robot executes (its own reference, which a push cannot bend: only a
+  new path command can) is displaced from the segment's nominal by >= `guide_min_m`, in a
+  direction within 45 deg of the intended one;
 - Yield: from `yield_settle_s` after the commit to the end of that segment, every control
   point (hand, wrist, forearm; body radius subtracted) stays >= R_hw + r from O_hw, r being the
   committed safety radius;
@@ -19,8 +19,8 @@ caused was committed to the intended operator *and* the executed motion shows th
 - Switch: at onset the robot had not committed (heading to the neutral waypoint), and the
   segment that follows the commit ends within 3 cm (horizontally) of the intended component.
 A robot that ignores commands still moves compliantly under a push; none of these criteria can
-be met by that motion alone (each reads the executed path after release, the reference, or the
-robot's own speed scale).
+be met by that motion alone (each reads the robot's executed reference path, its pose after
+the push was released, or its own speed scale).
 """
 
 from __future__ import annotations
@@ -117,12 +117,12 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
             seg = int(seg_col[k_c])
             seg_end = log.t[np.flatnonzero(seg_col == seg)[-1]]
             if op == "guide":
-                a, b = log.at(t_off + 0.3), log.at(min(t_off + 3.0, seg_end))
+                a, b = log.at(tc), log.at(min(t_off + 3.0, seg_end))
                 ks = np.arange(a, max(a + 1, b))
                 ks = ks[seg_col[ks] == seg]
                 nom = nominal_at(sim, seg, log.col("sigma")[ks]) if ks.size else None
                 if nom is not None:
-                    dev = ee[ks] - nom
+                    dev = log.vec("xdes")[ks] - nom
                     d = np.asarray(corr["direction"], float)
                     j = int(np.argmax(dev @ d))
                     mag = float(np.linalg.norm(dev[j]))
@@ -180,6 +180,13 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
                 res["adapted"] = uncommitted and dist <= jp.switch_tol_m
         res["success"] = bool(res["correct"] and res["adapted"])
         out.append(res)
+    # Corrections the person never got to make (the run ended first) count as failures.
+    done = {r["index"] for r in out}
+    for i, op in enumerate(sim.get("scripted", [])):
+        if i not in done:
+            out.append({"index": i, "intended": op, "t_on": None, "t_off": None,
+                        "committed": None, "phase": None, "correct": False, "adapted": False,
+                        "success": False, "detail": {"performed": False}})
     n = len(out)
     lat = [r["latency_s"] for r in out if r.get("latency_s") is not None and r["correct"]]
     return {

@@ -46,6 +46,8 @@ def _path_figure(out: Path, sim: dict[str, Any], log: Log, res: dict[str, Any]) 
         ax.add_patch(plt.Circle((hw["centre"][i], hw["centre"][j]), hw["radius"],
                                 color="#e15759", alpha=0.15, label="human space S_hw"))
         for r in res["corrections"]:
+            if r["t_on"] is None:
+                continue
             k = log.at(r["t_on"])
             ok = "o" if r["success"] else "x"
             ax.plot(ee[k, i], ee[k, j], ok, color=COLORS[r["intended"]], ms=9, mew=2,
@@ -101,9 +103,12 @@ def _timeline_figure(out: Path, log: Log, contacts: list[dict[str, Any]],
     hold = log.col("hold") > 0.5
     ax[2].fill_between(t, 0, 1.1, where=hold, color="#d62728", alpha=0.15, label="hold")
     for r in res["corrections"]:
+        if r["t_on"] is None:
+            continue
         for a in ax:
             a.axvspan(r["t_on"], r["t_off"], color=COLORS[r["intended"]], alpha=0.08)
     ax[2].set_ylabel("speed")
+    ax[2].set_ylim(0, 1.5)
     ax[2].set_xlabel("time (s, robot clock)")
     ax[2].legend(fontsize=8, loc="lower right")
     fig.suptitle("Posteriors, contact force and speed (shaded: scripted pushes; simulated)",

@@ -118,6 +118,7 @@ class Daemon:
         self.step_ms: deque[float] = deque(maxlen=5000)
         self.commit_ms: deque[float] = deque(maxlen=1000)
         self.t_start = time.monotonic()
+        self.cpu0 = time.process_time()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self.session: Any = None
@@ -174,6 +175,8 @@ class Daemon:
             st = {
                 "schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
                 "model_id": self.engine.model_id, "uptime_s": round(up, 3),
+                # Whole-process CPU time over uptime: the share of one core the daemon uses.
+                "cpu_fraction": round((time.process_time() - self.cpu0) / max(up, 1e-9), 4),
                 "counters": c,
                 "rates_hz": {"state": round(c["processed"] / max(up, 1e-9), 2),
                              "semantic": round(c["semantic_steps"] / max(up, 1e-9), 2)},
@@ -402,7 +405,9 @@ class Daemon:
                 d = self.rule.step(out.probs) if out.valid else None
                 if d is not None:
                     self._decide(d, out, fs, rec, ep, contact, lat)
-            elif ep.operator is not None:
+            elif ep.operator is not None and inp.contact:
+                # Updates only while the push lasts: once released, the episode's tail
+                # (release_steps) carries no new intent.
                 eff = self.adapter.update(ep.operator, out, fs.E, sigma)
                 if eff.acted:
                     for cmd in eff.commands:

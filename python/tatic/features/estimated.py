@@ -46,7 +46,6 @@ def config_fingerprint(cfg: dict[str, Any]) -> str:
 
 def default_robot() -> Any:
     import tatic_core as tc
-
     from tatic import models
 
     return tc.Robot.from_urdf(models.urdf_path("panda"))

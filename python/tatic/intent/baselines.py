@@ -69,8 +69,8 @@ def _classifier(kind: str, seed: int, **hp: Any) -> Any:
         return HistGradientBoostingClassifier(random_state=seed, max_iter=300,
                                               early_stopping=False, **hp)
     if kind == "mlp":
-        return make_pipeline(StandardScaler(), MLPClassifier((128, 64), max_iter=800,
-                                                             alpha=1e-3, random_state=seed))
+        return make_pipeline(StandardScaler(), MLPClassifier(
+            hidden_layer_sizes=(128, 64), max_iter=800, alpha=1e-3, random_state=seed))
     if kind == "lin":
         return make_pipeline(StandardScaler(), LogisticRegression(max_iter=3000, C=1.0))
     raise ValueError(kind)
@@ -88,8 +88,8 @@ def _regressor(kind: str, seed: int, **hp: Any) -> Any:
         return HistGradientBoostingRegressor(random_state=seed, max_iter=300,
                                              early_stopping=False, **hp)
     if kind == "mlp":
-        return make_pipeline(StandardScaler(), MLPRegressor((128, 64), max_iter=1500,
-                                                            alpha=1e-3, random_state=seed))
+        return make_pipeline(StandardScaler(), MLPRegressor(
+            hidden_layer_sizes=(128, 64), max_iter=1500, alpha=1e-3, random_state=seed))
     if kind == "lin":
         return make_pipeline(StandardScaler(), Ridge(alpha=1.0))
     if kind == "mean":

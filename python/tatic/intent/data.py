@@ -90,10 +90,10 @@ def _part_of(manifest: dict[str, Any], entry: dict[str, Any]) -> str:
 
 def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
           progress: bool = True) -> Table:
+    import h5py
+
     from tatic.features.dataset import episode_features, read_recording
     from tatic.features.estimated import config_fingerprint
-
-    import h5py
 
     m = _manifest(data)
     entries = [e for e in m["episodes"] if (data / e["file"]).is_file()]
@@ -154,9 +154,8 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
 def load_table(data: str | Path, spec: FeatureSpec, est_config: dict[str, Any],
                robot: Any = None, progress: bool = True, use_cache: bool = True) -> Table:
     """Features + labels of a dataset directory, from the cache when it is current."""
-    from tatic.features.estimated import config_fingerprint, default_robot
-
     import tatic_core
+    from tatic.features.estimated import config_fingerprint, default_robot
 
     d = Path(data)
     key = hashlib.sha256(json.dumps(

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from tatic.intent.api import IntentModel
-from tatic.intent.data import Table, contact_sequence, load_table, targets
+from tatic.intent.data import Table, contact_sequence, load_table
 from tatic.intent.decision import COMMIT, CommitRule, DecisionParams
 from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
 
@@ -316,7 +316,8 @@ def _per_person(tab: Table, idx: np.ndarray, pred: np.ndarray, true: np.ndarray
     out = {}
     for p in np.unique(tab.person[idx]):
         m = tab.person[idx] == p
-        out[str(int(p))] = {"episodes": int(m.sum()), "accuracy": float(np.mean(pred[m] == true[m]))}
+        out[str(int(p))] = {"episodes": int(m.sum()),
+                            "accuracy": float(np.mean(pred[m] == true[m]))}
     return out
 
 

@@ -54,9 +54,11 @@ class TrainConfig:
     lr: float = 2e-3
     weight_decay: float = 1e-2
     focal_gamma: float = 2.0
-    patience: int = 12  # epochs without validation improvement before stopping
+    patience: int = 10  # epochs without validation improvement before stopping
+    max_steps: int = 64  # train on the first 64 steps (1.28 s) of each contact sequence:
+    #                      the commit rule decides within 50 steps, later steps cost time only
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
     time_limit_s: float = 1500.0  # stop training (keep the best epoch) past this
     model: ModelSection = field(default_factory=ModelSection)
     decision: DecisionParams = field(default_factory=DecisionParams)
@@ -85,13 +87,17 @@ class Batchable:
     episodes: np.ndarray
 
 
-def sequences(tab: Table, idx: np.ndarray, spec: FeatureSpec) -> Batchable:
+def sequences(tab: Table, idx: np.ndarray, spec: FeatureSpec, max_steps: int = 10**6
+              ) -> Batchable:
     cols = np.asarray(spec.columns)
     seqs = []
     for i in idx:
         _, s = contact_sequence(tab, int(i), spec.release_steps)
         if s is not None:
-            seqs.append(s)
+            stop = min(s.rows.stop, s.rows.start + max_steps)
+            if stop - s.rows.start > s.label_from:  # at least one labelled step
+                seqs.append(type(s)(s.episode, slice(s.rows.start, stop), s.start_step,
+                                    s.label_from))
     if not seqs:
         raise TaticError("no detected contact episodes to train on")
     n = max(s.rows.stop - s.rows.start for s in seqs)
@@ -265,7 +271,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig,
     if train_idx.size == 0 or val_idx.size == 0:
         raise TaticError(f"{data} needs train and val episodes (manifest 'part'); it has "
                          f"{train_idx.size} train and {val_idx.size} val")
-    tr, va = sequences(tab, train_idx, spec), sequences(tab, val_idx, spec)
+    tr = sequences(tab, train_idx, spec, cfg.max_steps)
+    va = sequences(tab, val_idx, spec, cfg.max_steps)
     mean_np, std_np = norm_stats(tr)
     mean = torch.from_numpy(mean_np.astype(np.float32))
     std = torch.from_numpy(std_np.astype(np.float32))
@@ -347,7 +354,6 @@ def write_model(out: str | Path, net: Any, spec: FeatureSpec, mean: np.ndarray,
     from safetensors.torch import save_file
 
     import tatic_core
-
     from tatic import __version__
     from tatic.intent import net as netmod
     from tatic.intent.api import CARD_SCHEMA, paths, sha256

@@ -40,7 +40,9 @@ CUE_BLOCK = {**{k: "kin" for k in KIN + KIN_WORLD + ("phase_onset", "taps_in_pus
              **{k: "ws" for k in WS}, **{k: "alg" for k in ALG}, **{k: "ctx" for k in CTX},
              **{k: "loc" for k in LOC + ("link_index",)}}
 # The direction-versus-motion angle defines {Guide, Yield, Switch} against {Slow, Stop}.
-EXEMPT_CUE = "f_loc_x"
+# In ID, where layouts keep their orientation, the world-frame force components carry that
+# same angle, so they are exempt for those pairs too.
+EXEMPT_CUES = ("f_loc_x", "f_w_x", "f_w_y", "f_w_z")
 LATERAL = {"guide", "yield", "switch"}
 OPPOSING = {"slow", "stop"}
 
@@ -102,7 +104,8 @@ def episode_features(path: Path) -> dict[str, Any]:
         "a_esc": _cos(fm, pc - o_hw),
         "a0": _cos(fm, goals[0] - ee[kp]), "a1": _cos(fm, goals[1] - ee[kp]),
         "q": float(q), "phase_onset": sigma_on,
-        "taps_in_push": float(max(int((gaps > 0).sum()), 0)),
+        # Force gaps inside the push (rising edges after the first).
+        "taps_in_push": float(max(int((gaps > 0).sum()) - 1, 0)),
         "link_index": float(row["link"]),
         # The Switch-target rules: the goal the path was heading to at onset.
         "heading": int(np.argmax([_cos(v_dir, g - ee[0]) for g in goals])),
@@ -157,8 +160,8 @@ def _learner(seed: int) -> Any:
     except ImportError:
         raise TaticError("tatic dataset audit needs scikit-learn: pip install 'tatic[audit]' "
                          "(or pip install scikit-learn)") from None
-    return HistGradientBoostingClassifier(max_iter=200, learning_rate=0.08,
-                                          random_state=seed)
+    return HistGradientBoostingClassifier(max_iter=150, learning_rate=0.1, max_leaf_nodes=15,
+                                          early_stopping=False, random_state=seed)
 
 
 def _macro_f1(y: NDArray[np.int64], p: NDArray[np.int64]) -> tuple[float, list[float]]:
@@ -243,7 +246,7 @@ def pairwise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             y = ops[sel] == a
             best: dict[str, tuple[str, float]] = {}
             for c in cues:
-                if c == EXEMPT_CUE and ({a, b} & LATERAL) and ({a, b} & OPPOSING):
+                if c in EXEMPT_CUES and ({a, b} & LATERAL) and ({a, b} & OPPOSING):
                     continue
                 v = auc(np.array([r[c] for r, s in zip(rows, sel, strict=True) if s]), y)
                 blk = CUE_BLOCK[c]
@@ -301,6 +304,16 @@ def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
+def _limited(fn: Any, *args: Any) -> Any:
+    # Small fits: OpenMP threads only contend (and spin) on a shared machine.
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return fn(*args)
+    with threadpool_limits(1):
+        return fn(*args)
+
+
 def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0
           ) -> dict[str, Any]:
     rows = load_split(Path(data))
@@ -313,7 +326,8 @@ def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0
         "note": "simulated data (tatic's MuJoCo benchmark), ground-truth features",
         "counts": {op: sum(r["operator"] == op for r in rows) for op in OPERATORS},
         "cues": cue_table(rows), "pairwise": pairwise(rows),
-        "ablation": ablation(rows, orows, folds, seed), "switch_rules": switch_rules(rows),
+        "ablation": _limited(ablation, rows, orows, folds, seed),
+        "switch_rules": switch_rules(rows),
         "capsule_gap_m": {"mean": float(np.nanmean(gaps)), "p5": float(np.nanpercentile(gaps, 5)),
                           "p95": float(np.nanpercentile(gaps, 95)),
                           "abs_max": float(np.nanmax(np.abs(gaps)))},

@@ -96,10 +96,17 @@ def calibrate(data: Path, observer: str = "residual", subset: str = "train",
     robot = tc.Robot.from_urdf(str(default_urdf()))
     cfg: dict[str, Any] = dict(base or {}) | {"observer": observer}
     recs = _free_motion(data, subset, max_episodes)
+    bias_time = float(cfg.get("bias_time", 0.0))
+    cfg["bias_time"] = 0.0
     rms_before, _ = _rms(robot, cfg, recs)
     if friction:
         cfg["friction"] = identify_friction(robot, cfg, recs)
     rms, count = _rms(robot, cfg, recs)
+    if bias_time > 0.0:
+        # The bias estimate freezes while a joint exceeds tau_th, so it needs thresholds from
+        # a first pass without it; the noise left after it is what the detector then sees.
+        cfg |= {"tau_th": (k_tau * rms).tolist(), "bias_time": bias_time}
+        rms, count = _rms(robot, cfg, recs)
     cfg |= {"W_tau": (1.0 / rms).tolist(), "tau_th": (k_tau * rms).tolist(), "threshold": 1e9}
     peak = 0.0
     for q, qd, tau, free in recs:

@@ -94,11 +94,11 @@ class LayoutConfig:
     component_spread: tuple[float, float] = (0.20, 0.26)  # half extents for distractor parts
     start_offset: Range = (-0.20, -0.12)  # start part along the layout's x axis, m
     start_lateral: float = 0.04  # |y| jitter of the start part, m
-    goal_forward: Range = (0.06, 0.20)  # candidate parts along x, m
-    goal_lateral: Range = (0.12, 0.22)  # |y| of each candidate, one on either side, m
-    ood_start_offset: Range = (-0.14, -0.06)  # OOD: a new arrangement of the same task
-    ood_goal_forward: Range = (0.10, 0.24)
-    ood_goal_lateral: Range = (0.10, 0.24)
+    goal_forward: Range = (-0.02, 0.12)  # candidate parts along x, m
+    goal_lateral: Range = (0.16, 0.26)  # |y| of each candidate, one on either side, m
+    ood_start_offset: Range = (-0.16, -0.08)  # OOD: a new arrangement of the same task
+    ood_goal_forward: Range = (0.0, 0.16)
+    ood_goal_lateral: Range = (0.14, 0.26)
     min_separation: float = 0.08  # between any two parts, m
     id_translation: float = 0.05  # m, max |shift| of the whole layout (ID)
     id_yaw_deg: float = 15.0  # max |yaw| of the whole layout (ID)
@@ -110,6 +110,7 @@ class LayoutConfig:
     hw_offset: Range = (0.07, 0.18)  # O_hw's horizontal distance beside the path, m
     hw_clearance: Range = (-0.04, 0.05)  # the hand path's closest approach outside R_hw, m
     hw_along: Range = (0.2, 0.8)  # where along the path O_hw sits (path phase)
+    hw_arm_height: float = 0.12  # the approach is measured this far above the hand path, m
     # Fractions of trajectories per planner state; the state is realised by the layout and
     # then read back from the planner (tatic.planner), never written in directly.
     ambiguous_fraction: float = 0.5  # both candidates admissible, U >= tau_U: q~ = 1
@@ -241,16 +242,17 @@ class HumanConfig:
     surface_spread_deg: float = 30.0  # where on a primitive the hand lands vs. straight on
     traits: TraitConfig = field(default_factory=TraitConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
-    guide: OperatorProfile = _op(direction="lateral", near_hw=0.4, toward_goal=0.3)
+    guide: OperatorProfile = _op(direction="lateral", near_hw=0.3, toward_goal=0.15,
+                                 azimuth_deg=(20.0, 130.0))
     yield_: OperatorProfile = _op(direction="escape", near_hw=1.0, cone_deg=20.0)
     slow: OperatorProfile = _op(direction="oppose", force=(6.0, 18.0), duration=(0.8, 1.98),
                                 rise=(0.15, 0.55), release=(0.15, 0.45), near_hw=0.3,
                                 cone_deg=18.0, link_bias=(1.0, 1.0, 1.2, 1.2, 1.2))
-    stop: OperatorProfile = _op(direction="oppose", force=(10.0, 28.0), duration=(0.53, 1.5),
+    stop: OperatorProfile = _op(direction="oppose", force=(10.0, 28.0), duration=(0.53, 1.7),
                                 rise=(0.05, 0.30), release=(0.06, 0.30), near_hw=0.45,
                                 cone_deg=18.0, onset=(0.08, 0.6),
                                 link_bias=(0.8, 0.8, 1.2, 1.3, 1.4))
-    switch: OperatorProfile = _op(direction="goal", near_hw=0.35, cone_deg=0.0)
+    switch: OperatorProfile = _op(direction="goal", near_hw=0.3, cone_deg=0.0)
 
     def validate(self, where: str) -> None:
         if not self.links or any(not 1 <= k <= 7 for k in self.links):

@@ -318,8 +318,15 @@ class Human:
         # aim error, a personal vertical habit, then slow wander during the contact.
         applied = _rotate_random(d, person.aim_error_deg, rng)
         applied = _unit(applied + np.array([0.0, 0.0, person.vertical_bias]))
+        if prof.direction == "oppose":
+            # Resisting the motion means following it: the push keeps its relation to the
+            # moving reference direction, i.e. it is fixed in the canonical frame.
+            idx = np.minimum((k_on + np.arange(n)) // stride, frames.shape[0] - 1)
+            base = np.einsum("nij,j->ni", frames[idx], e_on.T @ applied)
+        else:
+            base = np.tile(applied, (n, 1))
         wander = smooth_noise(n, rng, int(0.25 / self.dt), 3) * np.deg2rad(person.dir_jitter_deg)
-        dirs = applied + wander - (wander @ applied)[:, None] * applied
+        dirs = base + wander - np.sum(wander * base, axis=1, keepdims=True) * base
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
 
         env = envelope(n, self.dt, rise, release)
@@ -373,19 +380,18 @@ class Human:
 
     def _near_onset(self, ref: Reference, lay: Layout, allowed: list[int], lw: Array,
                     lo_k: int, hi_k: int, rng: np.random.Generator) -> tuple[int, int]:
-        """A (link, time) where that link skirts the boundary of O_hw: weight = the person's
-        link preference x closeness of the link to the boundary. Where O_hw sits along the
-        path is drawn per layout, so this is not tied to any phase of the motion."""
+        """A (link, time) where the arm skirts O_hw: the link by the person's preference, then
+        a time weighted by how close that link comes to the boundary then (relative to its own
+        closest approach, so proximal links are not ruled out). Where O_hw sits along the path
+        is drawn per layout, so this is not tied to any phase or speed of the motion."""
+        link = allowed[int(rng.choice(len(allowed), p=lw))]
         ks = np.arange(lo_k, hi_k, 20)
         if ks.size == 0:
             ks = np.array([lo_k])
-        pts = self._link_points(ref, ks, allowed)
-        gap = np.linalg.norm(pts - lay.hw_centre, axis=2) - lay.hw_radius
-        w = np.exp(-0.5 * (gap / self.cfg.near_hw_band) ** 2) * lw[None, :]
-        w = w.ravel() + 1e-12
-        idx = int(rng.choice(w.size, p=w / w.sum()))
-        ti, li = divmod(idx, len(allowed))
-        return allowed[li], int(ks[ti])
+        pts = self._link_points(ref, ks, [link])[:, 0]
+        gap = np.abs(np.linalg.norm(pts - lay.hw_centre, axis=1) - lay.hw_radius)
+        w = np.exp(-0.5 * ((gap - gap.min()) / self.cfg.near_hw_band) ** 2) + 1e-12
+        return link, int(ks[int(rng.choice(ks.size, p=w / w.sum()))])
 
     def _hold_and_taps(self, plan: HumanPlan, ref: Reference, person: Person,
                        allowed: list[int], lw: Array, rng: np.random.Generator) -> None:

@@ -195,7 +195,9 @@ def place_operation_space(lay: Layout, path: Array, cfg: LayoutConfig,
     side = float(rng.choice([-1.0, 1.0]))
     normal = side * np.array([-t[1], t[0]])
     o = np.array([*(path[i, :2] + rng.uniform(*cfg.hw_offset) * normal), 0.0])
-    closest = float(np.min(np.linalg.norm(path - o, axis=1)))
+    # The arm's links pass above the hand: measure the approach at the wrist, not the TCP.
+    wrist = path + np.array([0.0, 0.0, cfg.hw_arm_height])
+    closest = float(np.min(np.linalg.norm(wrist - o, axis=1)))
     radius = max(closest - float(rng.uniform(*cfg.hw_clearance)), 0.05)
     task = replace(lay.task, hw_centre=tuple(float(x) for x in o), hw_radius=radius)
     return replace(lay, hw_centre=o, hw_radius=radius, task=task)

@@ -25,7 +25,7 @@ Array = NDArray[np.float64]
 _EYE6 = np.eye(6)
 _EYE7 = np.eye(7)
 # Control points kept out of keep-out zones: (body name or "tcp", radius of the body there).
-CONTROL_POINTS = (("tcp", 0.03), ("panda_hand", 0.06), ("panda_link7", 0.05),
+CONTROL_POINTS = (("tcp", 0.02), ("panda_hand", 0.06), ("panda_link7", 0.05),
                   ("panda_link6", 0.06), ("panda_link5", 0.06))
 
 
@@ -33,11 +33,11 @@ CONTROL_POINTS = (("tcp", 0.03), ("panda_hand", 0.06), ("panda_link7", 0.05),
 class ExecutorConfig:
     stop_ramp_s: float = 0.05  # hold: speed scale from 1 to 0 in this time
     speed_ramp_s: float = 0.2  # other speed changes: 0 -> 1 in this time
-    cbf_gamma: float = 0.05  # per tick: the barrier may close 5 % of its margin
+    cbf_gamma: float = 0.005  # per tick: a violated barrier recovers with a 0.2 s time constant
     cbf_activate: float = 0.1  # m: rows only for points this close to a zone
-    cbf_margin: float = 0.01  # m added to each zone on the robot side
+    cbf_margin: float = 0.005  # m added to each zone on the robot side
     posture_gain: float = 0.02
-    max_joint_step: float = 0.004  # rad per tick (4 rad/s): the IK never jumps
+    max_joint_step: float = 0.002  # rad per tick (2 rad/s): the IK never jumps
 
 
 def quat_to_mat(q: Array) -> Array:

@@ -334,6 +334,7 @@ class RobotProcess:
                 "p50": float(np.percentile(j, 50)), "p99": float(np.percentile(j, 99)),
                 "max": float(j.max()), "late_over_1ms": int(np.sum(j > 1.0))},
             "corrections": self.human.log, "scenario": self.sc.scenario.name,
+            "scripted": [c.operator for c in self.sc.correction],
             "task": self.task, "commands": self.cmd_log,
             # The nominal of every segment as first received (what the person saw coming), so
             # the executed path can be compared with it afterwards.

@@ -1,0 +1,161 @@
+"""`tatic daemon` as a real process on loopback Zenoh, fed by a test robot: bad and stale state
+is dropped, counted and held on; status, liveliness and the ack protocol work."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from tatic.daemon import wire
+from tatic.daemon.net import endpoint, free_port, open_session
+from tatic.daemon.service import FLAG_LOCKSTEP
+from tatic.sim.robot.scenario import load_scenario
+
+PREFIX = "tatic/arm0"
+Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+
+
+class Robot:
+    """A minimal robot on the wire: publishes state records, collects commands."""
+
+    def __init__(self, ep: str) -> None:
+        self.z = open_session(connect=[ep])
+        self.pub = self.z.declare_publisher(f"{PREFIX}/state")
+        self.cmds: list[dict] = []
+        self.cv = threading.Condition()
+        self.sub = self.z.declare_subscriber(f"{PREFIX}/command", self._on)
+        import tatic_core as tc
+        from tatic import models
+
+        self.tau0 = tc.Robot.from_urdf(models.urdf_path("panda")).gravity_torque(Q0)
+        self.seq = 0
+        self.t = 0.0
+
+    def _on(self, sample) -> None:
+        with self.cv:
+            self.cmds.append(json.loads(sample.payload.to_bytes()))
+            self.cv.notify_all()
+
+    def records(self, n: int, flags: int = FLAG_LOCKSTEP) -> np.ndarray:
+        rec = wire.empty_states(n)
+        rec["seq"] = self.seq + np.arange(n)
+        rec["stamp"] = self.t + 1e-3 * np.arange(n)
+        rec["flags"] = flags
+        rec["q"] = Q0
+        rec["tau"] = self.tau0
+        rec["x_ref"] = [0.3, -0.4, 0.15]
+        rec["p_ee"] = [0.3, -0.4, 0.15]
+        rec["quat_ee"] = [0.0, 1.0, 0.0, 0.0]
+        self.seq += n
+        self.t += 1e-3 * n
+        return rec
+
+    def wait(self, pred, timeout: float = 20.0):
+        deadline = time.monotonic() + timeout
+        with self.cv:
+            while True:
+                hit = next((c for c in self.cmds if pred(c)), None)
+                if hit is not None or time.monotonic() > deadline:
+                    return hit
+                self.cv.wait(0.05)
+
+    def send(self, rec: np.ndarray, ack: bool = True) -> None:
+        self.pub.put(wire.encode_state(rec))
+        if ack:
+            last = int(rec["seq"][-1])
+            got = self.wait(lambda c: c["kind"] == "heartbeat" and c.get("ack", -1) >= last)
+            assert got is not None, "no acknowledgement from the daemon"
+
+    def status(self) -> dict:
+        for r in self.z.get(f"{PREFIX}/status", timeout=5.0):
+            if r.ok is not None:
+                return json.loads(r.ok.payload.to_bytes())
+        raise AssertionError("no status reply")
+
+
+@pytest.fixture(scope="module")
+def daemon():
+    ep = endpoint(free_port())
+    proc = subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep,
+                             "--engine", "rule"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    robot = None
+    try:
+        first = proc.stdout.readline()
+        assert "tatic daemon" in first, first
+        robot = Robot(ep)
+        deadline = time.monotonic() + 20
+        while not list(robot.z.liveliness().get(f"{PREFIX}/alive/daemon")):
+            assert time.monotonic() < deadline, "daemon liveliness token never appeared"
+            time.sleep(0.1)
+        robot.z.put(f"{PREFIX}/task", json.dumps(load_scenario().task_message()))
+        time.sleep(0.3)
+        yield robot
+    finally:
+        if robot is not None:
+            robot.z.close()
+        proc.terminate()
+        proc.wait(timeout=15)
+
+
+def test_valid_state_plans_a_path_and_is_acknowledged(daemon):
+    daemon.send(daemon.records(20))
+    path = daemon.wait(lambda c: c["kind"] == "path")
+    assert path is not None and path["schema"] == wire.COMMAND_SCHEMA
+    assert wire.parse_command(json.dumps(path)) is not None
+    st = daemon.status()
+    assert st["schema"] == wire.STATUS_SCHEMA and st["model_id"] == "rule-baseline/1"
+    assert st["counters"]["processed"] >= 20 and st["task"] is True
+
+
+def test_bad_state_is_dropped_and_counted(daemon):
+    before = daemon.status()["counters"]
+    daemon.pub.put(b"\x01" * 100)  # not a whole record
+    rec = daemon.records(5)
+    rec["q"][2, 1] = np.nan
+    rec["magic"][3] = 7
+    daemon.send(rec)
+    dup = daemon.records(1)
+    dup["seq"] = daemon.seq - 2  # a sequence number already seen -> duplicate
+    old = daemon.records(1)
+    old["seq"] = 1  # far behind -> out of order
+    daemon.pub.put(wire.encode_state(np.concatenate([dup, old])))
+    daemon.send(daemon.records(20))
+    c = daemon.status()["counters"]
+    assert c["malformed"] - before["malformed"] == 2  # the short message + the bad magic
+    assert c["nonfinite"] - before["nonfinite"] == 1
+    assert c["duplicate"] - before["duplicate"] == 1
+    assert c["out_of_order"] - before["out_of_order"] == 1
+    # Only valid, in-order records reached the estimator.
+    assert c["processed"] - before["processed"] == 3 + 20
+
+
+def test_a_gap_in_the_stream_holds_until_data_is_fresh(daemon):
+    daemon.cmds.clear()
+    daemon.t += 0.2  # 200 ms without state (> stale_ms = 50)
+    daemon.send(daemon.records(5))
+    hold = daemon.wait(lambda c: c["kind"] == "hold", timeout=5)
+    assert hold is not None and hold["reason"] == "stale"
+    st = daemon.status()
+    assert st["hold"] and any("gap" in d for d in st["degraded"])
+    daemon.send(daemon.records(20))
+    resume = daemon.wait(lambda c: c["kind"] == "resume", timeout=5)
+    assert resume is not None
+    st = daemon.status()
+    assert not st["hold"] and not any("gap" in d for d in st["degraded"])
+    assert st["counters"]["gaps"] >= 1
+
+
+def test_no_state_on_the_wall_clock_holds(daemon):
+    # A real-time robot (no lockstep flag) that goes silent: the daemon's timer must hold.
+    daemon.cmds.clear()
+    daemon.send(daemon.records(3, flags=0), ack=False)
+    hold = daemon.wait(lambda c: c["kind"] == "hold", timeout=10)
+    assert hold is not None and hold["reason"] == "stale"
+    assert any("no valid state" in d for d in daemon.status()["degraded"])

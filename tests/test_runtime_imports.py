@@ -1,0 +1,56 @@
+"""The runtime never imports the simulator (DESIGN.md): a real arm runs without tatic.sim."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import tatic
+
+ROOT = Path(tatic.__file__).resolve().parent
+
+
+def _imports(tree: ast.AST, module: str) -> list[str]:
+    out = []
+    pkg = module.rsplit(".", 1)[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:  # relative: resolve against the module's package
+                base = pkg.split(".")
+                base = base[: len(base) - node.level + 1]
+                name = ".".join(base + ([node.module] if node.module else []))
+            else:
+                name = node.module or ""
+            out.append(name)
+            out += [f"{name}.{a.name}" for a in node.names]
+        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(
+                node.func, "id", "")) in ("import_module", "__import__"):
+            out += [a.value for a in node.args if isinstance(a, ast.Constant)
+                    and isinstance(a.value, str)]
+    return out
+
+
+def test_no_runtime_module_imports_tatic_sim() -> None:
+    offenders = []
+    files = [p for p in ROOT.rglob("*.py") if "sim" not in p.relative_to(ROOT).parts[:1]]
+    assert len(files) > 5
+    for path in files:
+        rel = path.relative_to(ROOT.parent).with_suffix("")
+        module = ".".join(rel.parts)
+        if module == "tatic.cli":
+            continue  # the switchboard names every area's CLI module, sim's included
+        tree = ast.parse(path.read_text(), str(path))
+        bad = [n for n in _imports(tree, module) if n == "tatic.sim" or n.startswith("tatic.sim.")]
+        if bad:
+            offenders.append(f"{module}: {sorted(set(bad))}")
+    assert not offenders, "runtime modules import the simulator:\n" + "\n".join(offenders)
+
+
+def test_the_checker_sees_an_import() -> None:
+    tree = ast.parse("from tatic.sim.config import OPERATORS\nimport tatic.sim\n"
+                     "from .sim import x\n")
+    found = _imports(tree, "tatic.features.blocks")
+    assert "tatic.sim.config" in found and "tatic.sim" in found
+    assert any(n.startswith("tatic.features.sim") for n in found)
