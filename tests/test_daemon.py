@@ -159,3 +159,100 @@ def test_no_state_on_the_wall_clock_holds(daemon):
     hold = daemon.wait(lambda c: c["kind"] == "hold", timeout=10)
     assert hold is not None and hold["reason"] == "stale"
     assert any("no valid state" in d for d in daemon.status()["degraded"])
+
+
+def test_robot_watchdog_holds_when_the_daemon_dies(tmp_path):
+    """Real time: the sim holds on its own once the daemon's commands and liveliness stop."""
+    from tatic.sim.robot.scenario import default_scenario_path
+
+    text = default_scenario_path().read_text()
+    scen = tmp_path / "no_corrections.toml"
+    scen.write_text(text[:text.index("[[correction]]")].replace("max_time_s = 80.0",
+                                                                "max_time_s = 5.0"))
+    ep = endpoint(free_port())
+    daemon = subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep,
+                               "--engine", "rule"], stdout=subprocess.PIPE, text=True)
+    assert "tatic daemon" in daemon.stdout.readline()
+    sim = subprocess.Popen([sys.executable, "-m", "tatic", "sim", "--mode", "realtime",
+                            "--connect", ep, "--scenario", str(scen), "--out", str(tmp_path),
+                            "--quiet"], stdout=subprocess.PIPE, text=True)
+    try:
+        z = open_session(connect=[ep])
+
+        def processed() -> int:
+            for r in z.get(f"{PREFIX}/status", timeout=5.0):
+                if r.ok is not None:
+                    return json.loads(r.ok.payload.to_bytes())["counters"]["processed"]
+            return 0
+
+        deadline = time.monotonic() + 60
+        while processed() < 1500:  # the daemon has seen 1.5 s of state: the arm is moving
+            assert time.monotonic() < deadline, "the sim never came up"
+            time.sleep(0.1)
+        z.close()
+        daemon.kill()
+        assert sim.wait(timeout=60) == 0
+    finally:
+        for p in (daemon, sim):
+            if p.poll() is None:
+                p.kill()
+    summary = json.loads((tmp_path / "sim.json").read_text())
+    assert summary["counts"]["watchdog_holds"] >= 1
+    log = np.load(tmp_path / "sim_log.npz")
+    cols = [str(c) for c in log["columns"]]
+    rows = log["rows"]
+    tail = rows[-200:]
+    assert np.all(tail[:, cols.index("watchdog")] == 1.0)
+    v = np.linalg.norm(tail[:, [cols.index(f"vref_{a}") for a in "xyz"]], axis=1)
+    assert v.max() < 1e-3  # standing still on its own
+    sigma = rows[:, cols.index("sigma")]
+    assert 0.0 < sigma[-1] < 0.99  # stopped mid-segment (not arrived): the watchdog did it
+
+
+def test_an_abstained_decision_keeps_nominal_behaviour():
+    """In-process worker: a push the engine is unsure about is published as `uncertain` and
+    changes nothing the robot is told."""
+    import tatic_core as tc
+    from tatic import models
+    from tatic.daemon.config import load_config
+    from tatic.daemon.engine import Output
+    from tatic.daemon.service import Daemon
+    from tatic.planner import Task
+
+    d = Daemon(load_config(None, {"service": {"engine": "rule"}}))
+    d.task = Task.from_json(load_scenario().task_message())
+
+    class Unsure:
+        model_id, spec, decision = "unsure", d.engine.spec, d.engine.decision
+
+        def reset(self):
+            pass
+
+        def step(self, fs):
+            return Output(probs=np.array([0.3, 0.25, 0.15, 0.15, 0.15]),
+                          target_probs=np.array([0.5, 0.5]), direction=np.array([0, 1.0, 0]),
+                          magnitude=1.0, speed_scale=0.2, safety_margin=1.0)
+
+    d.engine = Unsure()
+    sent, events = [], []
+    d.send = lambda body: sent.append(dict(body))
+    emit = d.emit
+    d.emit = lambda *a, **k: events.append(emit(*a, **k))
+    robot = tc.Robot.from_urdf(models.urdf_path("panda"))
+    r7 = Robot.__new__(Robot)
+    r7.seq, r7.t, r7.tau0 = 0, 0.0, robot.gravity_torque(Q0)
+    jac = robot.point_jacobian(Q0, 5, [0.0, 0.0, 0.0])
+    push = jac.T @ np.array([0.0, 20.0, 0.0])  # 20 N on link 6
+    for k in range(150):  # 3 s: rest, a 0.8 s push, rest
+        rec = r7.records(20)
+        if 50 <= k < 90:
+            rec["tau"] = r7.tau0 - push  # M qdd + h = tau + J^T f at rest
+        d._message(0.0, wire.encode_state(rec))
+    phases = [e["phase"] for e in events]
+    assert "uncertain" in phases and "commit" not in phases
+    unc = next(e for e in events if e["phase"] == "uncertain")
+    assert unc["acted"] is False and unc["contact"]["link_index"] >= 0
+    kinds = {c["kind"] for c in sent}
+    assert not kinds & {"hold", "speed"} or all(c.get("scale", 1.0) == 1.0 for c in sent
+                                                if c["kind"] == "speed")
+    assert sum(c["kind"] == "path" for c in sent) == 1  # the nominal segment only

@@ -10,12 +10,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import jsonschema
 import pytest
 
 import tatic.daemon
 from tatic.daemon.demo import demo
 from tatic.sim.robot.scenario import default_scenario_path
+
+jsonschema = pytest.importorskip("jsonschema")  # the lead adds it to the test extra
 
 SCHEMA = json.loads((Path(tatic.daemon.__file__).parent / "schemas" / "intent.schema.json")
                     .read_text())

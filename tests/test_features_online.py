@@ -143,7 +143,7 @@ def test_query_monitor_reproduces_the_generators_raw_bit(episodes: list[Path]) -
 
 
 def test_query_hysteresis_ignores_a_one_step_flicker() -> None:
-    mon = QueryMonitor(QueryParams(smoothing=0.5, on=0.7, off=0.3))
+    mon = QueryMonitor(QueryParams(smoothing=0.5, on=0.7, off=0.3))  # EMA 0.5 for the test
     amb, clear = ([True, True], [0.5, 0.5]), ([True, False], [0.5, 0.5])
     assert mon.step(*clear) == 0
     assert [mon.step(*amb), mon.step(*clear)] == [0, 0]  # one ambiguous step: no query

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import jsonschema
 import numpy as np
 import pytest
 
@@ -17,6 +16,10 @@ SCHEMAS = Path(tatic.daemon.__file__).parent / "schemas"
 
 def _schema(name: str) -> dict:
     return json.loads((SCHEMAS / f"{name}.schema.json").read_text())
+
+
+def _jsonschema():
+    return pytest.importorskip("jsonschema")
 
 
 def test_state_record_layout_is_the_documented_one():
@@ -54,6 +57,7 @@ def test_bad_records_are_flagged_per_record():
 
 
 def test_commands_follow_the_schema_and_the_robot_parser_rejects_junk():
+    jsonschema = _jsonschema()
     schema = _schema("command")
     from tatic.adapt import AdaptConfig, arc_path
 
@@ -78,6 +82,7 @@ def test_commands_follow_the_schema_and_the_robot_parser_rejects_junk():
 
 
 def test_intent_event_matches_design_schema():
+    jsonschema = _jsonschema()
     ev = wire.intent_event(robot="arm0", seq=3, stamp=12.345, phase="commit", operator="guide",
                            probs=np.array([0.93, 0.04, 0.01, 0.01, 0.01]),
                            params={"direction": [0.0, 1.0, 0.0], "magnitude": 0.04},

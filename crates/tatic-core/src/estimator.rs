@@ -138,6 +138,11 @@ pub struct EstimatorConfig {
     /// The bias subtracted is the estimate from this long ago (s), so the slow start of a push
     /// (a person ramps up over 0.1-0.5 s) is not absorbed into the bias before detection.
     pub bias_delay: f64,
+    /// Run the fit rule alongside `Isolation::Posterior` (for `link_fit`; ~7 fits a window).
+    pub fit_rule: bool,
+    /// Row weights of the surface evidence (noise units of the posterior); None uses W_tau.
+    /// In contact the residual also carries model error that free-motion W_tau may not.
+    pub posterior_weights: Option<Vec<f64>>,
 }
 
 impl EstimatorConfig {
@@ -166,6 +171,8 @@ impl EstimatorConfig {
             settle_windows: 3,
             bias_time: 0.0,
             bias_delay: 0.5,
+            fit_rule: true,
+            posterior_weights: None,
         }
     }
 
@@ -211,6 +218,11 @@ impl EstimatorConfig {
         }
         if !(0.0..=1.0).contains(&self.settle_prob) {
             return Err(Error::Config(format!("settle_prob must be in [0, 1], got {}", self.settle_prob)));
+        }
+        if let Some(w) = &self.posterior_weights {
+            if w.len() != n || w.iter().any(|x| !x.is_finite() || *x < 0.0) {
+                return Err(Error::Config(format!("posterior_weights needs {n} finite values >= 0")));
+            }
         }
         if self.settle_windows == 0 {
             return Err(Error::Config("settle_windows must be >= 1".into()));
@@ -943,7 +955,8 @@ impl ContactEstimator {
                 let i = (head + r) % w;
                 (&ring_q[i * n..(i + 1) * n], &ring_tau[i * n..(i + 1) * n])
             });
-            self.surface.add_window(&self.model, &mut self.data, rows, &self.config.w_tau);
+            let w_post = self.config.posterior_weights.as_deref().unwrap_or(&self.config.w_tau);
+            self.surface.add_window(&self.model, &mut self.data, rows, w_post);
         }
         self.posterior.copy_from_slice(self.surface.posterior());
         self.link_post = self.surface.pick().map_or(-1, |l| l as i32);
@@ -963,7 +976,12 @@ impl ContactEstimator {
             }
             IsolationStart::Base => 0,
         };
-        if self.config.isolation != Isolation::Threshold {
+        let fit_rule = match self.config.isolation {
+            Isolation::Threshold => false,
+            Isolation::Fit => true,
+            Isolation::Posterior => self.config.fit_rule,
+        };
+        if fit_rule {
             let fit = self.isolate(start, q);
             self.link_fit = fit.link as i32;
             self.last_fit = Some(fit);
@@ -974,8 +992,8 @@ impl ContactEstimator {
         }
         let link = link as usize;
         // The paper's fit: reuse the isolation's when it is that fit already.
-        let reuse = matches!(self.last_fit, Some(f) if f.link == link && self.fit_opts.weights.is_none()
-            && self.config.isolation != Isolation::Threshold);
+        let reuse =
+            fit_rule && matches!(self.last_fit, Some(f) if f.link == link && self.fit_opts.weights.is_none());
         if !reuse {
             let rows = (0..w).map(|r| {
                 let i = (self.ring_head + r) % w;

@@ -51,8 +51,8 @@ impl Default for SurfaceOptions {
             forget: 0.95,
             link_penalty: 1.0,
             temperature: 20.0,
-            n_s: 11,
-            n_phi: 16,
+            n_s: 9,
+            n_phi: 12,
             f_max: 150.0,
             reg: 1e-6,
         }
@@ -74,20 +74,40 @@ impl Default for PolyNormal {
     }
 }
 
-impl PolyNormal {
+/// `PolyNormal` folded for evaluation: the symmetric part of each coefficient matrix as its 6
+/// unique entries (xx, xy, xz, yy, yz, zz), so P(p) costs 60 multiply-adds.
+#[derive(Clone, Copy, Debug, Default)]
+struct SymNormal {
+    /// Indexed like `PAIRS`.
+    m: [[f64; 6]; 10],
+    beta: [Vector3<f64>; 4],
+    c: f64,
+}
+
+const PAIRS: [(usize, usize); 10] =
+    [(0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3)];
+
+impl SymNormal {
+    fn from(p: &PolyNormal) -> Self {
+        let mut m = [[0.0; 6]; 10];
+        for (idx, &(i, k)) in PAIRS.iter().enumerate() {
+            let a = if i == k { p.s[i][i] } else { p.s[i][k] + p.s[i][k].transpose() };
+            m[idx] = [a[(0, 0)], a[(0, 1)], a[(0, 2)], a[(1, 1)], a[(1, 2)], a[(2, 2)]];
+        }
+        Self { m, beta: p.beta, c: p.c }
+    }
+
     #[inline]
-    fn at(&self, p: &Vec3) -> (Matrix3<f64>, Vector3<f64>) {
-        let x = [1.0, p.x, p.y, p.z];
-        let mut pm = Matrix3::zeros();
-        let mut b = Vector3::zeros();
-        for i in 0..4 {
-            b += self.beta[i] * x[i];
-            pm += self.s[i][i] * (x[i] * x[i]);
-            for k in i + 1..4 {
-                let m = self.s[i][k] * (x[i] * x[k]);
-                pm += m + m.transpose();
+    fn at(&self, w: &[f64; 10], x: &[f64; 4]) -> (Matrix3<f64>, Vector3<f64>) {
+        let mut e = [0.0; 6];
+        for (idx, wi) in w.iter().enumerate() {
+            let m = &self.m[idx];
+            for t in 0..6 {
+                e[t] += wi * m[t];
             }
         }
+        let pm = Matrix3::new(e[0], e[1], e[2], e[1], e[3], e[4], e[2], e[4], e[5]);
+        let b = self.beta[0] * x[0] + self.beta[1] * x[1] + self.beta[2] * x[2] + self.beta[3] * x[3];
         (pm, b)
     }
 }
@@ -96,6 +116,9 @@ impl PolyNormal {
 #[derive(Clone, Copy, Debug)]
 struct GridPoint {
     p: Vec3,
+    /// x = (1, p) and the products x_i x_k in `PAIRS` order (a diagonal pair once).
+    x: [f64; 4],
+    w: [f64; 10],
     /// Unit inward normal (the direction a push points).
     n: Vec3,
     s: f64,
@@ -145,6 +168,15 @@ fn perp_basis(d: &Vec3) -> (Vec3, Vec3) {
     (u, v)
 }
 
+fn grid_point(p: Vec3, n: Vec3, s: f64, phi: f64, ij: Option<(usize, usize)>) -> GridPoint {
+    let x = [1.0, p.x, p.y, p.z];
+    let mut w = [0.0; 10];
+    for (idx, &(i, k)) in PAIRS.iter().enumerate() {
+        w[idx] = x[i] * x[k];
+    }
+    GridPoint { p, x, w, n, s, phi, ij }
+}
+
 fn grid_for(model: &Model, link: usize, n_s: usize, n_phi: usize) -> Vec<GridPoint> {
     let seg = model.contact[link];
     let d = seg.b - seg.a;
@@ -158,7 +190,7 @@ fn grid_for(model: &Model, link: usize, n_s: usize, n_phi: usize) -> Vec<GridPoi
         for j in 0..n_phi {
             let phi = 2.0 * std::f64::consts::PI * j as f64 / n_phi as f64;
             let radial = u * phi.cos() + v * phi.sin();
-            out.push(GridPoint { p: seg.point(s) + radial * r, n: -radial, s, phi, ij: Some((i, j)) });
+            out.push(grid_point(seg.point(s) + radial * r, -radial, s, phi, Some((i, j))));
         }
     }
     // End caps: a ring at 45 degrees and the pole, at each end.
@@ -169,21 +201,15 @@ fn grid_for(model: &Model, link: usize, n_s: usize, n_phi: usize) -> Vec<GridPoi
             let phi = 2.0 * std::f64::consts::PI * j as f64 / n_phi as f64;
             let radial = (u * phi.cos() + v * phi.sin()) * std::f64::consts::FRAC_1_SQRT_2
                 + axis * (sign * std::f64::consts::FRAC_1_SQRT_2);
-            out.push(GridPoint {
-                p: end + radial * r,
-                n: -radial,
-                s: s_end + sign * ds * std::f64::consts::FRAC_1_SQRT_2,
+            out.push(grid_point(
+                end + radial * r,
+                -radial,
+                s_end + sign * ds * std::f64::consts::FRAC_1_SQRT_2,
                 phi,
-                ij: None,
-            });
+                None,
+            ));
         }
-        out.push(GridPoint {
-            p: end + axis * (sign * r),
-            n: -axis * sign,
-            s: s_end + sign * ds,
-            phi: 0.0,
-            ij: None,
-        });
+        out.push(grid_point(end + axis * (sign * r), -axis * sign, s_end + sign * ds, 0.0, None));
     }
     out
 }
@@ -218,10 +244,31 @@ fn clamp_norm(mut f: Vec3, f_max: f64) -> Vec3 {
     f
 }
 
-fn fit_point(normal: &PolyNormal, g: &GridPoint, opts: &SurfaceOptions, tan_a: f64) -> PointFit {
-    let (pm, b) = normal.at(&g.p);
+/// Solves the symmetric 3x3 system by its adjugate (cheaper than a general inverse).
+#[inline]
+fn solve_sym(a: &Matrix3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
+    let (a00, a01, a02, a11, a12, a22) = (a[(0, 0)], a[(0, 1)], a[(0, 2)], a[(1, 1)], a[(1, 2)], a[(2, 2)]);
+    let c00 = a11 * a22 - a12 * a12;
+    let c01 = a02 * a12 - a01 * a22;
+    let c02 = a01 * a12 - a02 * a11;
+    let det = a00 * c00 + a01 * c01 + a02 * c02;
+    if !(det.abs() > 1e-300) {
+        return Vector3::zeros();
+    }
+    let c11 = a00 * a22 - a02 * a02;
+    let c12 = a01 * a02 - a00 * a12;
+    let c22 = a00 * a11 - a01 * a01;
+    Vector3::new(
+        c00 * b.x + c01 * b.y + c02 * b.z,
+        c01 * b.x + c11 * b.y + c12 * b.z,
+        c02 * b.x + c12 * b.y + c22 * b.z,
+    ) / det
+}
+
+fn fit_point(normal: &SymNormal, g: &GridPoint, opts: &SurfaceOptions, tan_a: f64) -> PointFit {
+    let (pm, b) = normal.at(&g.w, &g.x);
     let reg = pm + Matrix3::identity() * opts.reg;
-    let free = reg.try_inverse().map_or_else(Vector3::zeros, |inv| inv * b);
+    let free = solve_sym(&reg, &b);
     let free = if free.iter().all(|x| x.is_finite()) { clamp_norm(free, opts.f_max) } else { Vec3::zeros() };
     let push_f = clamp_norm(project_cone(&free, &g.n, tan_a), opts.f_max);
     let c_push = cost_of(&pm, &b, normal.c, &push_f);
@@ -244,6 +291,7 @@ pub struct SurfaceEvidence {
     /// Accumulated link penalty (same forgetting as the costs).
     penalty: Vec<f64>,
     latest: Vec<PolyNormal>,
+    folded: Vec<SymNormal>,
     posterior: Vec<f64>,
     evidence: Vec<f64>,
     windows: usize,
@@ -264,6 +312,7 @@ impl SurfaceEvidence {
             acc,
             penalty: vec![0.0; n],
             latest: vec![PolyNormal::default(); n],
+            folded: vec![SymNormal::default(); n],
             posterior: vec![0.0; n],
             evidence: vec![0.0; n],
             windows: 0,
@@ -340,7 +389,8 @@ impl SurfaceEvidence {
         }
         let lam = if self.windows == 0 { 0.0 } else { self.opts.forget };
         for l in 0..n {
-            let normal = self.latest[l];
+            self.folded[l] = SymNormal::from(&self.latest[l]);
+            let normal = self.folded[l];
             let mut best = f64::INFINITY;
             for (gi, g) in self.grids[l].iter().enumerate() {
                 let c = fit_point(&normal, g, &self.opts, self.tan_a).cost;
@@ -412,9 +462,9 @@ impl SurfaceEvidence {
             let seg = model.contact[link];
             let (u, v) = perp_basis(&(seg.b - seg.a));
             let radial = u * phi.cos() + v * phi.sin();
-            point = GridPoint { p: seg.point(s) + radial * seg.radius, n: -radial, s, phi, ij: g.ij };
+            point = grid_point(seg.point(s) + radial * seg.radius, -radial, s, phi, g.ij);
         }
-        let fit = fit_point(&self.latest[link], &point, &self.opts, self.tan_a);
+        let fit = fit_point(&self.folded[link], &point, &self.opts, self.tan_a);
         Some(SurfaceEstimate {
             link,
             s: point.s,

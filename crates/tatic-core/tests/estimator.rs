@@ -5,7 +5,7 @@
 mod common;
 
 use tatic_core::dynamics::{self, Data};
-use tatic_core::estimator::{ContactEstimator, EstimatorConfig, Observer, StepOutput};
+use tatic_core::estimator::{ContactEstimator, EstimatorConfig, Isolation, Observer, SampleTime, StepOutput};
 use tatic_core::fit::{self, FitOptions, FitWorkspace};
 use tatic_core::spatial::Vec3;
 use tatic_core::urdf::model_from_urdf_str;
@@ -137,4 +137,62 @@ fn bad_input_is_an_error_not_a_panic() {
     cfg.w_tau = vec![1.0; 2];
     assert!(ContactEstimator::new(model, cfg).is_err());
     assert!(model_from_urdf_str("<robot", None).is_err());
+}
+
+#[test]
+fn block_equals_steps_and_posterior_finds_the_link_on_the_test_arm() {
+    // ARM6 has a prismatic joint and an unaligned axis: both row kinds of the surface fit.
+    let model = model_from_urdf_str(common::ARM6, None).unwrap();
+    let n = model.dof();
+    let rows = 1200;
+    let (q, qd, qdd) = motion(n, rows);
+    let (tau, _) = measured(&model, &q, &qd, &qdd, 4, 0.5, Vec3::new(10.0, 5.0, -8.0), 300, 1100);
+    let mut cfg = EstimatorConfig::defaults(n);
+    cfg.isolation = Isolation::Posterior;
+    // Costs here are in raw Nm^2 (W_tau = 1), where a per-joint penalty has no scale.
+    cfg.surface.link_penalty = 0.0;
+    cfg.threshold = 0.5;
+    cfg.tau_th = vec![0.05; n];
+    let mut a = ContactEstimator::new(model.clone(), cfg.clone()).unwrap();
+    let mut b = ContactEstimator::new(model.clone(), cfg).unwrap();
+    for start in (0..rows).step_by(20) {
+        let sl = start * n..(start + 20) * n;
+        let blk =
+            b.step_block(&q[sl.clone()], &qd[sl.clone()], &tau[sl.clone()], Some(&qdd[sl]), None).unwrap();
+        let mut last = StepOutput::EMPTY;
+        let mut any_new = false;
+        for r in start..start + 20 {
+            let s = r * n..(r + 1) * n;
+            last = a.step(&q[s.clone()], &qd[s.clone()], &tau[s.clone()], Some(&qdd[s])).unwrap();
+            any_new |= last.fit_new;
+        }
+        assert_eq!(blk.last.link, last.link);
+        assert_eq!(blk.last.fit_new, any_new);
+        assert_eq!(a.posterior(), b.posterior());
+        assert_eq!(a.estimate(), b.estimate());
+        if start + 20 == 1080 {
+            // Which link wins on this short-armed test robot is a matter of grid resolution
+            // (links 3-5 fit within a few Nm^2); the Panda's accuracy is tested from Python.
+            let e = a.estimate().expect("an estimate late in the contact");
+            assert!((a.posterior().iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            assert!(e.link >= 3 && a.evidence()[0] > 100.0 * a.evidence()[4]);
+        }
+    }
+}
+
+#[test]
+fn timestamps_gaps_and_order() {
+    let model = model_from_urdf_str(common::ARM6, None).unwrap();
+    let n = model.dof();
+    let (q, qd, _) = motion(n, 10);
+    let tau = vec![0.0; n];
+    let mut est = ContactEstimator::new(model, EstimatorConfig::defaults(n)).unwrap();
+    let o = est.step_at(&q[..n], &qd[..n], &tau, None, SampleTime::At(1.0)).unwrap();
+    assert!(!o.gap);
+    let o = est.step_at(&q[n..2 * n], &qd[n..2 * n], &tau, None, SampleTime::At(1.0015)).unwrap();
+    assert!(!o.gap && (o.dt - 0.0015).abs() < 1e-12);
+    let o = est.step_at(&q[2 * n..3 * n], &qd[2 * n..3 * n], &tau, None, SampleTime::At(1.5)).unwrap();
+    assert!(o.gap && !o.contact);
+    assert!(est.step_at(&q[..n], &qd[..n], &tau, None, SampleTime::At(1.5)).is_err());
+    assert!(est.step_at(&q[..n], &qd[..n], &tau, None, SampleTime::Dt(-1.0)).is_err());
 }

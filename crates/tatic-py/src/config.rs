@@ -40,6 +40,8 @@ pub const KEYS: &[&str] = &[
     "surface_grid",
     "settle_prob",
     "settle_windows",
+    "fit_rule",
+    "posterior_weights",
 ];
 
 /// The value as Python writes it, for error messages.
@@ -199,6 +201,14 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
             }
             "settle_prob" => c.settle_prob = number(&v, &key)?,
             "settle_windows" => c.settle_windows = count(&v, &key)?,
+            "fit_rule" => {
+                c.fit_rule = v.extract().map_err(|_| {
+                    value_error(format!("config 'fit_rule': expected true or false, got {}", shown(&v)))
+                })?
+            }
+            "posterior_weights" => {
+                c.posterior_weights = if v.is_none() { None } else { Some(per_joint(&v, &key, n)?) }
+            }
             _ => {
                 return Err(value_error(format!("config: unknown key '{key}' (known: {})", KEYS.join(", "))));
             }
@@ -269,5 +279,7 @@ pub fn to_dict<'py>(
     d.set_item("surface_grid", vec![c.surface.n_s, c.surface.n_phi])?;
     d.set_item("settle_prob", c.settle_prob)?;
     d.set_item("settle_windows", c.settle_windows)?;
+    d.set_item("fit_rule", c.fit_rule)?;
+    d.set_item("posterior_weights", c.posterior_weights.clone())?;
     Ok(d)
 }

@@ -46,6 +46,11 @@ def _path_figure(out: Path, sim: dict[str, Any], log: Log, res: dict[str, Any]) 
         ax.add_patch(plt.Circle((hw["centre"][i], hw["centre"][j]), hw["radius"],
                                 color="#e15759", alpha=0.15, label="human space S_hw"))
         for r in res["corrections"]:
+            if r["intended"] == "yield" and r["detail"].get("required_m"):
+                ax.add_patch(plt.Circle((hw["centre"][i], hw["centre"][j]),
+                                        r["detail"]["required_m"], fill=False, ls=":",
+                                        color="#2ca02c", label="inflated zone (Yield, Eq. 31)"))
+        for r in res["corrections"]:
             if r["t_on"] is None:
                 continue
             k = log.at(r["t_on"])

@@ -62,6 +62,7 @@ class Episode:
     decided: bool = False
     steps: int = 0
     params: dict[str, Any] = field(default_factory=dict)
+    contact: dict[str, Any] | None = None
 
 
 def _pct(v: deque[float], q: float) -> float | None:
@@ -81,6 +82,7 @@ class Daemon:
             self.est = tc.ContactEstimator(self.robot_model, self.est_cfg)
         except ValueError as exc:
             raise TaticError(f"estimator config rejected: {exc}") from None
+        self._stamped = True
         self.engine, reasons = make_engine(cfg, self.est_cfg)
         self.degraded: dict[str, str] = {f"model{i}": r for i, r in enumerate(reasons)}
         spec = self.engine.spec
@@ -290,11 +292,10 @@ class Daemon:
             self.c.malformed += 1
             return
         self.c.received += len(recs)
-        ok = wire.valid_mask(recs)
-        header_ok = ((recs["magic"] == wire.STATE_MAGIC) & (recs["version"] == wire.STATE_VERSION)
-                     & (recs["ndof"] == wire.NDOF))
-        self.c.malformed += int(np.sum(~header_ok))
-        self.c.nonfinite += int(np.sum(header_ok & ~ok))
+        header_ok, ok = wire.check(recs)
+        if not ok.all():
+            self.c.malformed += int((~header_ok).sum())
+            self.c.nonfinite += int((header_ok & ~ok).sum())
         processed_any = False
         for i in np.flatnonzero(ok):
             rec = recs[i]
@@ -325,6 +326,14 @@ class Daemon:
             self.send({"kind": "heartbeat", "ack": int(self.last_seq),
                        "hold": bool(self.adapter.hold.active or self.stale_hold)})
 
+    def _est_step(self, q: Any, qd: Any, tau: Any, stamp: float) -> Any:
+        if self._stamped:
+            try:
+                return self.est.step(q, qd, tau, t=stamp)
+            except TypeError:  # an older tatic_core without timestamps
+                self._stamped = False
+        return self.est.step(q, qd, tau)
+
     def _sample(self, rec: Any, t_in: float) -> None:
         self.c.processed += 1
         if self.stale_hold:
@@ -337,7 +346,9 @@ class Daemon:
                 if not self.adapter.hold.active:
                     self.send({"kind": "resume", "reason": "fresh state"})
         stamp = float(rec["stamp"])
-        r = self.est.step(rec["q"], rec["qd"], rec["tau"])
+        # Stamped: the estimator integrates each sample over its real period and restarts
+        # itself across a gap (tatic_core's streaming API).
+        r = self._est_step(rec["q"], rec["qd"], rec["tau"], stamp)
         for cmd in self.adapter.sample(stamp, float(r.eta_bar)):
             self.send(cmd)
             self.c.resumes += 1
@@ -379,7 +390,7 @@ class Daemon:
             return
         fs = self.features.step(inp, ctx)
         ev = self.segmenter.step(inp.contact)
-        contact = self._contact_json(inp)
+        contact = live = self._contact_json(inp)
         if ev == ONSET:
             self.engine.reset()
             self.rule.reset()
@@ -387,6 +398,10 @@ class Daemon:
         ep = self.episode
         if ep is not None:
             ep.steps += 1
+            if inp.link >= 0:
+                ep.contact = contact
+            elif ep.contact is not None:
+                contact = ep.contact  # events after the push name where it was
             out = sanitize(self.engine.step(fs))
             self.last_out = out
             lat = 1e3 * (time.monotonic() - t_in)
@@ -394,7 +409,7 @@ class Daemon:
                 self.pub_contact.put(wire.dumps({
                     "schema": wire.CONTACT_SCHEMA, "robot": self.cfg.service.robot,
                     "stamp": float(rec["stamp"]), "episode_onset": ep.onset_stamp,
-                    **contact, "q": int(fs.q), "valid": out.valid,
+                    **live, "q": int(fs.q), "valid": out.valid,
                     "probs": {n: round(float(v), 4) for n, v in zip(OPERATORS, out.probs,
                                                                    strict=True)}}))
             if self.adapter.hold.active and not ep.decided:

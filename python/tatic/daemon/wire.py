@@ -95,15 +95,24 @@ def decode_state(payload: bytes | bytearray | memoryview) -> NDArray[Any]:
     return np.frombuffer(payload, dtype=STATE_DTYPE)
 
 
+_HEADER_WORD = STATE_MAGIC | (STATE_VERSION << 32) | (NDOF << 48)  # bytes 0-7 as one u64
+_WORDS = STATE_SIZE // 8
+
+
+def check(rec: NDArray[Any]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """(header_ok, valid) per record, vectorized over the raw 8-byte words: the header is
+    one u64 compare, finiteness one isfinite over every float field (word 2: stamp; words
+    4..39: q .. quat_ee)."""
+    words = np.ascontiguousarray(rec).view("<u8").reshape(-1, _WORDS)
+    header = words[:, 0] == _HEADER_WORD
+    f = words.view("<f8")
+    finite = np.isfinite(f[:, 2]) & np.isfinite(f[:, 4:]).all(axis=1)
+    return header, header & finite
+
+
 def valid_mask(rec: NDArray[Any]) -> NDArray[np.bool_]:
     """Header and finiteness checks per record (ordering is checked by the consumer)."""
-    ok = (rec["magic"] == STATE_MAGIC) & (rec["version"] == STATE_VERSION)
-    ok &= rec["ndof"] == NDOF
-    for f in _FLOAT_FIELDS:
-        v = rec[f]
-        fin = np.isfinite(v)
-        ok &= fin if fin.ndim == 1 else fin.all(axis=1)
-    return ok
+    return check(rec)[1]
 
 
 # ---------------------------------------------------------------------- JSON messages

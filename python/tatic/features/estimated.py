@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,17 +25,10 @@ HAND_FRAME = "panda_hand"
 
 
 def default_estimator_config() -> dict[str, Any]:
-    """The shipped estimator config (the one the datasets' estimator figures use)."""
-    try:  # the estimation package owns it once it exists
-        from tatic.estimation import default_config  # type: ignore[import-not-found]
+    """The shipped estimator config (tatic.estimation), the one the shipped model used."""
+    from tatic.estimation import load_estimator_config
 
-        return dict(default_config())
-    except ImportError:
-        import tomllib
-
-        # Read as a data file, not imported: the runtime never imports tatic.sim.
-        path = Path(__file__).resolve().parents[1] / "sim" / "configs" / "estimator.toml"
-        return dict(tomllib.loads(path.read_text())["estimator"])
+    return dict(load_estimator_config(None))
 
 
 def config_fingerprint(cfg: dict[str, Any]) -> str:

@@ -21,11 +21,11 @@ BLOCKS = ("kin", "ws", "alg", "ctx", "loc")
 
 @dataclass(frozen=True)
 class QueryParams:
-    """Query monitor of Sec. IV-E (Eq. 23-25) plus the smoothing the paper leaves unspecified."""
+    """Query monitor settings (tatic.monitor, Sec. IV-E, Eq. 23-25) the features use."""
 
     softmin_temperature: float = 0.1  # the planner's softmin over composite costs
     tau_u: float = 0.9  # raw query when U >= tau_u (Eq. 25)
-    smoothing: float = 0.5  # EMA gain per semantic step on the raw bit
+    smoothing: float = 0.3  # EMA gain per semantic step on the raw bit (tatic.monitor's)
     on: float = 0.7  # hysteresis: switch on above this smoothed value ...
     off: float = 0.3  # ... and off below this one
 

@@ -69,7 +69,7 @@ class IntentStream:
         if xv.shape != (m.spec.dim,):
             raise ValueError(f"feature vector has shape {xv.shape}, model expects "
                              f"({m.spec.dim},)")
-        raw = self._state.step((xv - m.mean) / m.std)
+        raw = self._state.step(((xv - m.mean) * m.inv_std).astype(np.float32))
         return m.output(raw)
 
 
@@ -84,6 +84,7 @@ class IntentModel:
         norm = card["normalization"]
         self.mean = np.asarray(norm["mean"], dtype=float)
         self.std = np.asarray(norm["std"], dtype=float)
+        self.inv_std = 1.0 / self.std
         if self.mean.shape != (self.spec.dim,) or self.std.shape != (self.spec.dim,):
             raise TaticError("model card: normalization statistics do not match the feature "
                              f"spec's {self.spec.dim} features")

@@ -37,6 +37,16 @@ class Kernel:
                 flat = np.ascontiguousarray(wc.transpose(0, 2, 1).reshape(wc.shape[0], -1))
                 self.conv.append((flat, self.w[f"block{i}.conv{j}.b"], d))
         self.channels = self.w["enc2.w"].shape[0]
+        w = self.w
+        # Fused per-step weights: both necks in one matvec, then the class heads (op 5, tgt 2)
+        # and the regression heads (dir 3, scalars 3) each in one.
+        self._neck_w = np.concatenate([w["neck_cls.w"], w["neck_reg.w"]])
+        self._neck_b = np.concatenate([w["neck_cls.b"], w["neck_reg.b"]])
+        self._nc = w["neck_cls.w"].shape[0]
+        self._cls_w = np.concatenate([w["head_op.w"], w["head_tgt.w"]])
+        self._cls_b = np.concatenate([w["head_op.b"], w["head_tgt.b"]])
+        self._reg_w = np.concatenate([w["head_dir.w"], w["head_scalar.w"]])
+        self._reg_b = np.concatenate([w["head_dir.b"], w["head_scalar.b"]])
 
     @property
     def receptive_field(self) -> int:
@@ -53,6 +63,16 @@ class Kernel:
                 "tgt": hc @ w["head_tgt.w"].T + w["head_tgt.b"],
                 "dir": (d / n).astype(np.float32), "mag": sc[..., 0], "spd": sc[..., 1],
                 "saf": sc[..., 2]}
+
+    def heads_step(self, h: F32) -> dict[str, F32]:
+        """`_heads` for one step (1-D h), with the fused weights: fewer numpy calls."""
+        n = self._neck_w @ h + self._neck_b
+        np.maximum(n, 0.0, out=n)
+        c = self._cls_w @ n[:self._nc] + self._cls_b
+        r = self._reg_w @ n[self._nc:] + self._reg_b
+        d = r[:3] / max(float(np.sqrt(r[:3] @ r[:3])), 1e-6)
+        sc = 1.0 / (1.0 + np.exp(-r[3:]))
+        return {"op": c[:5], "tgt": c[5:], "dir": d, "mag": sc[0], "spd": sc[1], "saf": sc[2]}
 
     def _encode(self, x: F32) -> F32:
         w = self.w
@@ -86,25 +106,31 @@ class StreamState:
     def reset(self) -> None:
         c, k = self.kern.channels, self.kern.k
         self._bufs = [np.zeros(((k - 1) * d + 1, c), np.float32) for _, _, d in self.kern.conv]
+        # For ring position p, the rows of the taps t-(k-1)d, ..., t-d, t (oldest first).
+        self._taps = [np.array([[(p - (k - 1 - j) * d) % b.shape[0] for j in range(k)]
+                                for p in range(b.shape[0])])
+                      for (_, _, d), b in zip(self.kern.conv, self._bufs, strict=True)]
         self._pos = [0] * len(self._bufs)
         self.steps = 0
 
     def step(self, x: np.ndarray) -> dict[str, F32]:
         kern = self.kern
-        h = kern._encode(np.asarray(x, dtype=np.float32)[None, :])[0]
-        k = kern.k
+        w = kern.w
+        h = w["enc1.w"] @ np.asarray(x, dtype=np.float32) + w["enc1.b"]
+        np.maximum(h, 0.0, out=h)
+        h = w["enc2.w"] @ h + w["enc2.b"]
+        np.maximum(h, 0.0, out=h)
         for idx in range(0, len(kern.conv), 2):
             res = h
             for li in (idx, idx + 1):
-                flat, b, d = kern.conv[li]
+                flat, b, _ = kern.conv[li]
                 buf = self._bufs[li]
-                size = buf.shape[0]
                 p = self._pos[li]
                 buf[p] = h
-                # Taps oldest..newest: positions t-(k-1)d, ..., t-d, t in the ring.
-                taps = np.concatenate([buf[(p - (k - 1 - j) * d) % size] for j in range(k)])
-                self._pos[li] = (p + 1) % size
-                h = _relu(flat @ taps + b)
-            h = _relu(res + h)
+                self._pos[li] = (p + 1) % buf.shape[0]
+                h = flat @ buf[self._taps[li][p]].reshape(-1) + b
+                np.maximum(h, 0.0, out=h)
+            h = res + h
+            np.maximum(h, 0.0, out=h)
         self.steps += 1
-        return {key: v[0] for key, v in kern._heads(h[None, :]).items()}
+        return kern.heads_step(h)

@@ -60,6 +60,8 @@ class TrainConfig:
     seed: int = 0
     threads: int = 1
     time_limit_s: float = 1500.0  # stop training (keep the best epoch) past this
+    uncertainty_weighting: bool = True  # Eq. 22; False: every task weight 1 (ablation)
+    tune_threshold: bool = True  # pick the abstain threshold on val (episode macro-F1)
     model: ModelSection = field(default_factory=ModelSection)
     decision: DecisionParams = field(default_factory=DecisionParams)
 
@@ -305,8 +307,11 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig,
             if cfg.augment_se2 and spec.representation == "world":
                 xs, y = augment_se2(xs, y, spec, cfg, mean, std, gen)
             losses = task_losses(net(xs, valid), y, cfg.focal_gamma)
-            loss = sum(torch.exp(-log_var[k]) * losses[t] + log_var[k]  # Eq. 22
-                       for k, t in enumerate(TASKS))
+            if cfg.uncertainty_weighting:
+                loss = sum(torch.exp(-log_var[k]) * losses[t] + log_var[k]  # Eq. 22
+                           for k, t in enumerate(TASKS))
+            else:
+                loss = sum(losses.values())
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
@@ -342,7 +347,33 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig,
                        {"best_epoch": best_epoch, "history": history,
                         "train_seconds": time.time() - t_start,
                         "val_window_macro_f1": best[0]})
+    log(f"  abstain threshold {card['decision']['threshold']} (chosen on val episode macro-F1)")
     return card
+
+
+THRESHOLDS = (0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9)
+
+
+def tune_threshold(card: dict[str, Any], weights: dict[str, np.ndarray], tab: Table,
+                   params: DecisionParams) -> tuple[float, list[dict[str, float]]]:
+    """The abstain threshold maximising validation episode macro-F1 (abstentions count as
+    errors there, so this trades coverage against committed accuracy on held-out data)."""
+    from dataclasses import replace
+
+    from tatic.intent.api import IntentModel
+    from tatic.intent.evaluate import decide, macro_f1, stream_episodes
+
+    model = IntentModel(card, weights)
+    idx = np.flatnonzero(tab.part == "val")
+    streams = stream_episodes(model, tab, idx)
+    rows = []
+    for th in THRESHOLDS:
+        dp = replace(params, threshold=th)
+        pred = np.array([decide(tab, s, model.temperature, dp, model.spec.semantic_stride).pred
+                         for s in streams])
+        rows.append({"threshold": th, "val_episode_macro_f1": macro_f1(pred, tab.op[idx])})
+    best = max(rows, key=lambda r: (r["val_episode_macro_f1"], r["threshold"]))
+    return float(best["threshold"]), rows
 
 
 def write_model(out: str | Path, net: Any, spec: FeatureSpec, mean: np.ndarray,
@@ -378,12 +409,17 @@ def write_model(out: str | Path, net: Any, spec: FeatureSpec, mean: np.ndarray,
         "estimator": {"config": est_config, "fingerprint": est_fp,
                       "tatic_core_version": tatic_core.__version__},
         "training": {"config": to_dict(cfg),
-                     "data": tab.meta | {"manifest_sha256_16": tab.meta.get("fingerprint")},
+                     "data": tab.meta,
                      "data_fingerprint": hashlib.sha256(
                          json.dumps(tab.meta, sort_keys=True).encode()).hexdigest()[:16]}
                     | training,
         "weights": {"file": wpath.name, "sha256": digest, "tensors": sorted(tensors)},
         "metrics": {},
     }
+    if cfg.tune_threshold:
+        th, table = tune_threshold(card, {k: v.numpy() for k, v in tensors.items()}, tab,
+                                   cfg.decision)
+        card["decision"]["threshold"] = th
+        card["calibration"]["threshold_tuning"] = table
     cpath.write_text(json.dumps(card, indent=1, default=float) + "\n")
     return card

@@ -59,35 +59,40 @@ def episode_features(path: Path) -> dict[str, Any]:
     with h5py.File(path, "r") as f:
         tr = f["truth"]
         on, off = int(tr.attrs["onset"]), int(tr.attrs["offset"])
-        force = tr["force"][on:off].astype(float)
-        point = tr["point"][on:off].astype(float)
-        dt = float(f.attrs["dt"])
-        v_ref = f["reference/v_ref"][on:off].astype(float)
-        sigma_on = float(f["reference/sigma"][on])
-        ee = f["ee/pos"][on:off].astype(float)
-        e_all = f["canonical/E"][:]
-        stride = int(f["canonical/index"][1]) if f["canonical/index"].shape[0] > 1 else 20
-        goals = f["layout/goals"][:]
-        o_hw = f["layout/hw_centre"][:]
-        r_hw = float(f["layout"].attrs["hw_radius"])
-        q = int(f["planner/q"][on]) if "planner/q" in f else int(f["planner"].attrs["query"])
+        idx = f["canonical/index"][:]
         pl = dict(f["planner"].attrs)
-        active = tr["force_active"][on:off]
-        row = {
+        meta = {
             "name": str(f.attrs["name"]), "trajectory": int(f.attrs["trajectory"]),
             "operator": str(tr.attrs["operator"]), "target": int(tr.attrs["target"]),
             "link": int(tr.attrs["link"]), "s": float(tr.attrs["s"]),
             "person": int(tr.attrs["person"]),
             "preferred": int(pl.get("preferred", pl.get("committed", 0))),
-            "capsule_gap": float(tr.attrs["capsule_gap"]) if "capsule_gap" in tr.attrs
-            else float("nan"),
+            "capsule_gap": float(tr.attrs.get("capsule_gap", float("nan"))),
         }
+        return features_from_arrays(
+            meta, force=tr["force"][on:off].astype(float),
+            point=tr["point"][on:off].astype(float), dt=float(f.attrs["dt"]),
+            v_ref=f["reference/v_ref"][on:off].astype(float),
+            sigma_on=float(f["reference/sigma"][on]), ee=f["ee/pos"][on:off].astype(float),
+            frames=f["canonical/E"][:], stride=int(idx[1]) if idx.shape[0] > 1 else 20,
+            onset=on, goals=f["layout/goals"][:], o_hw=f["layout/hw_centre"][:],
+            r_hw=float(f["layout"].attrs["hw_radius"]),
+            q=int(f["planner/q"][on]) if "planner/q" in f else int(pl["query"]),
+            active=tr["force_active"][on:off])
+
+
+def features_from_arrays(meta: dict[str, Any], *, force: Array, point: Array, dt: float,
+                         v_ref: Array, sigma_on: float, ee: Array, frames: Array, stride: int,
+                         onset: int, goals: Array, o_hw: Array, r_hw: float, q: int,
+                         active: NDArray[np.uint8]) -> dict[str, Any]:
+    """The episode-level cues of one push (arrays cover the push, onset..offset)."""
+    row = dict(meta)
     fn = np.linalg.norm(force, axis=1)
     kp = int(np.argmax(fn))
     peak = float(fn[kp])
     above = np.flatnonzero(fn >= 0.5 * peak)
     fm = _unit(force.sum(axis=0))
-    e = e_all[min((on + kp) // stride, e_all.shape[0] - 1)]
+    e = frames[min((onset + kp) // stride, frames.shape[0] - 1)]
     f_loc = e.T @ fm
     v_dir = _unit(v_ref[kp]) if np.linalg.norm(v_ref[kp]) > 1e-6 else e[:, 0]
     pc = point[kp]
@@ -107,7 +112,7 @@ def episode_features(path: Path) -> dict[str, Any]:
         # Force gaps inside the push (rising edges after the first).
         "taps_in_push": float(max(int((gaps > 0).sum()) - 1, 0)),
         "link_index": float(row["link"]),
-        # The Switch-target rules: the goal the path was heading to at onset.
+        # For the Switch-target rules: the goal the path was heading to at onset.
         "heading": int(np.argmax([_cos(v_dir, g - ee[0]) for g in goals])),
     })
     row["da"] = row["a0"] - row["a1"]
@@ -370,7 +375,8 @@ def markdown(res: dict[str, Any]) -> str:
     for op, row in zip(ops, full["id_confusion"], strict=True):
         lines.append(f"| {op} | " + " | ".join(str(v) for v in row) + " |")
     lines += ["", "Best single cue per class pair (folded AUC; per block in brackets):", "",
-              "| pair | best cue | AUC | kin | ws | alg | ctx | loc |", "|---|---|---|---|---|---|---|---|"]
+              "| pair | best cue | AUC | kin | ws | alg | ctx | loc |",
+              "|---|---|---|---|---|---|---|---|"]
     for p in res["pairwise"]:
         cells = []
         for b in BLOCKS:

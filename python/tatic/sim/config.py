@@ -12,11 +12,11 @@ from typing import Any
 
 from tatic import config as tconfig
 from tatic.errors import TaticError
+from tatic.taxonomy import OPERATORS  # re-exported: tatic.sim.config.OPERATORS stays importable
 
 Vec7 = tuple[float, float, float, float, float, float, float]
 Range = tuple[float, float]
-
-from tatic.taxonomy import OPERATORS  # noqa: F401  (re-exported for sim modules)
+__all__ = ["OPERATORS", "GeneratorConfig", "load_config", "config_to_dict"]
 
 
 def _check_range(where: str, name: str, r: Range, lo: float | None = None) -> None:
@@ -164,13 +164,18 @@ class OperatorProfile:
     cone_deg: float = 15.0  # spread about the intended direction
     toward_goal: float = 0.0  # P(a "lateral" push aims roughly at a candidate goal instead)
     toward_goal_error_deg: float = 30.0
+    forward_drop: Range = (0.0, 0.0)  # "goal": share of the goal direction's forward part dropped
+    escape_blend: Range = (0.0, 0.3)  # "escape": weight of u_esc vs. straight sideways-away
+    azimuth_spread_deg: float = 20.0  # "escape": spread of the sideways-away direction
+    min_escape: float = 0.2  # "escape": least cosine of the push with u_esc (horizontal)
     link_bias: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)  # x person preference, per link
 
     def validate(self, where: str) -> None:
         if self.direction not in ("lateral", "escape", "goal", "oppose"):
             raise TaticError(f"config: {where}.direction must be lateral, escape, goal or "
                              f"oppose, got {self.direction!r}")
-        for name in ("force", "duration", "rise", "release", "onset", "azimuth_deg"):
+        for name in ("force", "duration", "rise", "release", "onset", "azimuth_deg",
+                     "forward_drop", "escape_blend"):
             _check_range(where, name, getattr(self, name), 0.0)
         for name in ("near_hw", "toward_goal"):
             if not 0.0 <= getattr(self, name) <= 1.0:
@@ -242,17 +247,18 @@ class HumanConfig:
     surface_spread_deg: float = 30.0  # where on a primitive the hand lands vs. straight on
     traits: TraitConfig = field(default_factory=TraitConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
-    guide: OperatorProfile = _op(direction="lateral", near_hw=0.3, toward_goal=0.15,
+    guide: OperatorProfile = _op(direction="lateral", near_hw=0.3, toward_goal=0.1,
                                  azimuth_deg=(20.0, 130.0))
     yield_: OperatorProfile = _op(direction="escape", near_hw=1.0, cone_deg=20.0)
-    slow: OperatorProfile = _op(direction="oppose", force=(6.0, 18.0), duration=(0.8, 1.98),
-                                rise=(0.15, 0.55), release=(0.15, 0.45), near_hw=0.3,
+    slow: OperatorProfile = _op(direction="oppose", force=(6.0, 17.0), duration=(0.9, 1.98),
+                                rise=(0.18, 0.60), release=(0.15, 0.45), near_hw=0.3,
                                 cone_deg=18.0, link_bias=(1.0, 1.0, 1.2, 1.2, 1.2))
-    stop: OperatorProfile = _op(direction="oppose", force=(10.0, 28.0), duration=(0.53, 1.7),
-                                rise=(0.05, 0.30), release=(0.06, 0.30), near_hw=0.45,
+    stop: OperatorProfile = _op(direction="oppose", force=(11.0, 28.0), duration=(0.53, 1.5),
+                                rise=(0.05, 0.28), release=(0.06, 0.30), near_hw=0.45,
                                 cone_deg=18.0, onset=(0.08, 0.6),
                                 link_bias=(0.8, 0.8, 1.2, 1.3, 1.4))
-    switch: OperatorProfile = _op(direction="goal", near_hw=0.3, cone_deg=0.0)
+    switch: OperatorProfile = _op(direction="goal", near_hw=0.3, cone_deg=0.0,
+                                  forward_drop=(0.5, 1.0))
 
     def validate(self, where: str) -> None:
         if not self.links or any(not 1 <= k <= 7 for k in self.links):

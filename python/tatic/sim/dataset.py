@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from tatic import monitor
 from tatic.errors import TaticError
 from tatic.sim.config import OPERATORS, GeneratorConfig, config_to_dict
 from tatic.sim.episode import measure, simulate
 from tatic.sim.human import Human, HumanPlan, canonical_frames
-from tatic import monitor
 from tatic.sim.layout import Layout, place_operation_space, sample_layout
 from tatic.sim.robot_files import ARM_LINKS
 from tatic.sim.scene import Scene, build_scene

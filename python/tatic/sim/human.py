@@ -363,35 +363,52 @@ class Human:
             k = target if (kind == "goal" and target is not None) else int(rng.integers(2))
             to_goal = lay.goals()[k] - centre
             to_goal[2] = 0.0
+            # The arm already moves forward: a redirecting push mostly carries the sideways
+            # part of the goal direction.
+            to_goal -= rng.uniform(*prof.forward_drop) * (to_goal @ h1) * h1
             d = _unit(to_goal)
             if kind == "lateral":
                 d = _yaw_rotate(d, prof.toward_goal_error_deg * rng.standard_normal())
             return d if prof.cone_deg <= 0 else _rotate_random(d, prof.cone_deg, rng)
         if kind == "escape":
+            # Away from O_hw: sideways off the path on the far side, partly along the escape
+            # direction itself.
             esc = centre - lay.hw_centre
             esc[2] = 0.0
             esc = _unit(esc)
             away = h2 if esc @ h2 >= 0 else -h2
-            b = rng.uniform()
-            return _rotate_random(_unit(b * esc + (1 - b) * away), prof.cone_deg, rng)
+            away = _yaw_rotate(away, prof.azimuth_spread_deg * rng.standard_normal())
+            b = rng.uniform(*prof.escape_blend)
+            d = _rotate_random(_unit(b * esc + (1 - b) * away), prof.cone_deg, rng)
+            for _ in range(20):  # whatever the spread, the push does lead away from O_hw
+                if _unit(np.array([d[0], d[1], 0.0])) @ esc >= prof.min_escape:
+                    break
+                d = _unit(d + 0.25 * esc)
+            return d
         az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
         d = np.cos(az) * h1 + np.sin(az) * h2
         return _rotate_random(d, prof.cone_deg, rng)
 
     def _near_onset(self, ref: Reference, lay: Layout, allowed: list[int], lw: Array,
                     lo_k: int, hi_k: int, rng: np.random.Generator) -> tuple[int, int]:
-        """A (link, time) where the arm skirts O_hw: the link by the person's preference, then
-        a time weighted by how close that link comes to the boundary then (relative to its own
-        closest approach, so proximal links are not ruled out). Where O_hw sits along the path
-        is drawn per layout, so this is not tied to any phase or speed of the motion."""
-        link = allowed[int(rng.choice(len(allowed), p=lw))]
+        """A (link, time) where that link skirts the boundary of O_hw. The link is drawn by
+        the person's preference among the links that do come near (so not always the one
+        closest to the hand), the time by closeness to the boundary. Where O_hw sits along the
+        path is drawn per layout, so this is tied to no phase or speed of the motion."""
+        band = self.cfg.near_hw_band
         ks = np.arange(lo_k, hi_k, 20)
         if ks.size == 0:
             ks = np.array([lo_k])
-        pts = self._link_points(ref, ks, [link])[:, 0]
-        gap = np.abs(np.linalg.norm(pts - lay.hw_centre, axis=1) - lay.hw_radius)
-        w = np.exp(-0.5 * ((gap - gap.min()) / self.cfg.near_hw_band) ** 2) + 1e-12
-        return link, int(ks[int(rng.choice(ks.size, p=w / w.sum()))])
+        pts = self._link_points(ref, ks, allowed)
+        gap = np.abs(np.linalg.norm(pts - lay.hw_centre, axis=2) - lay.hw_radius)
+        reach = gap.min(axis=0)
+        ok = reach <= 2.0 * band
+        if not ok.any():
+            ok = reach <= reach.min() + 1e-9
+        w = np.where(ok, lw, 0.0)
+        li = int(rng.choice(len(allowed), p=w / w.sum()))
+        wt = np.exp(-0.5 * (gap[:, li] / band) ** 2) + 1e-12
+        return allowed[li], int(ks[int(rng.choice(ks.size, p=wt / wt.sum()))])
 
     def _hold_and_taps(self, plan: HumanPlan, ref: Reference, person: Person,
                        allowed: list[int], lw: Array, rng: np.random.Generator) -> None:

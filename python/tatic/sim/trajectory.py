@@ -2,9 +2,9 @@
 
 The path is what a motion planner would hand the executor: a lift-transit-descend arc from
 above the current component to above the planner's nominal target (the committed goal, or the
-neutral waypoint between the candidates while the planner is ambiguous), with a minimum-jerk time law and the
-hand's yaw turning from one object's orientation to the next. IK runs on a σ-grid once per
-trajectory; the 1 kHz joint reference is a cubic Hermite interpolation of that grid.
+neutral waypoint between the candidates while the planner is ambiguous), with a minimum-jerk
+time law and the hand's yaw turning from one object's orientation to the next. IK runs on a
+σ-grid once per trajectory; the 1 kHz joint reference is a cubic Hermite interpolation of it.
 """
 
 from __future__ import annotations

@@ -95,6 +95,11 @@ class ScenarioHuman:
             g = goal - centre
             g[2] = 0.0
             f = _unit(g)
+        if c.aim_deg > 0:
+            r = np.random.default_rng(c.aim_seed)
+            axis = _unit(np.cross(f, _unit(r.standard_normal(3))))
+            ang = np.deg2rad(c.aim_deg)
+            f = _unit(f * np.cos(ang) + np.cross(axis, f) * np.sin(ang))
         # The hand presses on the side of the capsule the force points into.
         axis = _unit(rot @ (seg.b - seg.a))
         perp = f - (f @ axis) * axis

@@ -50,6 +50,7 @@ class SimConfig:
     prefix: str = ""
     mode: str = "lockstep"  # or "realtime"
     stride: int = 20  # samples per lockstep message (one semantic step)
+    realtime_batch: int = 1  # realtime: records per state message (Zenoh cost is per message)
     watchdog_ms: float = 200.0  # realtime: hold when no command for this long
     ack_timeout_s: float = 20.0  # lockstep: give up when the daemon does not answer
     seed: int = 0
@@ -301,6 +302,7 @@ class RobotProcess:
         t0 = time.monotonic()
         task_every = 500
         wd = c.watchdog_ms / 1000.0
+        batch: list[np.ndarray] = []
         while not self.finished():
             if self.k % task_every == 0 and self.ex.segment < 0:
                 z.put(f"{c.key_prefix}/task", task_json)
@@ -318,7 +320,10 @@ class RobotProcess:
                 if due - now > 0.0015:
                     time.sleep(due - now - 0.001)
             self.jitter.append(now - due)
-            pub.put(wire.encode_state(self._tick()))
+            batch.append(self._tick())
+            if len(batch) >= c.realtime_batch:
+                pub.put(wire.encode_state(np.concatenate(batch)))
+                batch.clear()
             if self.progress and self.k % 2000 == 0:
                 print(f"sim: t={self.k * self.dt:5.1f} s  corrections done "
                       f"{len(self.human.log)}/{len(self.sc.correction)}", flush=True)

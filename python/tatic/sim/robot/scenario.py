@@ -47,6 +47,10 @@ class Correction:
     tap_gap_s: float = 0.16
     tap_delay_s: float = 0.6  # after the arm is still
     tap_link: int = 7
+    # The person's aim: the applied direction is the intended one turned by this angle about a
+    # random perpendicular axis (0: exact), drawn with aim_seed.
+    aim_deg: float = 0.0
+    aim_seed: int = 0
 
     def validate(self, where: str) -> None:
         if self.operator not in OPERATORS:
@@ -121,30 +125,60 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     return sc
 
 
+def _person(seed: int) -> Any:
+    """One person of the benchmark's cast (tatic.sim.human.make_persons, the dataset's trait
+    distributions), drawn by the seed; None if that API is unavailable."""
+    try:
+        from tatic.sim.config import load_config
+        from tatic.sim.human import make_persons
+
+        hcfg = load_config().human
+        cast = make_persons(hcfg)
+        return cast[int(np.random.default_rng(seed).integers(len(cast)))], tuple(hcfg.links)
+    except (ImportError, AttributeError, TypeError):
+        return None
+
+
 def randomize(sc: Scenario, seed: int) -> Scenario:
-    """The same script, drawn afresh per correction: force, timing, spot and aim vary the way
-    the benchmark's simulated people vary (strength 0.75-1.3, s ~ N(0.5, 0.15), +-0.05 phase,
-    a different link among the person's usual ones), and the intended Slow ratio is redrawn.
-    The push still follows from the intent (Slow's force from its ratio as in the benchmark)."""
+    """The same script, performed by one person of the benchmark's cast drawn by the seed
+    (strength, abruptness, pace, aim error and link preference, as the dataset's simulated
+    people), with the spot, phase and intended Slow ratio drawn afresh per correction. The
+    push still follows from the intent (Slow's force from its ratio as in the benchmark)."""
     rng = np.random.default_rng(seed)
+    got = _person(seed)
+    strength, abrupt, pace, aim, weights, links = 1.0, 1.0, 1.0, 8.0, None, (5, 6, 7)
+    if got is not None:
+        p, links = got
+        strength = float(getattr(p, "strength", 1.0))
+        abrupt = float(getattr(p, "abruptness", 1.0))
+        pace = float(getattr(p, "pace", 1.0))
+        aim = float(getattr(p, "aim_error_deg", 8.0))
+        weights = np.asarray(getattr(p, "link_weights", np.ones(len(links))), float)
+    # The scenario's corrections happen on the forearm and wrist (links 5-7): the person's
+    # preference is used among those.
+    cand = [k for k in links if k in (5, 6, 7)] or [5, 6, 7]
+    w = np.array([weights[list(links).index(k)] if weights is not None else 1.0 for k in cand])
+    w = w / w.sum()
     out = []
-    for c in sc.correction:
-        strength = float(rng.uniform(0.85, 1.2))
+    for i, c in enumerate(sc.correction):
         ch: dict[str, Any] = {
             "at_sigma": float(np.clip(c.at_sigma + rng.uniform(-0.05, 0.05), 0.1, 0.8)),
             "s": float(np.clip(rng.normal(0.5, 0.15), 0.15, 0.85)),
-            "force": c.force * strength,
-            "rise_s": c.rise_s * float(rng.uniform(0.8, 1.25)),
-            "duration_s": c.duration_s * float(rng.uniform(0.85, 1.15)),
+            "force": c.force * strength * float(rng.uniform(0.9, 1.1)),
+            "rise_s": max(0.04, c.rise_s * abrupt),
+            "release_s": max(0.04, c.release_s * abrupt),
+            "duration_s": c.duration_s * pace * float(rng.uniform(0.9, 1.1)),
+            "aim_deg": float(abs(rng.normal(0.0, aim))),
+            "aim_seed": int(seed * 1000 + i),
         }
         if c.operator in ("guide", "yield", "switch"):
-            ch["link"] = int(rng.choice([5, 6, 7]))
+            ch["link"] = int(rng.choice(cand, p=w))
         if c.operator == "slow":
             a = float(rng.uniform(0.3, 0.7))
             ch["speed_scale"] = a
             ch["force"] = (5.0 + 12.0 * (0.8 - a) / 0.6) * strength
         if c.operator == "stop":
-            ch["force"] = float(rng.uniform(25.0, 32.0))
+            ch["force"] = float(rng.uniform(25.0, 32.0)) * min(strength, 1.1)
             ch["tap_force"] = float(rng.uniform(12.0, 18.0))
         out.append(dataclasses.replace(c, **ch))
     meta = dataclasses.replace(sc.scenario, name=f"{sc.scenario.name}-seed{seed}")
