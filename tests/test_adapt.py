@@ -75,6 +75,26 @@ def test_yield_detour_clears_inflated_zone():
     core = (p.sigma > CFG.yield_lead) & (p.sigma < 1 - CFG.yield_lead)
     assert dist[core].min() >= zone.radius
     assert np.allclose(p.deform[0], 0) and np.allclose(p.deform[-1], 0)
+    assert np.linalg.norm(p.deform, axis=1).max() <= zone.radius + CFG.yield_margin + 1e-9
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(cx=st.floats(0.2, 0.6), cy=st.floats(-0.3, 0.3), cz=st.floats(0.0, 0.05),
+       r=st.floats(0.1, 0.3), sigma=st.floats(0.0, 0.95))
+def test_yield_detour_is_bounded_and_smooth_anywhere(cx, cy, cz, r, sigma):
+    # S_hw is a hemisphere on the table (O_hw at table height), R_hw as the benchmark draws.
+    p = _path()
+    zone = inflate(np.array([cx, cy, cz]), r, 1.0, CFG)
+    before = p.executed.copy()
+    detour(p, zone, sigma, CFG)
+    d = np.linalg.norm(p.deform, axis=1)
+    assert d.max() <= zone.radius + CFG.yield_margin + 1e-9
+    assert np.all(np.abs(p.deform[p.sigma <= sigma]) < 1e-9)  # the past and "now" stay
+    step = np.linalg.norm(np.diff(p.executed, axis=0), axis=1)
+    # No waypoint-to-waypoint jump: at the anchors the growth is capped at yield_max_step per
+    # waypoint; in between the Gaussian smoothing keeps it within twice that.
+    assert step.max() <= np.linalg.norm(np.diff(before, axis=0), axis=1).max() \
+        + 2 * CFG.yield_max_step
 
 
 def test_cbf_filter_blocks_motion_into_ball():
@@ -112,7 +132,7 @@ def test_taps_resume_but_a_push_does_not():
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(probs=st.lists(floats, min_size=0, max_size=6), tp=st.lists(floats, min_size=0,
        max_size=3), d=st.lists(floats, min_size=0, max_size=4), m=floats, a=floats, r=floats,
        op=st.sampled_from(["guide", "yield", "slow", "stop", "switch"]),

@@ -133,3 +133,31 @@ def test_user_errors_are_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureF
     assert "no manifest.json" in capsys.readouterr().err
     assert main(["evaluate", "--model", str(tmp_path / "none"), "--data", str(tmp_path),
                  "--out", str(tmp_path / "e")]) == 2
+
+
+def test_no_stream_reaches_past_the_release_or_into_a_stop_hold(trained: dict[str, Path]
+                                                                 ) -> None:
+    """Benchmark v2 records the hold a Stop causes (v_ref ramps to 0 after the release) and
+    the resume taps: none of that may reach the model, in training or evaluation."""
+    import h5py
+
+    from tatic.features.estimated import default_estimator_config
+    from tatic.features.spec import FeatureSpec
+    from tatic.intent.data import contact_sequence, load_table
+    from tatic.taxonomy import STOP
+
+    tab = load_table(trained["data"], FeatureSpec(), default_estimator_config(),
+                     progress=False, use_cache=False)
+    man = json.loads((trained["data"] / "manifest.json").read_text())
+    holds = 0
+    for i, ep in enumerate(man["episodes"]):
+        with h5py.File(trained["data"] / ep["file"], "r") as f:
+            off, hold = int(f["truth"].attrs["offset"]), int(f["truth"].attrs["hold_start"])
+        segs, hit = contact_sequence(tab, i, 10)
+        base = int(tab.start[i])
+        for a, b in segs:
+            assert (b * 20) <= off and (hold < 0 or b * 20 <= hold)  # last window ends before
+        if hit is not None:
+            assert hit.rows.stop - base <= off // 20
+        holds += int(tab.op[i] == STOP and hold >= 0)
+    assert holds > 0  # the data really has Stop holds to keep out

@@ -9,16 +9,17 @@ from __future__ import annotations
 import json
 import platform
 import sys
+import time
 import timeit
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import tatic_core as tc
 from tatic import models
-from tatic.errors import TaticError
 
 
 @dataclass
@@ -52,20 +53,63 @@ def _signals(n: int, rows: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, 
     return q, qd, tau
 
 
+PIN_MISSING = ("pinocchio is not installed: the rows that compare with it are skipped "
+               "(pip install pin, or pip install 'tatic[test]')")
+
+
+def _block_rows(robot: tc.Robot, quick: bool, rows: list[Row]) -> None:
+    """The streaming API as a daemon uses it: one 20-sample `step_block` per semantic step.
+    Free motion (mean) and in contact (every block ends a window: Eq. 5, the fit rule over
+    all links, the paper's fit and the surface posterior), with the worst case over many
+    calls; p99 is the target's measure, because the maximum on a shared machine measures the
+    scheduler as much as the code."""
+    from tatic.estimation import load_estimator_config
+
+    q, qd, tau = _signals(robot.dof, 20_000, seed=1)
+    base = load_estimator_config(None)
+    calls = 300 if quick else 2000
+    for name, extra, target, limit in (
+        ("free motion", {"threshold": 1e12}, "<= 40 us mean", 40.0),
+        ("in contact, posterior + fit rule + fit", {"threshold": 1e-9, "N_on": 1,
+                                                     "isolation": "posterior"},
+         "<= 250 us worst (p99)", 250.0),
+        ("in contact, posterior + fit (fit_rule off)", {"threshold": 1e-9, "N_on": 1,
+                                                        "isolation": "posterior",
+                                                        "fit_rule": False},
+         "<= 250 us worst (p99)", 250.0),
+    ):
+        est = tc.ContactEstimator(robot, base | extra)
+        times = np.empty(calls)
+        for i in range(calls):
+            k = (i % (len(q) // 20)) * 20
+            t0 = time.perf_counter_ns()
+            est.step_block(q[k:k + 20], qd[k:k + 20], tau[k:k + 20])
+            times[i] = (time.perf_counter_ns() - t0) / 1e3
+        mean, p99, worst = float(times.mean()), float(np.percentile(times, 99)), float(times.max())
+        label = f"step_block 20 samples, {name} (mean; p99 {p99:.0f}, max {worst:.0f} us)"
+        measured = mean if "mean" in target else p99
+        rows.append(Row(label, mean, "-", None, target, measured <= limit))
+
+
 def run_rows(quick: bool = False) -> list[Row]:
     try:
         import pinocchio as pin
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        raise TaticError("the benchmark needs Pinocchio: pip install pin") from exc
+    except ImportError:  # pragma: no cover - depends on the install
+        pin = None
     urdf = models.urdf_path("panda")
     robot = tc.Robot.from_urdf(urdf)
-    model = pin.buildModelFromUrdf(str(urdf))
-    data = model.createData()
     n = robot.dof
     number, repeat = (2000, 3) if quick else (20000, 7)
     q, qd, tau = _signals(n, 10_000)
-    q0, v0, a0 = q[0].copy(), qd[0].copy(), np.full(n, 0.3)
     rows: list[Row] = []
+    if pin is None:
+        print(PIN_MISSING, file=sys.stderr)
+        _estimator_rows(robot, q, qd, tau, None, None, number, repeat, quick, rows)
+        _block_rows(robot, quick, rows)
+        return rows
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    q0, v0, a0 = q[0].copy(), qd[0].copy(), np.full(n, 0.3)
 
     def pair(name: str, ours: Callable[[], object], ref: Callable[[], object], target: str,
              limit_ratio: float | None) -> None:
@@ -97,6 +141,26 @@ def run_rows(quick: bool = False) -> list[Row]:
     rows.append(Row("rnea batched (per sample, N=1000)", t_b, "pinocchio rnea in a Python loop",
                     t_pb, "", None))
 
+    _estimator_rows(robot, q, qd, tau, pin, (model, data), number, repeat, quick, rows)
+    _block_rows(robot, quick, rows)
+
+    window_q, window_tau = q[:20], tau[:20]
+    t_fit = _best_us(lambda: tc.fit_contact(robot, 5, window_q, window_tau), number // 10, repeat)
+    rows.append(Row("fit_contact (20-sample window)", t_fit, "-", None, "<= 30 us", t_fit <= 30))
+    t_iso = _best_us(lambda: tc.isolate_contact(robot, window_q, window_tau, start=0),
+                     number // 20, repeat)
+    rows.append(Row("isolate_contact (7 links, 20 samples)", t_iso, "-", None, "", None))
+    return rows
+
+
+def _estimator_rows(robot: tc.Robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                    pin: Any, pm: Any, number: int, repeat: int, quick: bool,
+                    rows: list[Row]) -> None:
+    n = robot.dof
+    model, data = pm if pm is not None else (None, None)
+    if pin is not None:
+        q0, v0, a0 = q[0].copy(), qd[0].copy(), np.full(n, 0.3)
+        t_pin = _best_us(lambda: pin.rnea(model, data, q0, v0, a0), number, repeat)
     # Estimator, one sample per call. The reference computes the same Eq. 3 residual with
     # Pinocchio and numpy in Python, which is what one would write without tatic_core.
     for observer in ("residual", "momentum"):
@@ -113,7 +177,10 @@ def run_rows(quick: bool = False) -> list[Row]:
         ref_name = "-"
         target = ""
         met: bool | None = None
-        if observer == "residual":
+        if pin is not None:
+            rows.append(Row(f"estimator step ({observer}) vs pin.rnea", t_step, "pinocchio rnea",
+                            t_pin, "ratio <= 1.5", t_step / t_pin <= 1.5))
+        if observer == "residual" and pin is not None:
             prev = [qd[0].copy()]
 
             def py_step(k: list[int] = k, prev: list[np.ndarray] = prev) -> None:
@@ -137,14 +204,6 @@ def run_rows(quick: bool = False) -> list[Row]:
                         ">= 1 M samples/s" if observer == "residual" else "",
                         rate >= 1e6 if observer == "residual" else None))
 
-    window_q, window_tau = q[:20], tau[:20]
-    t_fit = _best_us(lambda: tc.fit_contact(robot, 5, window_q, window_tau), number // 10, repeat)
-    rows.append(Row("fit_contact (20-sample window)", t_fit, "-", None, "<= 30 us", t_fit <= 30))
-    t_iso = _best_us(lambda: tc.isolate_contact(robot, window_q, window_tau, start=0),
-                     number // 20, repeat)
-    rows.append(Row("isolate_contact (7 links, 20 samples)", t_iso, "-", None, "", None))
-    return rows
-
 
 def render(rows: list[Row]) -> str:
     out = [
@@ -161,10 +220,14 @@ def render(rows: list[Row]) -> str:
 
 
 def run_suite(out: str | None = None, quick: bool = False) -> int:
-    import pinocchio as pin
+    try:
+        import pinocchio as pin
 
+        pin_version = pin.__version__
+    except ImportError:  # pragma: no cover - depends on the install
+        pin_version = "not installed"
     print(f"tatic bench: Panda (7 DoF), Python {platform.python_version()}, "
-          f"pinocchio {pin.__version__}, tatic_core {tc.__version__}, {platform.machine()}",
+          f"pinocchio {pin_version}, tatic_core {tc.__version__}, {platform.machine()}",
           file=sys.stderr)
     rows = run_rows(quick=quick)
     table = render(rows)

@@ -352,6 +352,8 @@ pub struct ContactEstimator {
     bias_head: usize,
     bias_filled: usize,
     bias_count: u64,
+    /// Updates behind each snapshot in `bias_hist`: a snapshot is used only once mature.
+    bias_hist_count: Vec<u64>,
     scratch: Vec<f64>,
     scratch2: Vec<f64>,
     tau_friction: Vec<f64>,
@@ -419,6 +421,7 @@ impl ContactEstimator {
             bias_head: 0,
             bias_filled: 0,
             bias_count: 0,
+            bias_hist_count: vec![0; bias_slots],
             scratch: vec![0.0; n],
             scratch2: vec![0.0; n],
             tau_friction: vec![0.0; n],
@@ -493,8 +496,9 @@ impl ContactEstimator {
         self.estimate.as_ref()
     }
 
-    /// Posterior over links during a contact (sums to 1 after its first window, uniform
-    /// before); zeros without contact.
+    /// Posterior over links during a contact (sums to 1; uniform until its first window);
+    /// zeros without contact. Only `Isolation::Posterior` computes one; the other rules
+    /// report their pick as a one-hot.
     pub fn posterior(&self) -> &[f64] {
         &self.posterior
     }
@@ -830,17 +834,25 @@ impl ContactEstimator {
             for j in 0..n {
                 self.bias_now[j] += a * (self.tau_raw[j] - self.bias_now[j]);
             }
+            // A snapshot is mature once it averages half a time constant of samples; before
+            // that (after a start or a release) the running estimate is used undelayed.
+            let mature = ((0.5 * self.config.bias_time / self.config.dt) as u64).max(1);
+            let mut delayed = false;
             if self.k.is_multiple_of(BIAS_STRIDE as u64) || first {
                 let h = self.bias_head;
-                if self.bias_filled == self.bias_slots {
+                if self.bias_filled == self.bias_slots && self.bias_hist_count[h] >= mature {
                     self.bias.copy_from_slice(&self.bias_hist[h * n..(h + 1) * n]);
+                    delayed = true;
                 }
                 self.bias_hist[h * n..(h + 1) * n].copy_from_slice(&self.bias_now);
+                self.bias_hist_count[h] = self.bias_count;
                 self.bias_head = (h + 1) % self.bias_slots;
                 self.bias_filled = (self.bias_filled + 1).min(self.bias_slots);
+            } else {
+                let oldest = self.bias_head;
+                delayed = self.bias_filled == self.bias_slots && self.bias_hist_count[oldest] >= mature;
             }
-            if self.bias_filled < self.bias_slots {
-                // Until bias_delay has passed since the (re)start, no older value exists.
+            if !delayed {
                 self.bias.copy_from_slice(&self.bias_now);
             }
         }
@@ -949,7 +961,7 @@ impl ContactEstimator {
     fn window_update(&mut self, link_rule: i32, q: &[f64]) {
         let n = self.n;
         let w = self.config.window;
-        {
+        if self.config.isolation == Isolation::Posterior {
             let (ring_q, ring_tau, head) = (&self.ring_q, &self.ring_tau, self.ring_head);
             let rows = (0..w).map(|r| {
                 let i = (head + r) % w;
@@ -957,9 +969,9 @@ impl ContactEstimator {
             });
             let w_post = self.config.posterior_weights.as_deref().unwrap_or(&self.config.w_tau);
             self.surface.add_window(&self.model, &mut self.data, rows, w_post);
+            self.posterior.copy_from_slice(self.surface.posterior());
+            self.link_post = self.surface.pick().map_or(-1, |l| l as i32);
         }
-        self.posterior.copy_from_slice(self.surface.posterior());
-        self.link_post = self.surface.pick().map_or(-1, |l| l as i32);
         let start = match self.config.isolation_start {
             IsolationStart::Sample => link_rule.max(0) as usize,
             IsolationStart::Window => {
@@ -991,6 +1003,10 @@ impl ContactEstimator {
             return;
         }
         let link = link as usize;
+        if self.config.isolation != Isolation::Posterior {
+            // Without the surface evidence the only belief is the pick itself.
+            self.posterior.iter_mut().enumerate().for_each(|(l, p)| *p = f64::from(u8::from(l == link)));
+        }
         // The paper's fit: reuse the isolation's when it is that fit already.
         let reuse =
             fit_rule && matches!(self.last_fit, Some(f) if f.link == link && self.fit_opts.weights.is_none());

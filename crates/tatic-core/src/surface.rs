@@ -391,13 +391,20 @@ impl SurfaceEvidence {
         for l in 0..n {
             self.folded[l] = SymNormal::from(&self.latest[l]);
             let normal = self.folded[l];
-            let mut best = f64::INFINITY;
+            let (mut best, mut best_i) = (f64::INFINITY, 0);
             for (gi, g) in self.grids[l].iter().enumerate() {
                 let c = fit_point(&normal, g, &self.opts, self.tan_a).cost;
                 let a = lam * self.acc[l][gi] + c;
                 self.acc[l][gi] = a;
-                best = best.min(a);
+                if a < best {
+                    best = a;
+                    best_i = gi;
+                }
             }
+            // The grid's minimum overstates a link's cost by how far its true point lies from
+            // the nearest grid point; the parabolas through the neighbours take most of that
+            // out, so links with different grids compare fairly.
+            best -= self.vertex_drop(l, best_i);
             self.penalty[l] = lam * self.penalty[l] + self.opts.link_penalty * (l + 1) as f64;
             self.evidence[l] = best + self.penalty[l];
         }
@@ -413,6 +420,28 @@ impl SurfaceEvidence {
         for p in self.posterior.iter_mut() {
             *p /= z;
         }
+    }
+
+    /// How far below the grid point `gi` the parabolas in s and in the angle reach.
+    fn vertex_drop(&self, l: usize, gi: usize) -> f64 {
+        let Some((i, j)) = self.grids[l][gi].ij else { return 0.0 };
+        let (ns, nphi) = (self.opts.n_s, self.opts.n_phi);
+        let acc = &self.acc[l];
+        let at = |i: usize, j: usize| acc[i * nphi + j];
+        let c0 = at(i, j);
+        let drop = |cm: f64, cp: f64| {
+            let den = cm - 2.0 * c0 + cp;
+            if den > 1e-300 {
+                ((cm - cp) * (cm - cp) / (8.0 * den)).min(0.5 * (cm.min(cp) - c0).max(0.0))
+            } else {
+                0.0
+            }
+        };
+        let mut d = drop(at(i, (j + nphi - 1) % nphi), at(i, (j + 1) % nphi));
+        if i > 0 && i + 1 < ns {
+            d += drop(at(i - 1, j), at(i + 1, j));
+        }
+        d.min(c0).max(0.0)
     }
 
     /// Accumulated evidence per link (min accumulated cost + link penalty; noise units).

@@ -24,6 +24,7 @@ class AdaptConfig:
     yield_margin: float = 0.05  # m: the path is laid this far outside the inflated zone (the
     # hand around the TCP must fit too, so the robot-side CBF does not have to fight the path)
     yield_lead: float = 0.06  # path phase over which the detour blends in from "now"
+    yield_max_step: float = 0.01  # m: detour change between neighbouring waypoints, at most
     # Slow, Eq. 32
     alpha_min: float = 0.2
     alpha_max: float = 1.0

@@ -43,33 +43,55 @@ def _smoothstep(x: Array) -> Array:
 def detour(path: Path, zone: Zone, sigma_now: float, cfg: AdaptConfig) -> float:
     """Push the future path out of `zone` (+ margin), blended in over `yield_lead` of phase
     from the current point and out over the last stretch, so neither the robot's current
-    reference nor the goal jumps. Returns the largest displacement applied (m)."""
+    reference nor the goal jumps. Returns the largest displacement applied (m).
+
+    The displacement each waypoint needs (radially out of the ball, never down into the
+    table) is smoothed along the path with a Gaussian and scaled until every waypoint is
+    clear: one wide, smooth detour rather than a dent per offending waypoint."""
     want = zone.radius + cfg.yield_margin
-    x = path.executed
     sig = path.sigma
+    n = sig.size
     w = _smoothstep((sig - sigma_now) / max(cfg.yield_lead, 1e-6))
     w *= _smoothstep((1.0 - sig) / max(cfg.yield_lead, 1e-6))
-    rel = x - zone.centre
-    # Push sideways and up, never down into the table: the radial direction with its
-    # downward part removed.
-    total = np.zeros_like(x)
-    for _ in range(4):
-        cur = x + total
+    half = max(2, int(0.08 * n))
+    offs = np.arange(-2 * half, 2 * half + 1)
+    ker = np.exp(-0.5 * (offs / half) ** 2)
+    total = np.zeros_like(path.nominal)
+    for _ in range(6):
+        cur = path.executed + total
         rel = cur - zone.centre
         dist = np.linalg.norm(rel, axis=1)
-        need = np.clip(want - dist, 0.0, None)
-        if not np.any(need[w > 1e-3] > 1e-4):
+        need = np.clip(want - dist, 0.0, None) * (w > 1e-3)
+        if not np.any(need > 1e-4):
             break
         u = rel / np.maximum(dist, 1e-9)[:, None]
         u[:, 2] = np.maximum(u[:, 2], 0.0)
         u /= np.maximum(np.linalg.norm(u, axis=1), 1e-9)[:, None]
-        # Spread the push along the path (a raised-cosine max filter), so the detour is
-        # smooth rather than a dent at each offending waypoint.
-        half = max(1, int(0.06 * sig.size))
-        offs = np.arange(-half, half + 1)
-        ker = 0.5 + 0.5 * np.cos(np.pi * offs / (half + 1))
-        idx = np.clip(np.arange(sig.size)[:, None] + offs[None, :], 0, sig.size - 1)
-        spread = np.max(need[idx] * ker[None, :], axis=1)
-        total += (1.05 * np.maximum(spread, need))[:, None] * u * w[:, None]
+        field = need[:, None] * u
+        pad = np.pad(field, ((2 * half, 2 * half), (0, 0)), mode="edge")
+        smooth = np.stack([np.convolve(pad[:, i], ker, mode="valid") for i in range(3)],
+                          axis=1) / ker.sum()
+        smooth *= w[:, None]
+        gain = np.einsum("ij,ij->i", smooth, u)
+        # Scale so the worst waypoint clears, judged only where the detour is fully blended
+        # in (near "now" and the goal the blend, not the scale, decides).
+        hit = (need > 1e-4) & (w > 0.5)
+        if not np.any(hit):
+            break
+        scale = float(np.max(need[hit] / np.maximum(gain[hit], 1e-3 * need[hit])))
+        total += min(scale, 4.0) * 1.02 * smooth
+        # Never more than it takes to clear a waypoint at the zone's centre.
+        norm = np.linalg.norm(total, axis=1)
+        over = norm > want
+        total[over] *= (want / norm[over])[:, None]
+    # Slope limit at the anchors: the detour may grow by at most yield_max_step per waypoint
+    # away from "now" and from the goal, so a zone covering most of the path cannot make it
+    # jump (the ends then stay inside; the robot-side CBF keeps the arm out there).
+    i_now = int(np.searchsorted(sig, sigma_now))
+    idx = np.arange(n)
+    cap = cfg.yield_max_step * np.maximum(np.minimum(idx - i_now, n - 1 - idx), 0)
+    norm = np.linalg.norm(total, axis=1)
+    over = norm > cap
+    total[over] *= (cap[over] / np.maximum(norm[over], 1e-12))[:, None]
     path.deform += total
     return float(np.max(np.linalg.norm(total, axis=1))) if total.size else 0.0

@@ -68,10 +68,12 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _reproduce(args: argparse.Namespace) -> int:
     from tatic.intent.reproduce import reproduce
+    from tatic.intent.train import load_config
 
+    cfg = load_config(args.config) if args.config else None
     reproduce(Path(args.out), id_data=args.id_data, ood_data=args.ood_data,
               persons_data=args.persons_data, quick=args.quick, seeds=args.seeds,
-              est_config=_est_config(args.estimator_config))
+              est_config=_est_config(args.estimator_config), train_config=cfg)
     return 0
 
 
@@ -103,6 +105,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--persons-data", help="new-persons dataset (optional)")
     p.add_argument("--quick", action="store_true", help="one seed, fewer epochs (<= 10 min)")
     p.add_argument("--seeds", type=int, default=3, help="seeds per configuration (full mode)")
+    p.add_argument("--config", help="TOML [train] table for every model (replaces the "
+                   "quick-mode settings)")
     p.add_argument("--estimator-config", help="estimator TOML/JSON (default: shipped)")
     p.set_defaults(handler=_reproduce)
 

@@ -6,13 +6,14 @@ ground truth is read only for labels and for scoring.
 
 Labels (T = spec.window, the receptive field). The sequence of a contact episode starts at
 the detected onset (the first semantic step the detector flags) and ends when the segmenter
-releases it (spec.release_steps quiet steps). A step t is labelled with the episode's
-operator when its window's last sample is at or after the true onset: the window ending at t
-then contains the correction, and since T exceeds every contact plus release, it still does
-after release. Steps before the true onset (an early detection) carry no label, and a commit
-there counts as an error in evaluation. A Stop's preparatory taps belong to the Stop
-contact. The simulated reference is never adapted to the human (docs/dataset.md), so no hold
-or slowdown in the data can reveal a label.
+releases it (spec.release_steps quiet steps) or at the push's true release, whichever comes
+first (`contact_sequence`). A step t is labelled with the episode's operator when its
+window's last sample is at or after the true onset: the window ending at t then contains the
+correction (T exceeds every contact). Steps before the true onset (an early detection) carry
+no label, and a commit there counts as an error in evaluation. Nothing after the push's
+release is used, for any operator: from there a recorded Stop shows the hold the daemon's
+Stop would cause (benchmark v2) and its resume taps, which would give the label away. The
+tap gestures are separate contacts after the release and never enter a Stop's sequence.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from tatic.features.spec import FeatureSpec
 from tatic.intent.decision import segments
 from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
 
-FEATURE_VERSION = 1  # bump when feature code changes what it computes
+FEATURE_VERSION = 2  # bump when feature or label code changes what it computes
 WARMUP_STEPS = 10  # the estimator's filters start from rest: detections in the first 0.2 s
 #                    are ignored, as `tatic dataset evaluate` does
 
@@ -54,6 +55,7 @@ class Table:
     op: NDArray[np.int64]
     onset_step: NDArray[np.int64]  # first step whose window's last sample >= true onset
     offset_step: NDArray[np.int64]  # first step whose window starts at/after the true offset
+    cut_step: NDArray[np.int64]  # streams end before this step (see `contact_sequence`)
     direction: NDArray[np.float64]  # (E, 3) world
     magnitude: NDArray[np.float64]
     speed: NDArray[np.float64]
@@ -100,7 +102,8 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
     if not entries:
         raise TaticError(f"no episode files in {data}")
     cols: dict[str, list[Any]] = {k: [] for k in (
-        "part", "trajectory", "person", "op", "onset_step", "offset_step", "direction",
+        "part", "trajectory", "person", "op", "onset_step", "offset_step", "cut_step",
+        "direction",
         "magnitude", "speed", "safety", "target")}
     xs, es, cs = [], [], []
     start = [0]
@@ -113,6 +116,7 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
         with h5py.File(path, "r") as f:
             tr = f["truth"].attrs
             on, off = int(tr["onset"]), int(tr["offset"])
+            hold = int(tr.get("hold_start", -1))
             cols["person"].append(int(tr["person"]))
             cols["op"].append(int(tr["operator_index"]))
             cols["direction"].append(f["truth/direction"][:].astype(float))
@@ -125,6 +129,10 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
         # Step t covers samples [t S, (t+1) S).
         cols["onset_step"].append(on // stride)
         cols["offset_step"].append((off + stride - 1) // stride)
+        # Last step whose window ends before the push is released (and before a Stop's
+        # simulated hold starts): later samples show the hold the daemon's Stop would cause.
+        cut = min(off, hold) if hold >= 0 else off
+        cols["cut_step"].append(cut // stride)
         xs.append(ef.x_all)
         es.append(ef.E)
         cs.append(ef.contact)
@@ -145,6 +153,7 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
         op=np.array(cols["op"], dtype=np.int64),
         onset_step=np.array(cols["onset_step"], dtype=np.int64),
         offset_step=np.array(cols["offset_step"], dtype=np.int64),
+        cut_step=np.array(cols["cut_step"], dtype=np.int64),
         direction=np.array(cols["direction"]), magnitude=np.array(cols["magnitude"]),
         speed=np.array(cols["speed"]), safety=np.array(cols["safety"]),
         target=np.array(cols["target"], dtype=np.int64), start=np.array(start, dtype=np.int64),
@@ -192,11 +201,18 @@ class Sequence:
 
 def contact_sequence(tab: Table, i: int, release_steps: int) -> tuple[list[tuple[int, int]],
                                                                       Sequence | None]:
-    """Detected contact episodes of episode i that start before its true offset; and the one
-    overlapping the true contact (None: missed detection)."""
+    """Detected contact episodes of episode i, and the one overlapping the true contact (None:
+    missed detection).
+
+    Streams end at the push's release (`cut_step`: the last window ending before the true
+    offset), for every operator alike: a decision counts only while the person is still
+    pushing, and later recorded samples of a Stop show the simulated hold, which would leak
+    the label. Detected episodes starting at or after the cut are not considered.
+    """
     r = tab.rows(i)
-    segs = [(a, b) for a, b in segments(tab.contact[r], release_steps)
-            if WARMUP_STEPS <= a < tab.offset_step[i]]
+    cut = int(tab.cut_step[i])
+    segs = [(a, min(b, cut)) for a, b in segments(tab.contact[r], release_steps)
+            if WARMUP_STEPS <= a < cut]
     hit = None
     for a, b in segs:
         if b > tab.onset_step[i]:

@@ -67,7 +67,8 @@ def _fmt(mean: float | None, std: float | None) -> str:
 
 def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None,
               persons_data: str | None = None, quick: bool = False, seeds: int = 3,
-              est_config: dict[str, Any] | None = None) -> dict[str, Any]:
+              est_config: dict[str, Any] | None = None, train_config: Any = None
+              ) -> dict[str, Any]:
     from tatic.features.estimated import default_estimator_config
     from tatic.intent import baselines
     from tatic.intent.api import load
@@ -81,8 +82,8 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
     ood_dir = Path(ood_data) if ood_data else _generate("ood", out / "data" / "ood")
     pers_dir = Path(persons_data) if persons_data else None
     seed_list = [0] if quick else list(range(seeds))
-    base = TrainConfig()
-    if quick:
+    base = train_config if train_config is not None else TrainConfig()
+    if quick and train_config is None:
         base = replace(base, epochs=8, patience=8, max_steps=48)
     tables: dict[str, dict[str, Any]] = {}
     for rep in ("canonical", "world"):
@@ -169,6 +170,10 @@ def _get(rows: list[dict[str, Any]], *path: str) -> tuple[float | None, float | 
     return _ms(vals)
 
 
+def _paper(vals: Any) -> str:
+    return "[" + " / ".join(f"{v:.3f}" for v in vals) + "]"
+
+
 def render(r: dict[str, Any]) -> str:
     tcn, bl, paper = r["tcn"], r["baselines"], r["paper"]
     n = len(r["seeds"])
@@ -192,7 +197,7 @@ def render(r: dict[str, Any]) -> str:
               f"(before {_fmt(*_get(full, 'test', 'ece_before'))}) [paper {0.041}]; "
               f"trees baseline macro-F1 {_fmt(*_get(bl['trees'], 'test', 'macro_f1'))}.", ""]
     lines += ["## Table II: feature ablation (ID test)", "",
-              "| features | op F1 | tgt F1 | dir cos | mag RMSE | paper (op, tgt, cos, rmse) |",
+              "| features | op F1 | tgt F1 | dir cos | mag RMSE | paper [op / tgt / cos / rmse] |",
               "|---|---|---|---|---|---|"]
     for name in ("kin", "kin+ws", "kin+ws+alg", "full"):
         rows = tcn.get(name, [])
@@ -201,12 +206,13 @@ def render(r: dict[str, Any]) -> str:
                      f"{_fmt(*_get(rows, *gt, 'switch_target_f1'))} | "
                      f"{_fmt(*_get(rows, *gt, 'guide_direction_cos'))} | "
                      f"{_fmt(*_get(rows, *gt, 'guide_magnitude_rmse'))} | "
-                     f"{paper['table2'][name]} |")
+                     f"{_paper(paper['table2'][name])} |")
     lines.append(f"| trees (full features, summaries) | "
                  f"{_fmt(*_get(bl['trees'], 'test', 'macro_f1'))} | | | | |")
     lines += ["", "## Table III: canonicalization (episode macro-F1; Guide direction cosine)", "",
               "| representation | train F1 | ID test F1 | OOD F1 | train cos | ID cos | OOD cos "
-              "| paper |", "|---|---|---|---|---|---|---|---|"]
+              "| paper [F1 train / ID / OOD, cos train / ID / OOD] |",
+              "|---|---|---|---|---|---|---|---|"]
     for name, key in (("world", "world"), ("world+se2", "world+se2"), ("canonical", "full")):
         rows = tcn.get(key, [])
         cs = [_fmt(*_get(rows, s, "params", "gt_filtered", "guide_direction_cos"))
@@ -214,7 +220,7 @@ def render(r: dict[str, Any]) -> str:
         lines.append(f"| {name} | {_fmt(*_get(rows, 'train', 'macro_f1'))} | "
                      f"{_fmt(*_get(rows, 'test', 'macro_f1'))} | "
                      f"{_fmt(*_get(rows, 'ood', 'macro_f1'))} | {' | '.join(cs)} | "
-                     f"{paper['table3'][name]} |")
+                     f"{_paper(paper['table3'][name])} |")
     for kind in ("trees", "mlp", "lin"):
         lines.append(f"| {kind} (canonical summaries) | "
                      f"{_fmt(*_get(bl[kind], 'train', 'macro_f1'))} | "
@@ -224,8 +230,8 @@ def render(r: dict[str, Any]) -> str:
         lines += ["", f"New-persons split: TCN {_fmt(*_get(full, 'persons', 'macro_f1'))}, "
                       f"trees {_fmt(*_get(bl['trees'], 'persons', 'macro_f1'))}."]
     lines += ["", "## Table IV: regression (ID test)", "",
-              "| target | mean | lin | mlp | trees | TCN GT-filt | TCN E2E | paper (mean, lin, "
-              "mlp, GT, E2E) |", "|---|---|---|---|---|---|---|---|"]
+              "| target | mean | lin | mlp | trees | TCN GT-filt | TCN E2E | paper [mean / lin / "
+              "mlp / GT / E2E] |", "|---|---|---|---|---|---|---|---|"]
     reg = [row.get("regression", {}) for row in bl["trees"]]
     for key in ("guide_direction_cos", "guide_magnitude_rmse", "slow_speed_rmse",
                 "yield_safety_rmse", "switch_target_f1"):
@@ -233,6 +239,7 @@ def render(r: dict[str, Any]) -> str:
                  for k in ("mean", "lin", "mlp", "trees")]
         gt = _fmt(*_get(full, "test", "params", "gt_filtered", key))
         e2e = _fmt(*_get(full, "test", "params", "e2e", key))
-        lines.append(f"| {key} | {' | '.join(cells)} | {gt} | {e2e} | {paper['table4'][key]} |")
+        lines.append(f"| {key} | {' | '.join(cells)} | {gt} | {e2e} | "
+                     f"{_paper(paper['table4'][key])} |")
     lines.append("")
     return "\n".join(lines)

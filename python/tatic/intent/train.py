@@ -60,6 +60,7 @@ class TrainConfig:
     seed: int = 0
     threads: int = 1
     time_limit_s: float = 1500.0  # stop training (keep the best epoch) past this
+    input_noise: float = 0.0  # std of Gaussian noise on the standardized inputs (training)
     uncertainty_weighting: bool = True  # Eq. 22; False: every task weight 1 (ablation)
     tune_threshold: bool = True  # pick the abstain threshold on val (episode macro-F1)
     model: ModelSection = field(default_factory=ModelSection)
@@ -306,6 +307,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig,
             xs = (x - mean) / std
             if cfg.augment_se2 and spec.representation == "world":
                 xs, y = augment_se2(xs, y, spec, cfg, mean, std, gen)
+            if cfg.input_noise > 0:
+                xs = xs + cfg.input_noise * torch.randn(xs.shape, generator=gen)
             losses = task_losses(net(xs, valid), y, cfg.focal_gamma)
             if cfg.uncertainty_weighting:
                 loss = sum(torch.exp(-log_var[k]) * losses[t] + log_var[k]  # Eq. 22

@@ -61,15 +61,17 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
     files = _episode_files(data, subset)[:max_episodes]
     if not files:
         raise TaticError(f"no episodes in {data} (subset {subset})")
-    # The fit rule runs alongside whatever `isolation` says, unless it is the Eq. 5 rule; it
-    # changes neither detection nor the other picks, so one pass scores every rule.
+    # Detection, the end-to-end estimate and the Eq. 5 pick come from the config as given.
+    # The fit rule and the posterior change neither detection nor each other, so a second
+    # pass with the posterior (and the fit rule beside it) scores them on the same detections
+    # when the given config does not run both.
     run_config = dict(est_config)
-    if run_config.get("isolation", "threshold") == "threshold":
-        run_config["isolation"] = "fit"
     try:
         effective = tc.ContactEstimator(robot, run_config).config
     except ValueError as exc:
         raise config_error(exc) from None
+    both = effective["isolation"] == "posterior" and effective["fit_rule"]
+    rules_config = None if both else run_config | {"isolation": "posterior", "fit_rule": True}
     f_max, reg = float(effective["F_max"]), float(effective["reg"])
     temperature = float(effective["posterior_temperature"])
     per_link: dict[int, dict[str, list[float]]] = {j: {k: [] for k in KEYS} for j in range(7)}
@@ -88,6 +90,10 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             point, force = tr["point"][:].astype(float), tr["force"][:].astype(float)
             dt = float(f.attrs["dt"])
         out = tc.ContactEstimator(robot, run_config).process(q, qd, tau)
+        if rules_config is not None:
+            other = tc.ContactEstimator(robot, rules_config).process(q, qd, tau)
+            for key in ("link_fit", "link_post", "evidence"):
+                out[key] = other[key]
         c = out["contact"].astype(bool)
         n = c.size
         rel = min(n, off + int(RELEASE_MARGIN_S / dt))

@@ -105,7 +105,10 @@ def calibrate(data: Path, observer: str = "residual", subset: str = "train",
     if bias_time > 0.0:
         # The bias estimate freezes while a joint exceeds tau_th, so it needs thresholds from
         # a first pass without it; the noise left after it is what the detector then sees.
-        cfg |= {"tau_th": (k_tau * rms).tolist(), "bias_time": bias_time}
+        # The posterior keeps the uncompensated noise units: in contact the bias is frozen at
+        # its pre-contact pose, so the model error it removed comes back as the arm moves.
+        cfg |= {"tau_th": (k_tau * rms).tolist(), "bias_time": bias_time,
+                "posterior_weights": (1.0 / rms).tolist()}
         rms, count = _rms(robot, cfg, recs)
     cfg |= {"W_tau": (1.0 / rms).tolist(), "tau_th": (k_tau * rms).tolist(), "threshold": 1e9}
     peak = 0.0
@@ -116,7 +119,7 @@ def calibrate(data: Path, observer: str = "residual", subset: str = "train",
     cfg["_calibration"] = {
         "data": str(data), "subset": subset, "episodes": len(recs),
         "free_motion_s": count * 1e-3, "tau_ext_rms": rms.tolist(),
-        "tau_ext_rms_before_friction_id": rms_before.tolist(), "friction_identified": friction,
+        "tau_ext_rms_uncompensated": rms_before.tolist(), "friction_identified": friction,
         "eta_bar_peak_free": peak, "k_tau": k_tau, "margin": margin,
     }
     return cfg

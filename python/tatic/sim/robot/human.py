@@ -95,6 +95,7 @@ class ScenarioHuman:
             g = goal - centre
             g[2] = 0.0
             f = _unit(g)
+        intended = f.copy()
         if c.aim_deg > 0:
             r = np.random.default_rng(c.aim_seed)
             axis = _unit(np.cross(f, _unit(r.standard_normal(3))))
@@ -110,7 +111,8 @@ class ScenarioHuman:
                   direction=f)
         act.log = {"index": idx, "operator": c.operator, "t_on": t, "segment": ex.segment,
                    "arrivals": ex.arrivals, "sigma_on": ex.sigma, "link": link,
-                   "link_name": ARM_LINKS[link], "s": c.s, "direction": f.tolist(),
+                   "link_name": ARM_LINKS[link], "s": c.s, "direction": intended.tolist(),
+                   "applied_direction": f.tolist(),
                    "peak_force": c.force, "point_on": point_w.tolist(),
                    "speed_scale": c.speed_scale if c.operator == "slow" else None,
                    "target": c.target or None,
