@@ -121,7 +121,7 @@ def test_posterior_settles_on_the_pushed_link_and_finds_the_point(panda: tc.Robo
     f = out["fit_f"][k]
     offset = p - centre
     dist = np.linalg.norm(offset - f * (offset @ f) / (f @ f))
-    assert dist < 0.01, dist
+    assert dist < 0.02, dist  # the 2 cm target; the grid plus parabola resolves ~1 cm
     assert np.linalg.norm(f - FORCE) < 0.1 * np.linalg.norm(FORCE)
     # The point lies on the capsule surface, and the force pushes into it.
     pl = out["fit_point_link"][k]
@@ -221,3 +221,23 @@ def test_new_config_keys_are_checked(panda: tc.Robot) -> None:
         tc.ContactEstimator(panda, {"treshold": 1.0})
     msg = str(exc.value)
     assert msg.count("config") == 1 and "isolation_weighted" in msg and "isolation_min_gain" in msg
+
+
+def test_bias_compensation_removes_a_model_offset_but_not_the_push(panda: tc.Robot) -> None:
+    onset, offset = 2500, 3200
+    rec = record(panda, link=4, s=0.5, force=FORCE, onset=onset, offset=offset, samples=3600)
+    offset_nm = np.array([0.8, -0.6, 0.4, 0.5, 0.0, 0.0, 0.0])  # e.g. a payload nobody modelled
+    tau = _noisy(rec) + offset_nm
+    cfg = {"tau_th": 1.0, "threshold": 8.0, "W_tau": 5.0}
+    plain = tc.ContactEstimator(panda, cfg).process(rec.q, rec.qd, tau)
+    est = tc.ContactEstimator(panda, cfg | {"bias_time": 0.5})
+    comp = est.process(rec.q, rec.qd, tau)
+    free = slice(1500, onset)
+    # tau_ext = model - tau_meas: an unmodelled torque in tau_meas shows up negated.
+    assert np.abs(plain["tau_ext"][free].mean(axis=0) + offset_nm).max() < 0.05
+    assert np.abs(comp["tau_ext"][free].mean(axis=0)).max() < 0.05
+    # The push itself survives: the bias froze before it, and tau_ext is the contact torque.
+    k = slice(onset + 300, offset)
+    assert comp["contact"][k].all()
+    err = np.abs(comp["tau_ext"][k] - rec.tau_ext[k]).mean(axis=0)
+    assert err.max() < 0.1, err

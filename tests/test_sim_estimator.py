@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tatic.sim.benchmark import load_estimator_config
+from tatic.estimation import load_estimator_config
 from tatic.sim.config import GeneratorConfig
 from tatic.sim.dataset import make_trajectory
 from tatic.sim.episode import measure, simulate

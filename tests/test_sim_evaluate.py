@@ -71,3 +71,24 @@ def test_evaluate_errors_are_one_line(data: Path, tmp_path: Path,
         assert main(["dataset", "evaluate", *args]) == 2
         err = capsys.readouterr().err.strip()
         assert needle in err and "\n" not in err, err
+
+
+def test_evaluate_uses_the_config_it_is_given(data: Path, tmp_path: Path) -> None:
+    """The fit's F_max comes from the user's config (it was fixed at 100 N inside), and the
+    end-to-end figures and the detection trade-off are reported."""
+    runs = {}
+    for name, cfg in (("shipped", None), ("tight", '{"F_max": 1.0}')):
+        out = tmp_path / f"{name}.json"
+        args = ["dataset", "evaluate", str(data), "--out", str(out)]
+        assert main(args + (["--config", cfg] if cfg else [])) == 0
+        runs[name] = json.loads(out.read_text())
+    tight, shipped = runs["tight"]["per_link"]["all"], runs["shipped"]["per_link"]["all"]
+    # Pushes are 5-30 N: a 1 N bound leaves most of each force unexplained.
+    assert tight["force_err_pct_median"] > 50 > shipped["force_err_pct_median"]
+    assert shipped["e2e_position_err_cm_median"] is not None
+    assert shipped["post_isolation_episode_acc"] is not None
+    curve = runs["shipped"]["tradeoff"]
+    assert len(curve) >= 5
+    # A higher threshold never raises the false-alarm rate much, and misses more or as many.
+    assert curve[-1]["false_alarms_per_min"] <= curve[0]["false_alarms_per_min"]
+    assert curve[-1]["missed"] >= curve[0]["missed"]

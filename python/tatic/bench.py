@@ -164,7 +164,8 @@ def _estimator_rows(robot: tc.Robot, q: np.ndarray, qd: np.ndarray, tau: np.ndar
     # Estimator, one sample per call. The reference computes the same Eq. 3 residual with
     # Pinocchio and numpy in Python, which is what one would write without tatic_core.
     for observer in ("residual", "momentum"):
-        est = tc.ContactEstimator(robot, {"observer": observer})
+        # Free motion: the per-sample path (the in-contact cost is in the block rows).
+        est = tc.ContactEstimator(robot, {"observer": observer, "threshold": 1e12})
         k = [0]
 
         def step(est: tc.ContactEstimator = est, k: list[int] = k) -> None:

@@ -138,6 +138,9 @@ pub struct EstimatorConfig {
     /// The bias subtracted is the estimate from this long ago (s), so the slow start of a push
     /// (a person ramps up over 0.1-0.5 s) is not absorbed into the bias before detection.
     pub bias_delay: f64,
+    /// Detect on the bias-compensated tau_ext (true) or on the uncompensated one (false: the
+    /// bias then only serves isolation and the fit).
+    pub bias_detect: bool,
     /// Run the fit rule alongside `Isolation::Posterior` (for `link_fit`; ~7 fits a window).
     pub fit_rule: bool,
     /// Row weights of the surface evidence (noise units of the posterior); None uses W_tau.
@@ -171,6 +174,7 @@ impl EstimatorConfig {
             settle_windows: 3,
             bias_time: 0.0,
             bias_delay: 0.5,
+            bias_detect: true,
             fit_rule: true,
             posterior_weights: None,
         }
@@ -876,8 +880,9 @@ impl ContactEstimator {
         }
         self.estimate_tau_ext(q, qd, tau, qdd, dt);
         let mut sq = 0.0;
+        let detect = if self.config.bias_detect { &self.tau_ext } else { &self.tau_raw };
         for j in 0..n {
-            let w = self.config.w_tau[j] * self.tau_ext[j];
+            let w = self.config.w_tau[j] * detect[j];
             sq += w * w;
         }
         let eta = sq.sqrt();

@@ -252,7 +252,8 @@ fn solve_sym(a: &Matrix3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
     let c01 = a02 * a12 - a01 * a22;
     let c02 = a01 * a12 - a02 * a11;
     let det = a00 * c00 + a01 * c01 + a02 * c02;
-    if !(det.abs() > 1e-300) {
+    // NaN counts as singular too.
+    if det.is_nan() || det.abs() <= 1e-300 {
         return Vector3::zeros();
     }
     let c11 = a00 * a22 - a02 * a02;

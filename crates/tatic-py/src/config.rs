@@ -42,6 +42,7 @@ pub const KEYS: &[&str] = &[
     "settle_windows",
     "fit_rule",
     "posterior_weights",
+    "bias_detect",
 ];
 
 /// The value as Python writes it, for error messages.
@@ -201,6 +202,11 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
             }
             "settle_prob" => c.settle_prob = number(&v, &key)?,
             "settle_windows" => c.settle_windows = count(&v, &key)?,
+            "bias_detect" => {
+                c.bias_detect = v.extract().map_err(|_| {
+                    value_error(format!("config 'bias_detect': expected true or false, got {}", shown(&v)))
+                })?
+            }
             "fit_rule" => {
                 c.fit_rule = v.extract().map_err(|_| {
                     value_error(format!("config 'fit_rule': expected true or false, got {}", shown(&v)))
@@ -280,6 +286,7 @@ pub fn to_dict<'py>(
     d.set_item("settle_prob", c.settle_prob)?;
     d.set_item("settle_windows", c.settle_windows)?;
     d.set_item("fit_rule", c.fit_rule)?;
+    d.set_item("bias_detect", c.bias_detect)?;
     d.set_item("posterior_weights", c.posterior_weights.clone())?;
     Ok(d)
 }

@@ -72,7 +72,7 @@ def run_demo(args: argparse.Namespace) -> int:
     from tatic.daemon.demo import demo
 
     return demo(args.scenario, args.seed, args.out, quiet=args.quiet,
-                ignore_commands=args.ignore_commands, engine=args.engine)
+                ignore_commands=args.ignore_commands, engine=args.engine, model=args.model)
 
 
 def register(subparsers: Any) -> None:
@@ -87,6 +87,7 @@ def register(subparsers: Any) -> None:
                    help="randomize the scenario's corrections with this seed")
     d.add_argument("--out", default="tatic-out/demo", help="report directory")
     d.add_argument("--engine", choices=("auto", "model", "rule"), default="auto")
+    d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
     d.add_argument("--ignore-commands", action="store_true",
                    help="the robot ignores adaptation commands (a control run)")
     d.add_argument("--quiet", action="store_true")

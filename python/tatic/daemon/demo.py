@@ -54,7 +54,7 @@ def _stop(proc: subprocess.Popen[str]) -> int:
 
 
 def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
-         ignore_commands: bool = False, engine: str = "auto",
+         ignore_commands: bool = False, engine: str = "auto", model: str | None = None,
          sim_timeout_s: float = 400.0) -> int:
     t0 = time.monotonic()
     out_dir = Path(out)
@@ -64,7 +64,8 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
     ep = endpoint(free_port())
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     say(f"tatic demo: daemon and sim on {ep} (loopback), report in {out_dir}/")
-    daemon = _spawn(["daemon", "--listen", ep, "--engine", engine], out_dir / "daemon.log")
+    dargs = ["daemon", "--listen", ep, "--engine", engine] + (["--model", model] if model else [])
+    daemon = _spawn(dargs, out_dir / "daemon.log")
     pumps = [_pump(daemon, out_dir / "daemon.log", not quiet, "daemon")]
     events: list[bytes] = []
     contacts: list[bytes] = []

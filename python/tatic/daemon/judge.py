@@ -187,6 +187,8 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
             out.append({"index": i, "intended": op, "t_on": None, "t_off": None,
                         "committed": None, "phase": None, "correct": False, "adapted": False,
                         "success": False, "detail": {"performed": False}})
+    taps = [tuple(tp) for c in sim["corrections"] + sim.get("recoveries", [])
+            for tp in c.get("taps", [])]
     n = len(out)
     lat = [r["latency_s"] for r in out if r.get("latency_s") is not None and r["correct"]]
     return {
@@ -196,6 +198,9 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
         "onset_to_commit_ms": None if not lat else {
             "p50": round(1e3 * float(np.percentile(lat, 50)), 1),
             "p95": round(1e3 * float(np.percentile(lat, 95)), 1), "n": len(lat)},
-        "false_resumes": sum(1 for e in events if e["phase"] == "resume")
-        - sum(1 for r in out if r["intended"] == "stop" and r["detail"].get("resumed")),
+        # A resume is false unless the person was tapping just before it (a scripted Stop's
+        # taps, or taps to restart an arm that held although nobody asked it to stop).
+        "false_resumes": sum(1 for e in events if e["phase"] == "resume"
+                             and not any(a - 0.05 <= e["stamp"] <= b + 0.6 for a, b in taps)),
+        "recoveries": len(sim.get("recoveries", [])),
     }

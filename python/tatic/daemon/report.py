@@ -141,6 +141,7 @@ def build(out_dir: str | Path, extra: dict[str, Any] | None = None) -> dict[str,
         "success_rate": res["success_rate"], "commit_accuracy": res["commit_accuracy"],
         "onset_to_commit_ms": res["onset_to_commit_ms"],
         "false_resumes": res["false_resumes"],
+        "recovery_taps": res["recoveries"],
         "corrections": res["corrections"],
         "daemon": {k: status.get(k) for k in ("step_ms", "counters", "degraded",
                                               "commit_latency_ms", "rates_hz")},
@@ -193,7 +194,8 @@ def _markdown(s: dict[str, Any]) -> str:
               f"out of order {c.get('out_of_order')}",
               f"- sim: {s['sim']['mode']}, {s['sim']['sim_time_s']:.1f} s simulated in "
               f"{s['sim']['wall_s']:.1f} s wall",
-              f"- false resumes: {s['false_resumes']}",
+              f"- false resumes: {s['false_resumes']}; times the person had to tap a held arm "
+              f"back into motion after a misread Stop: {s['recovery_taps']}",
               f"- degraded: {'; '.join(d.get('degraded') or []) or 'none'}", "",
               "How each adaptation is judged: `tatic/daemon/judge.py` (docs/daemon.md)."]
     return "\n".join(lines) + "\n"

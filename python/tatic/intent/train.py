@@ -38,8 +38,8 @@ class ModelSection:
     levels: int = 6
     kernel: int = 3
     neck: int = 64
-    dropout: float = 0.1
-    loc_dropout: float = 0.2
+    dropout: float = 0.3
+    loc_dropout: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -49,10 +49,10 @@ class TrainConfig:
     augment_se2: bool = False  # world representation only: random yaw + planar shift
     se2_yaw_deg: float = 45.0
     se2_shift: float = 0.15  # m
-    epochs: int = 60
+    epochs: int = 40
     batch: int = 32
-    lr: float = 2e-3
-    weight_decay: float = 1e-2
+    lr: float = 1e-3
+    weight_decay: float = 5e-2
     focal_gamma: float = 2.0
     patience: int = 10  # epochs without validation improvement before stopping
     max_steps: int = 64  # train on the first 64 steps (1.28 s) of each contact sequence:
@@ -294,7 +294,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig,
     steps_per_epoch = max(1, math.ceil(tr.x.shape[0] / cfg.batch))
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch)
     gen = torch.Generator().manual_seed(cfg.seed)
-    best: tuple[float, float] = (-1.0, float("inf"))
+    best: tuple[float, float] = (-1.0, -1.0)
     best_state: dict[str, Any] | None = None
     best_epoch, stale, history = 0, 0, []
     for epoch in range(1, cfg.epochs + 1):
@@ -322,16 +322,20 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig,
             sched.step()
             total += float(loss.detach())
         f1, vloss, _, _ = evaluate_windows(net, va, mean, std)
+        ep_f1 = val_episode_f1(net, spec, mean_np, std_np, tab, cfg.decision)
         history.append({"epoch": epoch, "train_loss": total / steps_per_epoch,
-                        "val_loss": vloss, "val_window_macro_f1": f1})
-        improved = (f1, -vloss) > (best[0], -best[1])
+                        "val_loss": vloss, "val_window_macro_f1": f1,
+                        "val_episode_macro_f1": ep_f1})
+        # Early stopping on what is deployed: the committed decisions' macro-F1 on val (best
+        # over the threshold grid), then the window-level macro-F1.
+        improved = (ep_f1, f1) > best
         if improved:
-            best, best_epoch, stale = (f1, vloss), epoch, 0
+            best, best_epoch, stale = (ep_f1, f1), epoch, 0
             best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
         else:
             stale += 1
         log(f"  epoch {epoch:3d}/{cfg.epochs}  train loss {total / steps_per_epoch:8.4f}  "
-            f"val loss {vloss:7.4f}  val window macro-F1 {f1:.3f}"
+            f"val loss {vloss:7.4f}  val macro-F1 window {f1:.3f} episode {ep_f1:.3f}"
             f"{'  *' if improved else ''}  [{time.time() - t_start:5.0f} s]")
         if stale >= cfg.patience:
             log(f"  early stop: no validation improvement for {cfg.patience} epochs")
@@ -343,18 +347,34 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig,
     net.load_state_dict(best_state)
     _, _, logits, labels = evaluate_windows(net, va, mean, std)
     temperature = fit_temperature(logits, labels)
-    log(f"  best epoch {best_epoch} (val window macro-F1 {best[0]:.3f}); "
+    log(f"  best epoch {best_epoch} (val episode macro-F1 {best[0]:.3f}, window "
+        f"{best[1]:.3f}); "
         f"temperature {temperature:.3f}")
     card = write_model(out, net, spec, mean_np, std_np, temperature, cfg, est_config,
                        config_fingerprint(est_config), tab, n_params,
                        {"best_epoch": best_epoch, "history": history,
                         "train_seconds": time.time() - t_start,
-                        "val_window_macro_f1": best[0]})
+                        "val_episode_macro_f1": best[0], "val_window_macro_f1": best[1]})
     log(f"  abstain threshold {card['decision']['threshold']} (chosen on val episode macro-F1)")
     return card
 
 
 THRESHOLDS = (0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9)
+
+
+def val_episode_f1(net: Any, spec: FeatureSpec, mean: np.ndarray, std: np.ndarray, tab: Table,
+                   params: DecisionParams) -> float:
+    """Validation episode macro-F1 of the current weights (best over the threshold grid)."""
+    from tatic.intent import net as netmod
+
+    net.eval()
+    weights = {k: v.numpy() for k, v in netmod.export_inference(net).items()}
+    card = {"feature_spec": spec.to_dict(), "model_id": "training",
+            "architecture": {"kernel": net.cfg.kernel, "dilations": net.cfg.dilations},
+            "normalization": {"mean": mean.tolist(), "std": std.tolist()},
+            "calibration": {"temperature": 1.0}, "decision": to_dict(params)}
+    _, rows = tune_threshold(card, weights, tab, params)
+    return max(r["val_episode_macro_f1"] for r in rows)
 
 
 def tune_threshold(card: dict[str, Any], weights: dict[str, np.ndarray], tab: Table,
@@ -396,6 +416,7 @@ def write_model(out: str | Path, net: Any, spec: FeatureSpec, mean: np.ndarray,
     wpath.parent.mkdir(parents=True, exist_ok=True)
     tensors = netmod.export_inference(net)
     save_file(tensors, str(wpath), metadata={"format": "tatic-intent-tcn/1"})
+    wpath.chmod(0o644)  # safetensors writes 0600; a shipped artifact must be world-readable
     digest = sha256(wpath)
     card = {
         "schema": CARD_SCHEMA,

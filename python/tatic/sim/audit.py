@@ -399,3 +399,36 @@ def markdown(res: dict[str, Any]) -> str:
               f"{g['mean']:.4f}, 5-95 % [{g['p5']:.4f}, {g['p95']:.4f}], max |.| "
               f"{g['abs_max']:.4f}."]
     return "\n".join(lines)
+
+
+def report(results: list[dict[str, Any]]) -> str:
+    """One audit's tables, or for several (e.g. generator seeds) a summary of the targets over
+    all of them first, then each one's tables."""
+    if len(results) == 1:
+        return markdown(results[0])
+    lines = [f"Targets over {len(results)} datasets (" + ", ".join(
+        f"`{r['data']}`" for r in results) + "):", "",
+             "| target | " + " | ".join(f"set {i}" for i in range(len(results)))
+             + " | met in all |", "|---" * (len(results) + 2) + "|"]
+    for i, t in enumerate(results[0]["targets"]):
+        vals = [r["targets"][i] for r in results]
+        lines.append(f"| {t['target']} | " + " | ".join(_f(v["value"]) for v in vals)
+                     + f" | {'yes' if all(v['pass'] for v in vals) else 'NO'} |")
+    for i, r in enumerate(results):
+        lines += ["", f"### Set {i}", "", markdown(r)]
+    return "\n".join(lines)
+
+
+CARD_BEGIN = "<!-- audit:begin -->"
+CARD_END = "<!-- audit:end -->"
+
+
+def write_card(path: Path, text: str) -> None:
+    """Replace the generated section of a card file (between the markers), keep the prose."""
+    p = Path(path)
+    old = p.read_text() if p.is_file() else f"{CARD_BEGIN}\n{CARD_END}\n"
+    if CARD_BEGIN not in old or CARD_END not in old:
+        old = old.rstrip("\n") + f"\n\n{CARD_BEGIN}\n{CARD_END}\n"
+    head, rest = old.split(CARD_BEGIN, 1)
+    _, tail = rest.split(CARD_END, 1)
+    p.write_text(f"{head}{CARD_BEGIN}\n{text}\n{CARD_END}{tail}")

@@ -58,10 +58,16 @@ def register(sub: Any) -> None:
     au = ds_sub.add_parser("audit", help="benchmark card of a generated split: per-class cues, "
                            "pairwise leaks, a feature-block ablation and Switch-target baselines "
                            "(needs scikit-learn)")
-    au.add_argument("data", type=Path, help="the ID split (a `tatic dataset generate` directory)")
-    au.add_argument("--ood", type=Path, default=None, help="an OOD split: train on DATA, test here")
+    au.add_argument("data", type=Path, nargs="+",
+                    help="ID split(s) (`tatic dataset generate` directories); several, e.g. one "
+                    "per generator seed, are audited one by one and summarised together")
+    au.add_argument("--ood", type=Path, nargs="+", default=None,
+                    help="OOD split(s), one per DATA: train on DATA, test here")
     au.add_argument("--out", type=Path, default=None,
                     help="write audit.json and audit.md (the card's tables) into this directory")
+    au.add_argument("--card", type=Path, default=None,
+                    help="also put the tables into this markdown file, between the lines "
+                    "'<!-- audit:begin -->' and '<!-- audit:end -->' (e.g. docs/benchmark-card.md)")
     au.add_argument("--folds", type=_positive, default=5, help="trajectory-grouped CV folds")
     au.add_argument("--seed", type=int, default=0, help="the learner's seed")
     au.set_defaults(handler=_audit)
@@ -81,15 +87,23 @@ def _positive(text: str) -> int:
 def _audit(args: argparse.Namespace) -> int:
     import json
 
+    from tatic.errors import TaticError
     from tatic.sim import audit
 
-    res = audit.audit(args.data, args.ood, folds=args.folds, seed=args.seed)
-    text = audit.markdown(res)
+    oods = args.ood or [None] * len(args.data)
+    if len(oods) != len(args.data):
+        raise TaticError(f"--ood needs one directory per DATA ({len(args.data)}), "
+                         f"got {len(oods)}")
+    results = [audit.audit(d, o, folds=args.folds, seed=args.seed)
+               for d, o in zip(args.data, oods, strict=True)]
+    text = audit.report(results)
     print(text)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "audit.json").write_text(json.dumps(res, indent=1) + "\n")
+        (args.out / "audit.json").write_text(json.dumps(results, indent=1) + "\n")
         (args.out / "audit.md").write_text(text + "\n")
+    if args.card:
+        audit.write_card(args.card, text)
     return 0
 
 

@@ -166,7 +166,7 @@ class OperatorProfile:
     toward_goal_error_deg: float = 30.0
     forward_drop: Range = (0.0, 0.0)  # "goal": share of the goal direction's forward part dropped
     escape_blend: Range = (0.0, 0.3)  # "escape": weight of u_esc vs. straight sideways-away
-    azimuth_spread_deg: float = 20.0  # "escape": spread of the sideways-away direction
+    azimuth_spread_deg: float = 25.0  # "escape": spread of the sideways-away direction
     min_escape: float = 0.2  # "escape": least cosine of the push with u_esc (horizontal)
     link_bias: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)  # x person preference, per link
 
@@ -254,11 +254,11 @@ class HumanConfig:
                                 rise=(0.18, 0.60), release=(0.15, 0.45), near_hw=0.3,
                                 cone_deg=18.0, link_bias=(1.0, 1.0, 1.2, 1.2, 1.2))
     stop: OperatorProfile = _op(direction="oppose", force=(11.0, 28.0), duration=(0.53, 1.5),
-                                rise=(0.05, 0.28), release=(0.06, 0.30), near_hw=0.45,
+                                rise=(0.06, 0.34), release=(0.06, 0.30), near_hw=0.45,
                                 cone_deg=18.0, onset=(0.08, 0.6),
                                 link_bias=(0.8, 0.8, 1.2, 1.3, 1.4))
     switch: OperatorProfile = _op(direction="goal", near_hw=0.3, cone_deg=0.0,
-                                  forward_drop=(0.5, 1.0))
+                                  forward_drop=(0.2, 0.6))
 
     def validate(self, where: str) -> None:
         if not self.links or any(not 1 <= k <= 7 for k in self.links):

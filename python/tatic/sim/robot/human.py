@@ -64,9 +64,35 @@ class ScenarioHuman:
         self.log: list[dict[str, Any]] = []
         self.hw = np.asarray(scenario.task.get("hw", {}).get("centre", [0, 0, 0]), float)
 
+        self.recoveries: list[dict[str, Any]] = []
+        self._held_since: float | None = None
+
     @property
     def done(self) -> bool:
-        return not self.pending and self.act is None
+        return not self.pending and self.act is None and not self._stuck
+
+    @property
+    def _stuck(self) -> bool:
+        return self._held_since is not None
+
+    def _recover(self, t: float, d: mujoco.MjData, ex: Executor) -> None:
+        """The robot holds although this person never asked it to stop (a Stop misread):
+        once it has stood still for 1 s they tap it to go on, as they would a stopped arm."""
+        if not ex.hold:
+            self._held_since = None
+            return
+        self._held_since = self._held_since if self._held_since is not None else t
+        if t - self._held_since < 1.0:
+            return
+        last = self.sc.correction[-1] if self.sc.correction else Correction("stop")
+        tap = Correction("stop", link=last.tap_link, direction="oppose", force=0.0,
+                         taps=last.taps, tap_force=last.tap_force, tap_s=last.tap_s,
+                         tap_gap_s=last.tap_gap_s, tap_delay_s=0.0, tap_link=last.tap_link)
+        a = self._start(-1, tap, t, d, ex)
+        a.phase = "still"
+        a.log["recovery"] = True
+        self.act = a
+        self._held_since = None
 
     def _start(self, idx: int, c: Correction, t: float, d: mujoco.MjData, ex: Executor) -> Act:
         link = c.link - 1
@@ -95,6 +121,9 @@ class ScenarioHuman:
             g = goal - centre
             g[2] = 0.0
             f = _unit(g)
+        if c.elevation_deg:
+            el = np.deg2rad(c.elevation_deg)
+            f = _unit(np.cos(el) * f + np.sin(el) * Z)
         intended = f.copy()
         if c.aim_deg > 0:
             r = np.random.default_rng(c.aim_seed)
@@ -132,6 +161,8 @@ class ScenarioHuman:
     def step(self, t: float, d: mujoco.MjData, ex: Executor,
              hand_speed: float) -> tuple[int, Array, Array] | None:
         """The force this tick: (body, world point, world force) or None."""
+        if self.act is None:
+            self._recover(t, d, ex)
         if self.act is None:
             if not self.pending:
                 return None
@@ -193,7 +224,7 @@ class ScenarioHuman:
             a.log["taps"] = a.taps
             a.log["attempts"] = a.attempts
             a.log.setdefault("t_off", t)
-            self.log.append(a.log)
+            (self.recoveries if a.log.get("recovery") else self.log).append(a.log)
             self.act = None
             return None
         if amp <= 0.0:

@@ -265,12 +265,28 @@ class RobotProcess:
                 self.ack_cv.wait(left)
         return True
 
+    def _daemon_has_task(self, z: Any) -> bool:
+        try:
+            for r in z.get(f"{self.cfg.key_prefix}/status", timeout=1.0):
+                if r.ok is not None and json.loads(r.ok.payload.to_bytes()).get("task"):
+                    return True
+        except Exception:  # no daemon yet: zenoh raises or returns nothing
+            return False
+        return False
+
     def _run_lockstep(self, z: Any, pub: Any, task_json: str) -> None:
         c = self.cfg
-        # Start: the task, then one step at rest until the daemon answers with a path.
+        # Start: the task, confirmed by the daemon's status, before the clock starts, so the
+        # run does not depend on how fast the daemon came up (same inputs, same run).
         deadline = time.monotonic() + c.ack_timeout_s
-        while True:
+        while not self._daemon_has_task(z):
+            if time.monotonic() > deadline:
+                raise TaticError(f"no daemon on {c.key_prefix} took the task within "
+                                 f"{c.ack_timeout_s:.0f} s (is `tatic daemon` running?)")
             z.put(f"{c.key_prefix}/task", task_json)
+            time.sleep(0.1)
+        # Then one step at rest; the daemon answers it with the first path.
+        while True:
             recs = np.concatenate([self._tick() for _ in range(c.stride)])
             pub.put(wire.encode_state(recs))
             if not self._wait_ack(int(recs["seq"][-1])):
@@ -340,6 +356,7 @@ class RobotProcess:
                 "max": float(j.max()), "late_over_1ms": int(np.sum(j > 1.0))},
             "corrections": self.human.log, "scenario": self.sc.scenario.name,
             "scripted": [c.operator for c in self.sc.correction],
+            "recoveries": self.human.recoveries,
             "task": self.task, "commands": self.cmd_log,
             # The nominal of every segment as first received (what the person saw coming), so
             # the executed path can be compared with it afterwards.

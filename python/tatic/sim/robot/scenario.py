@@ -32,6 +32,7 @@ class Correction:
     link: int = 6  # 1-based panda_linkN
     s: float = 0.5
     direction: str = "left"
+    elevation_deg: float = 0.0  # tilt the direction up (towards e3 / world up) by this angle
     force: float = 15.0  # N peak
     rise_s: float = 0.12
     duration_s: float = 1.2  # hold at peak (Guide: at most; it ends once the path moved)
