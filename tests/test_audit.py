@@ -98,17 +98,17 @@ def test_audit_end_to_end_writes_tables_and_the_card(tiny: tuple[Path, Path],
                                                      tmp_path: Path) -> None:
     data, ood = tiny
     card = tmp_path / "card.md"
-    card.write_text("# Card\n\nprose stays\n\n<!-- audit:begin -->\nold\n<!-- audit:end -->\n"
-                    "after\n")
+    card.write_text("# Card\n\nprose stays\n\n<!-- audit:begin -->\nSTALE-TABLE\n"
+                    "<!-- audit:end -->\nafter\n")
     assert main(["dataset", "audit", str(data), "--ood", str(ood), "--out",
                  str(tmp_path / "a"), "--card", str(card), "--folds", "2"]) == 0
     res = json.loads((tmp_path / "a" / "audit.json").read_text())[0]
-    assert res["episodes"] == 25 and res["ood_episodes"] == 10
+    assert res["episodes"] == 25 and res["ood_episodes"] == 10 and res["folds"] == 2
     assert {r["frame"] for r in res["ablation"]} == {"canonical", "world"}
     assert all(0.0 <= r["id_cv_f1"] <= 1.0 and 0.0 <= r["ood_f1"] <= 1.0
                for r in res["ablation"])
     assert len(res["pairwise"]) == 10 and all(0.5 <= p["auc"] <= 1.0 for p in res["pairwise"])
     text = card.read_text()
-    assert "prose stays" in text and "after" in text and "old" not in text
+    assert "prose stays" in text and "after" in text and "STALE-TABLE" not in text
     assert "kinematic-only macro-F1" in text and "Simulated data" in text
     assert main(["dataset", "audit", str(data), "--ood", str(ood), str(ood)]) == 2

@@ -77,7 +77,8 @@ def test_episode_contents_are_consistent(generated: Path, small_cfg: Path) -> No
             lo, hi = cfg.human.contact_duration
             assert lo - 1e-9 <= tr.attrs["duration"] <= hi + 1e-9
             force = tr["force"][:]
-            assert np.all(force[:on] == 0) and np.all(force[off:] == 0)
+            taps = tr["taps"][:].astype(bool)
+            assert np.all(force[:on] == 0) and np.all(force[off:][~taps[off:]] == 0)
             assert np.all(np.isfinite(tr["point"][on:off]))
             assert tr.attrs["operator"] == f.attrs["operator"]
             assert 0 <= tr.attrs["link"] <= 6

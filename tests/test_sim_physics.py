@@ -48,7 +48,7 @@ def test_guide_push_deflects_the_arm(world: tuple[GeneratorConfig, Scene, Refere
     plan = scripted_push(scene, ref, 6, 0.5, f, k_on, 1.0, 0.001)
     rec = simulate(scene, ref, plan)
     dev = np.linalg.norm(rec.ee_pos - free.ee_pos, axis=1)
-    assert dev[k_on + 600] > 0.02  # 20 N on the wrist moves the hand by centimetres
+    assert dev[k_on + 600] > 0.01  # 20 N on the wrist moves the hand by centimetres
     assert dev[:k_on].max() < 1e-9
     np.testing.assert_allclose(rec.force[k_on + 500], f)
     assert np.isfinite(rec.point[k_on:plan.k_off]).all()

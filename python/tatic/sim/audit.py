@@ -327,7 +327,7 @@ def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0
     gaps = np.array([r["capsule_gap"] for r in rows])
     res: dict[str, Any] = {
         "data": str(data), "ood": str(ood) if ood else None, "episodes": len(rows),
-        "ood_episodes": len(orows) if orows else 0,
+        "ood_episodes": len(orows) if orows else 0, "folds": folds,
         "note": "simulated data (tatic's MuJoCo benchmark), ground-truth features",
         "counts": {op: sum(r["operator"] == op for r in rows) for op in OPERATORS},
         "cues": cue_table(rows), "pairwise": pairwise(rows),
@@ -360,8 +360,8 @@ def markdown(res: dict[str, Any]) -> str:
     lines += ["| target | value | met |", "|---|---|---|"]
     for t in res["targets"]:
         lines.append(f"| {t['target']} | {_f(t['value'])} | {'yes' if t['pass'] else 'NO'} |")
-    lines += ["", "Ablation (HistGradientBoosting, trajectory-grouped 5-fold CV on ID; trained on "
-              "all ID for OOD), macro-F1:", "",
+    lines += ["", f"Ablation (HistGradientBoosting, trajectory-grouped {res.get('folds', 5)}-fold "
+              "CV on ID; trained on all ID for OOD), macro-F1:", "",
               "| frame | blocks | ID CV | OOD | per-class ID (" + " / ".join(ops) + ") |",
               "|---|---|---|---|---|"]
     for r in res["ablation"]:

@@ -40,6 +40,17 @@ def _episode_files(data: Path, subset: str) -> list[Path]:
             if (subset == "all" or e.get("part") == subset) and (data / e["file"]).is_file()]
 
 
+def contact_end(truth: Any) -> int:
+    """The last sample anybody touches the arm: the main contact's offset, or the end of the
+    last tap after it (benchmark-v2 episodes add taps after the main push). Used only to
+    cut a recording into touched and untouched parts, as an operator's log would."""
+    end = int(truth.attrs["offset"])
+    taps = truth.attrs.get("tap_offsets")
+    if taps is not None and np.size(taps):
+        end = max(end, int(np.max(taps)))
+    return end
+
+
 ISOLATION_RULES = (("iso", "link_rule"), ("iso_fit", "link_fit"), ("iso_post", "link_post"))
 KEYS = ("delay", "delay5", "missed", "iso", "iso_ep", "iso_fit", "iso_fit_ep", "iso_post",
         "iso_post_ep", "iso_post_final", "pos", "pos_axis", "ferr", "frel", "e2e_pos",
@@ -86,6 +97,7 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
             q, qd, tau = f["signals/q"][:], f["signals/qd"][:], f["signals/tau_meas"][:]
             tr = f["truth"]
             on, off, link = int(tr.attrs["onset"]), int(tr.attrs["offset"]), int(tr.attrs["link"])
+            touched_end = contact_end(tr)
             s_true = float(tr.attrs["s"])
             point, force = tr["point"][:].astype(float), tr["force"][:].astype(float)
             dt = float(f.attrs["dt"])
@@ -96,7 +108,7 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
                 out[key] = other[key]
         c = out["contact"].astype(bool)
         n = c.size
-        rel = min(n, off + int(RELEASE_MARGIN_S / dt))
+        rel = min(n, touched_end + int(RELEASE_MARGIN_S / dt))
         free = np.ones(n, bool)
         free[on:rel] = False
         free[:200] = False  # estimator filters start from rest; skip their first 0.2 s

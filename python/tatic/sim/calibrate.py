@@ -22,7 +22,7 @@ RELEASE_SAMPLES = 300  # the arm rings for a while after a release
 
 def _free_motion(data: Path, subset: str, max_episodes: int | None
                  ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    from tatic.sim.benchmark import _episode_files
+    from tatic.sim.benchmark import _episode_files, contact_end
 
     files = _episode_files(data, subset)[:max_episodes]
     if not files:
@@ -31,7 +31,7 @@ def _free_motion(data: Path, subset: str, max_episodes: int | None
     for path in files:
         with h5py.File(path, "r") as f:
             q, qd, tau = f["signals/q"][:], f["signals/qd"][:], f["signals/tau_meas"][:]
-            on, off = int(f["truth"].attrs["onset"]), int(f["truth"].attrs["offset"])
+            on, off = int(f["truth"].attrs["onset"]), contact_end(f["truth"])
         free = np.ones(len(q), dtype=bool)
         free[:SETTLE_SAMPLES] = False
         free[on:off + RELEASE_SAMPLES] = False
