@@ -155,7 +155,7 @@ def test_no_stream_reaches_past_the_release_or_into_a_stop_hold(trained: dict[st
             off, hold = int(f["truth"].attrs["offset"]), int(f["truth"].attrs["hold_start"])
         segs, hit = contact_sequence(tab, i, 10)
         base = int(tab.start[i])
-        for a, b in segs:
+        for _a, b in segs:
             assert (b * 20) <= off and (hold < 0 or b * 20 <= hold)  # last window ends before
         if hit is not None:
             assert hit.rows.stop - base <= off // 20

@@ -17,6 +17,7 @@ Gaps: with `t` (timestamps) or `dt`, a sample is integrated over its real period
 above `max_gap` (default 0.02 s) restarts the observer and the detector as `reset()` does,
 keeping the free-motion bias estimate, and the result says `gap=True`. A timestamp that does
 not increase is a ValueError. Without `t`/`dt` every sample is taken to be `dt` after the last.
+Use one time mode per stream: a `t` after untimed samples is measured from the last `t`.
 No stale values: `fit` is None outside a contact and before its first window, and is cleared
 at release together with the posterior and the picks.
 """

@@ -26,6 +26,7 @@ class ServiceConfig:
     queue_size: int = 4096  # state messages buffered between the Zenoh callback and the worker
     stale_ms: float = 50.0  # no valid state for this long -> hold + degraded
     heartbeat_hz: float = 20.0
+    poll_ms: float = 2.0  # worker nap when the queue is empty (0: wake per message)
     semantic_stride: int = 20  # 1 kHz samples per semantic step
     engine: str = "auto"  # "model": the shipped/`model` TCN; "rule": the baseline; "auto"
     model: str = ""  # path to a model (.safetensors/.json); empty: the shipped one

@@ -49,7 +49,7 @@ class Engine(Protocol):
 
 
 class ModelEngine:
-    def __init__(self, path: str | None, est_config: dict[str, Any]) -> None:
+    def __init__(self, path: str | None, est_config: dict[str, Any] | None) -> None:
         from tatic.intent import load
 
         self.model = load(path or None, estimator_config=est_config)
@@ -121,7 +121,16 @@ class RuleEngine:
                       safety_margin=float(np.clip((self.peak - 10.0) / 16.0, 0.0, 1.0)))
 
 
-def make_engine(cfg: DaemonConfig, est_config: dict[str, Any]) -> tuple[Any, list[str]]:
+def model_estimator_config(engine: Any) -> dict[str, Any] | None:
+    """The estimator config a model's training features came from (its card), if any."""
+    model = getattr(engine, "model", None)
+    card = getattr(model, "card", None) or {}
+    est = card.get("estimator", {}).get("config")
+    return dict(est) if isinstance(est, dict) and est else None
+
+
+def make_engine(cfg: DaemonConfig, est_config: dict[str, Any] | None
+                ) -> tuple[Any, list[str]]:
     """The configured engine and the degraded reasons it implies (empty when nominal)."""
     s = cfg.service
     if s.engine == "rule":

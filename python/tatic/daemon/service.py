@@ -22,7 +22,7 @@ import numpy as np
 from tatic.adapt import MotionAdapter, sanitize
 from tatic.daemon import wire
 from tatic.daemon.config import DaemonConfig
-from tatic.daemon.engine import make_engine
+from tatic.daemon.engine import make_engine, model_estimator_config
 from tatic.daemon.mission import Mission
 from tatic.daemon.net import open_session
 from tatic.errors import TaticError
@@ -75,16 +75,25 @@ class Daemon:
         s = cfg.service
         self.prefix = s.key_prefix
         self.robot_model = default_robot()
-        self.est_cfg = dict(cfg.estimator) or default_estimator_config()
         import tatic_core as tc
 
+        # The estimator must produce the features the model was trained on: with no
+        # [estimator] table in the config, the model card's estimator config is used (else
+        # the shipped one). An explicit table wins, and load() warns if it differs.
+        self.engine, reasons = make_engine(cfg, dict(cfg.estimator) or None)
+        self.degraded: dict[str, str] = {f"model{i}": r for i, r in enumerate(reasons)}
+        self.est_cfg = dict(cfg.estimator) or model_estimator_config(self.engine) \
+            or default_estimator_config()
         try:
             self.est = tc.ContactEstimator(self.robot_model, self.est_cfg)
         except ValueError as exc:
-            raise TaticError(f"estimator config rejected: {exc}") from None
+            if cfg.estimator:
+                raise TaticError(f"estimator config rejected: {exc}") from None
+            self.degraded["estimator"] = (f"the model's estimator config is not accepted by "
+                                          f"this tatic_core ({exc}); shipped config in use")
+            self.est_cfg = default_estimator_config()
+            self.est = tc.ContactEstimator(self.robot_model, self.est_cfg)
         self._stamped = True
-        self.engine, reasons = make_engine(cfg, self.est_cfg)
-        self.degraded: dict[str, str] = {f"model{i}": r for i, r in enumerate(reasons)}
         spec = self.engine.spec
         self.stride = spec.semantic_stride
         self.sampler = SemanticSampler(self.robot_model, self.est_cfg, self.stride)
@@ -255,12 +264,25 @@ class Daemon:
                 payload, self._task_payload = self._task_payload, None
                 with self.lock:
                     self._load_task(payload)
+            # A lockstep robot waits for every answer: never nap then.
+            poll = 0.0 if self.lockstep else self.cfg.service.poll_ms / 1000.0
             try:
-                t_in, payload = self.q.get(timeout=0.02)
+                t_in, payload = self.q.get(timeout=0.02) if poll <= 0 else \
+                    self.q.get_nowait()
             except queue.Empty:
+                if poll > 0:
+                    time.sleep(poll)
                 continue
+            # Drain what has arrived under one lock: at 1 kHz this halves the thread wake-ups
+            # (the worker naps `poll_ms` when idle instead of waking per message).
             with self.lock:
                 self._message(t_in, payload)
+                while True:
+                    try:
+                        t_in, payload = self.q.get_nowait()
+                    except queue.Empty:
+                        break
+                    self._message(t_in, payload)
 
     def _load_task(self, payload: bytes) -> None:
         try:

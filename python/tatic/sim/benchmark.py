@@ -88,7 +88,7 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
     per_link: dict[int, dict[str, list[float]]] = {j: {k: [] for k in KEYS} for j in range(7)}
     free_s = 0.0
     false_alarms = 0
-    traces: list[tuple[np.ndarray, np.ndarray, int, int]] = []
+    traces: list[tuple[np.ndarray, np.ndarray, int, int, int]] = []
     for count, path in enumerate(files, 1):
         if progress and (sys.stderr.isatty() or count % max(len(files) // 10, 1) == 0):
             end = "" if sys.stderr.isatty() else "\n"
@@ -112,7 +112,8 @@ def evaluate(data: Path, est_config: dict[str, Any], max_episodes: int | None = 
         free = np.ones(n, bool)
         free[on:rel] = False
         free[:200] = False  # estimator filters start from rest; skip their first 0.2 s
-        traces.append((out["eta_bar"], free, on, off))
+        k5_all = np.flatnonzero(np.linalg.norm(force[on:off], axis=1) >= 5.0)
+        traces.append((out["eta_bar"], free, on, off, on + int(k5_all[0]) if k5_all.size else on))
         rising = np.flatnonzero(c[1:] & ~c[:-1]) + 1
         false_alarms += int(np.sum(free[rising])) + int(c[200] and free[200])
         free_s += float(free.sum()) * dt
@@ -209,23 +210,24 @@ def _detections(above: np.ndarray, n_on: int, n_off: int) -> list[int]:
     return onsets
 
 
-def tradeoff(traces: list[tuple[np.ndarray, np.ndarray, int, int]], thresholds: list[float],
-             n_on: int, n_off: int, dt: float) -> list[dict[str, float]]:
-    """Detection delay against false alarms per minute as theta_tau moves. Replays each
-    episode's eta_bar (which does not depend on theta_tau, except through the bias estimate
-    freezing in contact, which this ignores)."""
+def tradeoff(traces: list[tuple[np.ndarray, np.ndarray, int, int, int]],
+             thresholds: list[float], n_on: int, n_off: int,
+             dt: float) -> list[dict[str, float]]:
+    """Detection delay (from the 5 N crossing, like delay5) against false alarms per minute
+    as theta_tau moves. Replays each episode's eta_bar (which does not depend on theta_tau,
+    except through the bias estimate freezing in contact, which this ignores)."""
     curve = []
-    free_min = sum(float(fr.sum()) for _, fr, _, _ in traces) * dt / 60.0
+    free_min = sum(float(t[1].sum()) for t in traces) * dt / 60.0
     for th in thresholds:
         fa, delays, missed, contacts = 0, [], 0, 0
-        for eta_bar, free, on, off in traces:
+        for eta_bar, free, on, off, k5 in traces:
             ons = _detections(eta_bar > th, n_on, n_off)
             fa += sum(1 for k in ons if free[k])
             if off > on:
                 contacts += 1
                 hits = [k for k in ons if on <= k < off]
                 if hits:
-                    delays.append((hits[0] - on) * dt)
+                    delays.append(max(hits[0] - k5, 0) * dt)
                 else:
                     missed += 1
         curve.append({"threshold": th, "false_alarms_per_min": fa / max(free_min, 1e-9),
@@ -295,8 +297,8 @@ def table(res: dict[str, Any]) -> str:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append(f"\nfalse alarms: {res['false_alarms']} in {res['free_motion_min']:.1f} min of "
                  f"free motion = {res['false_alarms_per_min']:.3f} / min")
-    lines.append("\ndetection trade-off (theta_tau: false alarms / min, delay median / p95 ms, "
-                 "missed):")
+    lines.append("\ndetection trade-off (theta_tau: false alarms / min, delay from 5 N median / "
+                 "p95 ms, missed):")
     for pt in res.get("tradeoff", []):
         med, p95 = pt["delay_median_ms"], pt["delay_p95_ms"]
         lines.append(f"  {pt['threshold']:.3g}: {pt['false_alarms_per_min']:.3f}, "
