@@ -30,7 +30,8 @@ def _write_model(base: Path) -> None:
     tensors = export_inference(net)
     wpath, cpath = paths(base)
     save_file(tensors, str(wpath))
-    est = default_estimator_config()
+    est = dict(default_estimator_config())
+    est["threshold"] = float(est.get("threshold", 1.5)) * 1.1  # a model of its own estimator
     card = {"schema": CARD_SCHEMA, "model_id": "tcn-untrained-test",
             "architecture": {"kernel": 3, "dilations": net.cfg.dilations},
             "feature_spec": spec.to_dict(),
@@ -76,6 +77,9 @@ def test_daemon_runs_a_model_artifact(tmp_path):
     d = Daemon(load_config(None, {"service": {"engine": "model",
                                               "model": str(tmp_path / "m.safetensors")}}))
     assert d.engine.model_id == "tcn-untrained-test" and not d.degraded
+    # The estimator runs with the config the model's training features came from.
+    card = json.loads((tmp_path / "m.json").read_text())
+    assert d.est_cfg == card["estimator"]["config"]
     d.task = Task.from_json(load_scenario().task_message())
     sent, events = [], []
     d.send = lambda body: sent.append(dict(body))
