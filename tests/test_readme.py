@@ -1,4 +1,4 @@
-"""The README's Python example runs as written, after the README's first command."""
+"""The README's first command is the demo, and its tatic_core example runs as written."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     text = README.read_text()
     first = re.search(r"\*\*1\. Install and run the main job\*\*.*?```bash\n(.*?)```", text,
                       re.S)
-    assert first and "tatic dataset generate --split id --out tatic-out/id" in first.group(1)
+    assert first and "tatic demo" in first.group(1)
+    assert "tatic dataset generate --split id --out tatic-out/id" in text
     monkeypatch.chdir(tmp_path)
     assert main(["dataset", "generate", "--split", "id", "--out", "tatic-out/id",
                  "--episodes", "1", "--quiet"]) == 0

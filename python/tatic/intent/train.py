@@ -47,7 +47,7 @@ class TrainConfig:
     representation: str = "canonical"
     blocks: tuple[str, ...] = BLOCKS
     augment_se2: bool = False  # world representation only: random yaw + planar shift
-    se2_yaw_deg: float = 45.0
+    se2_yaw_deg: float = 180.0  # uniform yaw over the full circle
     se2_shift: float = 0.15  # m
     epochs: int = 40
     batch: int = 32
