@@ -163,7 +163,7 @@ def _learner(seed: int) -> Any:
     try:
         from sklearn.ensemble import HistGradientBoostingClassifier
     except ImportError:
-        raise TaticError("tatic dataset audit needs scikit-learn: pip install 'tatic[audit]' "
+        raise TaticError("tatic dataset audit needs scikit-learn: pip install 'tatic[baselines]' "
                          "(or pip install scikit-learn)") from None
     return HistGradientBoostingClassifier(max_iter=150, learning_rate=0.1, max_leaf_nodes=15,
                                           early_stopping=False, random_state=seed)
