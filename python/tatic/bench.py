@@ -233,11 +233,20 @@ def run_suite(out: str | None = None, quick: bool = False) -> int:
     rows = run_rows(quick=quick)
     table = render(rows)
     print(table)
+    # The intent model's streaming latency (a different kind of row: p50/p99, no reference
+    # library) is its own table in the same run.
+    from tatic.intent import bench as intent_bench
+
+    intent_rows = intent_bench.run(steps=1000 if quick else 3000, windows=20 if quick else 50)
+    intent_table = intent_bench.table(intent_rows)
+    print()
+    print(intent_table)
     if out:
         path = Path(out)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(table + "\n")
+        path.write_text(table + "\n\n" + intent_table + "\n")
         path.with_suffix(".json").write_text(
-            json.dumps([asdict(r) | {"ratio": r.ratio} for r in rows], indent=2) + "\n"
+            json.dumps({"core": [asdict(r) | {"ratio": r.ratio} for r in rows],
+                        "intent": intent_rows}, indent=2) + "\n"
         )
     return 0
