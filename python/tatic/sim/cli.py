@@ -37,7 +37,7 @@ def register(sub: Any) -> None:
     ev.add_argument("data", type=Path, help="a directory written by `tatic dataset generate`")
     ev.add_argument("--config", default=None,
                     help="estimator config: a JSON object or a JSON/TOML file (default: the "
-                    "shipped tatic/sim/configs/estimator.toml)")
+                    "shipped tatic/estimation/estimator.toml)")
     ev.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
     ev.add_argument("--max", type=_positive, default=None, help="only the first N episodes")
     ev.add_argument("--subset", choices=["all", "train", "val", "test"], default="all",
