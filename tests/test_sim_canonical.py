@@ -55,10 +55,19 @@ def test_smoothing_moves_geodesically_towards_target() -> None:
 
 
 def test_vertical_motion_uses_the_hand_axis() -> None:
-    r_ee = _rz(0.3)
-    e = canonical.CanonicalFrame().update(np.array([0, 0, 0.1]), r_ee)
-    np.testing.assert_allclose(e[:, 0], [0, 0, 1], atol=1e-9)
-    np.testing.assert_allclose(e.T @ e, np.eye(3), atol=1e-9)
+    # Eq. 12: with e1 parallel to z, the auxiliary axis is the hand's y axis, so e2 must follow
+    # the hand's yaw; a fallback that ignored R_ee would give the same e2 for both hands.
+    seconds = []
+    for yaw in (0.3, 1.4):
+        r_ee = _rz(yaw)
+        e = canonical.CanonicalFrame().update(np.array([0, 0, 0.1]), r_ee)
+        np.testing.assert_allclose(e[:, 0], [0, 0, 1], atol=1e-9)
+        np.testing.assert_allclose(e.T @ e, np.eye(3), atol=1e-9)
+        a = r_ee @ np.array([0.0, 1.0, 0.0])
+        e2 = np.cross(a, e[:, 0])
+        np.testing.assert_allclose(e[:, 1], e2 / np.linalg.norm(e2), atol=1e-9)
+        seconds.append(e[:, 1])
+    assert abs(float(seconds[0] @ seconds[1])) < 0.5
 
 
 def test_so3_log_exp_roundtrip() -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,27 +40,32 @@ class RobotFiles:
 
 
 def load_robot_files(urdf: str | Path | None = None) -> RobotFiles:
+    """The robot description as tatic_core reads it.
+
+    The `<stem>.tatic.json` file is parsed once, by tatic_core's Rust parser (the one the
+    estimator uses), so the simulator and the estimator can never disagree about it.
+    """
+    import tatic_core as tc
+
     path = Path(urdf) if urdf else default_urdf()
     if not path.is_file():
         raise TaticError(f"robot URDF not found: {path}")
     meta = path.with_name(path.stem + ".tatic.json")
     if not meta.is_file():
         raise TaticError(f"robot metadata not found next to the URDF: {meta}")
-    data = json.loads(meta.read_text())
-    if data.get("schema") != "tatic.robot/1":
-        raise TaticError(f"{meta}: expected schema 'tatic.robot/1'")
-    segs = {
-        name: Segment(np.asarray(v["a"], float), np.asarray(v["b"], float), float(v["radius"]))
-        for name, v in data["contact"].items()
-    }
-    missing = [n for n in ARM_LINKS if n not in segs]
-    if missing:
-        raise TaticError(f"{meta}: no contact segment for {', '.join(missing)}")
-    fr = data.get("friction", {})
+    try:
+        robot = tc.Robot.from_urdf(str(path), robot_file=str(meta))
+        segs = {}
+        for name in ARM_LINKS:
+            a, b, radius = robot.contact_segment(name)
+            segs[name] = Segment(np.asarray(a, float), np.asarray(b, float), float(radius))
+    except ValueError as exc:
+        raise TaticError(f"{meta}: {exc}") from None
+    fr = robot.friction
     return RobotFiles(
         urdf=path,
         segments=segs,
-        viscous=np.asarray(fr.get("viscous", [0.0] * 7), float),
-        coulomb=np.asarray(fr.get("coulomb", [0.0] * 7), float),
-        coulomb_velocity=float(fr.get("coulomb_velocity", 0.02)),
+        viscous=np.asarray(fr["viscous"], float),
+        coulomb=np.asarray(fr["coulomb"], float),
+        coulomb_velocity=float(fr["coulomb_velocity"]),
     )
