@@ -57,6 +57,12 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
          ignore_commands: bool = False, engine: str = "auto", model: str | None = None,
          sim_timeout_s: float = 400.0) -> int:
     t0 = time.monotonic()
+    if scenario is not None:
+        # Fail before any process starts; the sim validates the content (the daemon side may
+        # not import the simulator).
+        from tatic.config import load_toml
+
+        load_toml(scenario)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("events.jsonl", "contact.jsonl", "summary.json", "status.json"):
