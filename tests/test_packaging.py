@@ -20,6 +20,11 @@ def test_shipped_files_are_inside_the_package() -> None:
         tatic.models.robot_file_path("panda"),
         benchmark.ESTIMATOR_CONFIG,
         pkg / "sim" / "configs" / "dataset.toml",
+        pkg / "models" / "intent" / "tcn.safetensors",
+        pkg / "models" / "intent" / "tcn.json",
+        pkg / "sim" / "scenarios" / "default.toml",
+        pkg / "daemon" / "configs" / "daemon.toml",
+        pkg / "daemon" / "schemas" / "intent.schema.json",
     ):
         assert path.is_file(), path
         assert pkg in path.resolve().parents, f"{path} lies outside the package"
@@ -31,7 +36,8 @@ def test_cli_runs_from_another_directory(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-m", "tatic", "--help"], cwd=tmp_path,
                             capture_output=True, text=True)
     assert result.returncode == 0
-    for command in ("dataset", "bench"):
+    for command in ("dataset", "bench", "train", "evaluate", "reproduce", "daemon", "demo",
+                    "sim"):
         assert command in result.stdout
 
 
