@@ -71,9 +71,10 @@ def _block_rows(robot: tc.Robot, quick: bool, rows: list[Row]) -> None:
     for name, extra, target, limit in (
         ("free motion", {"threshold": 1e12}, "<= 40 us mean", 40.0),
         ("in contact, posterior + fit rule + fit", {"threshold": 1e-9, "N_on": 1,
-                                                     "isolation": "posterior"},
+                                                     "isolation": "posterior",
+                                                     "fit_rule": True},
          "<= 250 us worst (p99)", 250.0),
-        ("in contact, posterior + fit (fit_rule off)", {"threshold": 1e-9, "N_on": 1,
+        ("in contact, posterior + fit (fit_rule off, as shipped)", {"threshold": 1e-9, "N_on": 1,
                                                         "isolation": "posterior",
                                                         "fit_rule": False},
          "<= 250 us worst (p99)", 250.0),

@@ -268,16 +268,168 @@ fn solve_sym(a: &Matrix3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
 
 fn fit_point(normal: &SymNormal, g: &GridPoint, opts: &SurfaceOptions, tan_a: f64) -> PointFit {
     let (pm, b) = normal.at(&g.w, &g.x);
+    fit_at(&pm, &b, normal.c, &g.n, opts, tan_a)
+}
+
+/// `project_cone` computed without branches (every case evaluated, then selected), so a grid
+/// sweep, where the case changes from point to point, does not stall on mispredictions; the
+/// selected value is the same expression, so the same bits.
+#[inline(always)]
+fn project_cone_select(f: &Vec3, n: &Vec3, tan_a: f64) -> Vec3 {
+    let a = f.dot(n);
+    let perp = f - n * a;
+    let rho = perp.norm();
+    let t = (a + rho * tan_a) / (1.0 + tan_a * tan_a);
+    let proj = n * t + perp * (t * tan_a / rho.max(1e-300));
+    let inside = rho <= a * tan_a;
+    let zero = tan_a * rho <= -a;
+    Vec3::from_fn(|r, _| {
+        let v = if zero { 0.0 } else { proj[r] };
+        if inside {
+            f[r]
+        } else {
+            v
+        }
+    })
+}
+
+/// `clamp_norm` as a select (see `project_cone_select`).
+#[inline(always)]
+fn clamp_norm_select(f: Vec3, f_max: f64) -> Vec3 {
+    let n = f.norm();
+    let scaled = f * (f_max / n);
+    if n > f_max {
+        scaled
+    } else {
+        f
+    }
+}
+
+/// The cost of `fit_at`, for the grid sweep (only the cost is needed there).
+#[inline(always)]
+fn cost_at(pm: &Matrix3<f64>, b: &Vector3<f64>, c: f64, n: &Vec3, opts: &SurfaceOptions, tan_a: f64) -> f64 {
     let reg = pm + Matrix3::identity() * opts.reg;
-    let free = solve_sym(&reg, &b);
+    let free = solve_sym(&reg, b);
+    let free =
+        if free.iter().all(|x| x.is_finite()) { clamp_norm_select(free, opts.f_max) } else { Vec3::zeros() };
+    let push_f = clamp_norm_select(project_cone_select(&free, n, tan_a), opts.f_max);
+    let c_push = cost_of(pm, b, c, &push_f);
+    let c_pull = cost_of(pm, b, c, &free) + opts.pull_penalty;
+    if c_push <= c_pull {
+        c_push
+    } else {
+        c_pull
+    }
+}
+
+/// The force fit at one point, given P(p) and b(p) there.
+#[inline]
+fn fit_at(
+    pm: &Matrix3<f64>,
+    b: &Vector3<f64>,
+    c: f64,
+    n: &Vec3,
+    opts: &SurfaceOptions,
+    tan_a: f64,
+) -> PointFit {
+    let reg = pm + Matrix3::identity() * opts.reg;
+    let free = solve_sym(&reg, b);
     let free = if free.iter().all(|x| x.is_finite()) { clamp_norm(free, opts.f_max) } else { Vec3::zeros() };
-    let push_f = clamp_norm(project_cone(&free, &g.n, tan_a), opts.f_max);
-    let c_push = cost_of(&pm, &b, normal.c, &push_f);
-    let c_pull = cost_of(&pm, &b, normal.c, &free) + opts.pull_penalty;
+    let push_f = clamp_norm(project_cone(&free, n, tan_a), opts.f_max);
+    let c_push = cost_of(pm, b, c, &push_f);
+    let c_pull = cost_of(pm, b, c, &free) + opts.pull_penalty;
     if c_push <= c_pull {
         PointFit { f: push_f, cost: c_push, push: true }
     } else {
         PointFit { f: free, cost: c_pull, push: false }
+    }
+}
+
+/// One link's grid with x and the products x_i x_k laid out per coefficient (structure of
+/// arrays), so P(p) and b(p) are evaluated for all points in loops the compiler vectorises;
+/// each point's sums keep the order of `SymNormal::at`, so the results are the same bits.
+#[derive(Clone, Debug)]
+struct GridSoa {
+    w: [Vec<f64>; 10],
+    x: [Vec<f64>; 4],
+}
+
+impl GridSoa {
+    fn from(grid: &[GridPoint]) -> Self {
+        Self {
+            w: std::array::from_fn(|idx| grid.iter().map(|g| g.w[idx]).collect()),
+            x: std::array::from_fn(|i| grid.iter().map(|g| g.x[i]).collect()),
+        }
+    }
+}
+
+/// Sums of one window's rows for one link, from which `PolyNormal` follows exactly: for a
+/// revolute joint the rows are g_0 = o x z and g_k = z x e_k, whose entries are +-z_a or 0, so
+/// every entry of S_ik (i, k >= 1) is +-sum z_a z_b, of S_0k +-sum g0_r z_a, and of beta_k
+/// +-sum z_a t; the same terms in the same order, a sign flip being exact.
+#[derive(Clone, Copy, Debug, Default)]
+struct RowSums {
+    s00: [[f64; 3]; 3],
+    n: [[f64; 3]; 3],
+    m: [[f64; 3]; 3],
+    b0: [f64; 3],
+    bz: [f64; 3],
+    c: f64,
+}
+
+/// Row r of z x e_k (k = 1..3 for x, y, z) as (sign, index into z); None where it is 0.
+const CROSS: [[Option<(f64, usize)>; 3]; 3] = [
+    [None, Some((1.0, 2)), Some((-1.0, 1))],
+    [Some((-1.0, 2)), None, Some((1.0, 0))],
+    [Some((1.0, 1)), Some((-1.0, 0)), None],
+];
+
+impl RowSums {
+    /// Adds a row's g_0 terms. S_00 and sum z z^T are symmetric term by term (a b == b a), so
+    /// only their upper triangles are summed; `poly` mirrors them.
+    #[inline(always)]
+    fn add_g0(&mut self, g0: [f64; 3], t: f64) {
+        for r in 0..3 {
+            self.b0[r] += g0[r] * t;
+            for c in r..3 {
+                self.s00[r][c] += g0[r] * g0[c];
+            }
+        }
+    }
+
+    /// Adds a revolute joint's row: g_0 = o x z and (through z) g_1..3.
+    #[inline(always)]
+    fn add_revolute(&mut self, g0: [f64; 3], z: [f64; 3], t: f64) {
+        for r in 0..3 {
+            for c in 0..3 {
+                self.n[r][c] += g0[r] * z[c];
+            }
+            for c in r..3 {
+                self.m[r][c] += z[r] * z[c];
+            }
+            self.bz[r] += z[r] * t;
+        }
+        self.add_g0(g0, t);
+    }
+
+    fn poly(&self) -> PolyNormal {
+        let mut p = PolyNormal { c: self.c, ..PolyNormal::default() };
+        let sym = |m: &[[f64; 3]; 3], a: usize, b: usize| if a <= b { m[a][b] } else { m[b][a] };
+        p.s[0][0] = Matrix3::from_fn(|r, c| sym(&self.s00, r, c));
+        p.beta[0] = Vector3::new(self.b0[0], self.b0[1], self.b0[2]);
+        for k in 1..4 {
+            let tk = &CROSS[k - 1];
+            p.s[0][k] = Matrix3::from_fn(|r, c| tk[c].map_or(0.0, |(sg, a)| sg * self.n[r][a]));
+            p.beta[k] = Vector3::from_fn(|r, _| tk[r].map_or(0.0, |(sg, a)| sg * self.bz[a]));
+            for i in 1..=k {
+                let ti = &CROSS[i - 1];
+                p.s[i][k] = Matrix3::from_fn(|r, c| match (ti[r], tk[c]) {
+                    (Some((si, a)), Some((sk, b))) => si * sk * sym(&self.m, a, b),
+                    _ => 0.0,
+                });
+            }
+        }
+        p
     }
 }
 
@@ -287,6 +439,11 @@ pub struct SurfaceEvidence {
     opts: SurfaceOptions,
     tan_a: f64,
     grids: Vec<Vec<GridPoint>>,
+    soa: Vec<GridSoa>,
+    /// Per-window scratch: P(p) (6 unique entries) and b(p) at every grid point of a link.
+    pe: [Vec<f64>; 6],
+    pb: [Vec<f64>; 3],
+    rows: Vec<RowSums>,
     /// Accumulated cost per link and grid point.
     acc: Vec<Vec<f64>>,
     /// Accumulated link penalty (same forgetting as the costs).
@@ -306,7 +463,13 @@ impl SurfaceEvidence {
         let n = model.dof();
         let grids: Vec<Vec<GridPoint>> = (0..n).map(|l| grid_for(model, l, opts.n_s, opts.n_phi)).collect();
         let acc = grids.iter().map(|g| vec![0.0; g.len()]).collect();
+        let soa = grids.iter().map(|g| GridSoa::from(g)).collect();
+        let np = grids.iter().map(Vec::len).max().unwrap_or(0);
         Self {
+            soa,
+            pe: std::array::from_fn(|_| vec![0.0; np]),
+            pb: std::array::from_fn(|_| vec![0.0; np]),
+            rows: vec![RowSums::default(); n],
             tan_a: opts.cone_angle.tan(),
             opts,
             grids,
@@ -348,8 +511,8 @@ impl SurfaceEvidence {
         w: &[f64],
     ) {
         let n = model.dof();
-        for l in 0..n {
-            self.latest[l] = PolyNormal::default();
+        for r in self.rows.iter_mut().take(n) {
+            *r = RowSums::default();
         }
         for (q, tau) in rows {
             crate::dynamics::forward_kinematics(model, data, q);
@@ -363,7 +526,7 @@ impl SurfaceEvidence {
             for l in 0..n {
                 let ml = &data.o_m_i[l];
                 let rt = ml.rot.transpose();
-                let acc = &mut self.latest[l];
+                let acc = &mut self.rows[l];
                 acc.c += c_row;
                 for j in 0..=l {
                     let wj = w[j];
@@ -371,30 +534,54 @@ impl SurfaceEvidence {
                         continue;
                     }
                     let zl = rt * self.z[j] * wj;
-                    let g: [Vec3; 4] = match model.bodies[j].kind {
+                    let t = tau[j] * wj;
+                    let zl = [zl.x, zl.y, zl.z];
+                    match model.bodies[j].kind {
                         JointKind::Revolute => {
                             let ol = rt * (self.o[j] - ml.pos);
-                            [ol.cross(&zl), zl.cross(&Vec3::x()), zl.cross(&Vec3::y()), zl.cross(&Vec3::z())]
+                            let g0 = ol.cross(&Vec3::new(zl[0], zl[1], zl[2]));
+                            acc.add_revolute([g0.x, g0.y, g0.z], zl, t);
                         }
-                        JointKind::Prismatic => [zl, Vec3::zeros(), Vec3::zeros(), Vec3::zeros()],
-                    };
-                    let t = tau[j] * wj;
-                    for i in 0..4 {
-                        acc.beta[i] += g[i] * t;
-                        for k in i..4 {
-                            acc.s[i][k] += g[i] * g[k].transpose();
-                        }
+                        // g_1..3 = 0: only S_00 and beta_0 get terms.
+                        JointKind::Prismatic => acc.add_g0(zl, t),
                     }
                 }
             }
         }
         let lam = if self.windows == 0 { 0.0 } else { self.opts.forget };
         for l in 0..n {
+            self.latest[l] = self.rows[l].poly();
             self.folded[l] = SymNormal::from(&self.latest[l]);
             let normal = self.folded[l];
+            let soa = &self.soa[l];
+            let np = self.grids[l].len();
+            // P(p) and b(p) at every point, in the order of `SymNormal::at`.
+            for (t, e) in self.pe.iter_mut().enumerate() {
+                let e = &mut e[..np];
+                e.fill(0.0);
+                for (wi, m) in soa.w.iter().zip(normal.m.iter()) {
+                    let mt = m[t];
+                    for (ev, &wv) in e.iter_mut().zip(&wi[..np]) {
+                        *ev += wv * mt;
+                    }
+                }
+            }
+            for (r, bv) in self.pb.iter_mut().enumerate() {
+                let (b0, b1, b2, b3) =
+                    (normal.beta[0][r], normal.beta[1][r], normal.beta[2][r], normal.beta[3][r]);
+                let (x0, x1, x2, x3) = (&soa.x[0][..np], &soa.x[1][..np], &soa.x[2][..np], &soa.x[3][..np]);
+                for (k, out) in bv[..np].iter_mut().enumerate() {
+                    *out = b0 * x0[k] + b1 * x1[k] + b2 * x2[k] + b3 * x3[k];
+                }
+            }
             let (mut best, mut best_i) = (f64::INFINITY, 0);
+            let e = &self.pe;
             for (gi, g) in self.grids[l].iter().enumerate() {
-                let c = fit_point(&normal, g, &self.opts, self.tan_a).cost;
+                let pm = Matrix3::new(
+                    e[0][gi], e[1][gi], e[2][gi], e[1][gi], e[3][gi], e[4][gi], e[2][gi], e[4][gi], e[5][gi],
+                );
+                let b = Vector3::new(self.pb[0][gi], self.pb[1][gi], self.pb[2][gi]);
+                let c = cost_at(&pm, &b, normal.c, &g.n, &self.opts, self.tan_a);
                 let a = lam * self.acc[l][gi] + c;
                 self.acc[l][gi] = a;
                 if a < best {
@@ -532,6 +719,64 @@ mod tests {
             assert!((p - p2).norm() < 1e-12);
             let perp = (p - n * p.dot(&n)).norm();
             assert!(perp <= p.dot(&n) * tan_a + 1e-12);
+        }
+    }
+
+    /// Deterministic pseudo-random numbers in [-1, 1).
+    fn rng(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    fn rvec(seed: &mut u64, scale: f64) -> Vec3 {
+        Vec3::new(rng(seed), rng(seed), rng(seed)) * scale
+    }
+
+    #[test]
+    fn branchless_forms_give_the_same_bits() {
+        let mut seed = 7;
+        let opts = SurfaceOptions::default();
+        let tan_a = opts.cone_angle.tan();
+        for _ in 0..20_000 {
+            let f = rvec(&mut seed, 300.0);
+            let n = rvec(&mut seed, 1.0).normalize();
+            assert_eq!(project_cone_select(&f, &n, tan_a), project_cone(&f, &n, tan_a));
+            assert_eq!(clamp_norm_select(f, opts.f_max), clamp_norm(f, opts.f_max));
+            let a = Matrix3::from_fn(|_, _| rng(&mut seed));
+            let pm = a * a.transpose() * 10.0;
+            let b = rvec(&mut seed, 50.0);
+            let c = 100.0 * rng(&mut seed).abs();
+            let fit = fit_at(&pm, &b, c, &n, &opts, tan_a);
+            assert_eq!(cost_at(&pm, &b, c, &n, &opts, tan_a).to_bits(), fit.cost.to_bits());
+        }
+    }
+
+    #[test]
+    fn row_sums_equal_the_direct_normal_equations() {
+        // The rows g_0 = o x z, g_k = z x e_k accumulated directly, as the estimator did before
+        // `RowSums`, must give the same bits.
+        let mut seed = 11;
+        let mut direct = PolyNormal::default();
+        let mut sums = RowSums::default();
+        for _ in 0..200 {
+            let zl = rvec(&mut seed, 3.0);
+            let ol = rvec(&mut seed, 0.8);
+            let t = 5.0 * rng(&mut seed);
+            let g = [ol.cross(&zl), zl.cross(&Vec3::x()), zl.cross(&Vec3::y()), zl.cross(&Vec3::z())];
+            for i in 0..4 {
+                direct.beta[i] += g[i] * t;
+                for k in i..4 {
+                    direct.s[i][k] += g[i] * g[k].transpose();
+                }
+            }
+            sums.add_revolute([g[0].x, g[0].y, g[0].z], [zl.x, zl.y, zl.z], t);
+        }
+        let p = sums.poly();
+        for i in 0..4 {
+            assert_eq!(p.beta[i], direct.beta[i]);
+            for k in 0..4 {
+                assert_eq!(p.s[i][k], direct.s[i][k], "S[{i}][{k}]");
+            }
         }
     }
 
