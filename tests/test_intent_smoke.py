@@ -161,3 +161,24 @@ def test_no_stream_reaches_past_the_release_or_into_a_stop_hold(trained: dict[st
             assert hit.rows.stop - base <= off // 20
         holds += int(tab.op[i] == STOP and hold >= 0)
     assert holds > 0  # the data really has Stop holds to keep out
+
+
+def test_reproduce_runs_every_table_row_in_parallel_workers(trained: dict[str, Path]) -> None:
+    out = trained["root"] / "reproduce"
+    assert main(["reproduce", "--out", str(out), "--id-data", str(trained["data"]),
+                 "--ood-data", str(trained["data"]), "--quick", "--config",
+                 str(trained["root"] / "train.toml"), "--jobs", "2"]) == 0
+    rep = json.loads((out / "reproduce.json").read_text())
+    assert rep["schema"] == "tatic.reproduce/1" and rep["simulated"] is True
+    expected = {"full", "kin", "kin+ws", "kin+ws+alg", "world", "world+se2", "full+acc"}
+    assert set(rep["tcn"]) == expected
+    for name, rows in rep["tcn"].items():
+        assert len(rows) == 1 and rows[0]["seed"] == 0, name
+        for split in ("train", "test", "ood"):
+            assert 0.0 <= rows[0][split]["macro_f1"] <= 1.0, (name, split)
+        # Each row is its own trained model, written where the report says.
+        assert Path(rows[0]["model"]).with_suffix(".json").is_file()
+    assert set(rep["baselines"]) == {"trees", "mlp", "lin"}
+    md = (out / "tables.md").read_text()
+    for heading in ("Table I", "Table II", "Table III", "Table IV", "full+acc", "trees"):
+        assert heading in md

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tatic.features import blocks
+from tatic.features import accumulate, blocks
 from tatic.features.canonical import frames
 from tatic.features.estimated import SemanticSampler, batch_inputs
 from tatic.features.online import OnlineFeatures, SemanticInput, TaskContext
@@ -84,10 +84,18 @@ def features_from_inputs(spec: FeatureSpec, inputs: list[SemanticInput], ctx: Ta
     E = frames(a["v_ref"], a["R_ee"], spec.canonical)
     mon = QueryMonitor(spec.query)
     q = np.array([mon.step(ctx.admissible, ctx.costs) for _ in inputs], dtype=np.int64)
-    x_all = blocks.compute(spec, E, a["v_ref"], a["p_ee"], a["force"], a["point"], a["link"],
-                           a["s"], q.astype(float), ctx.hw_centre, ctx.hw_radius, ctx.goals)
+    x_base = blocks.compute(spec, E, a["v_ref"], a["p_ee"], a["force"], a["point"], a["link"],
+                            a["s"], q.astype(float), ctx.hw_centre, ctx.hw_radius, ctx.goals)
+    x_all = with_acc(spec, x_base, a["contact"])
     return EpisodeFeatures(x_all=x_all, E=E, q=q, contact=a["contact"], link=a["link"],
                            stamp=a["stamp"])
+
+
+def with_acc(spec: FeatureSpec, x_base: Array, contact: NDArray[np.bool_]) -> Array:
+    """Base features (spec.base_names) plus the acc block: spec.all_names order."""
+    acc = accumulate.batch(x_base, contact, spec.base_names, spec.representation,
+                           spec.n_links, spec.release_steps)
+    return np.concatenate([x_base, acc], axis=1)
 
 
 def episode_features(rec: Recording, spec: FeatureSpec, robot: Any,

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from tatic.features import blocks
+from tatic.features import accumulate, blocks
 from tatic.features.canonical import CanonicalFrame
 from tatic.features.query import QueryMonitor
 from tatic.features.spec import FeatureSpec
@@ -75,19 +75,24 @@ class OnlineFeatures:
         self._frame = CanonicalFrame(self.spec.canonical, initial_forward=initial_forward)
         self._query = QueryMonitor(self.spec.query)
         self._cols = np.asarray(self.spec.columns)
+        sp = self.spec
+        self._acc = accumulate.Accumulator(sp.base_names, sp.representation, sp.n_links,
+                                           sp.release_steps)
 
     def reset(self) -> None:
         self._frame.reset()
         self._query.reset()
+        self._acc.reset()
 
     def step(self, inp: SemanticInput, ctx: TaskContext) -> FeatureStep:
         E = self._frame.update(np.asarray(inp.v_ref, float), np.asarray(inp.R_ee, float))
         q = self._query.step(ctx.admissible, ctx.costs)
-        x_all = blocks.compute(
+        x_base = blocks.compute(
             self.spec, E, np.asarray(inp.v_ref, float), np.asarray(inp.p_ee, float),
             np.asarray(inp.force, float), np.asarray(inp.point, float),
             np.asarray(inp.link if inp.contact else -1, dtype=np.int64),
             np.asarray(inp.s, float), np.asarray(q, float),
             np.asarray(ctx.hw_centre, float), float(ctx.hw_radius),
             np.asarray(ctx.goals, float))
+        x_all = np.concatenate([x_base, self._acc.step(x_base, inp.contact)])
         return FeatureStep(x=x_all[self._cols], E=E, q=q, x_all=x_all)

@@ -12,11 +12,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tatic.errors import TaticError
+from tatic.features import accumulate
 from tatic.features.canonical import CanonicalParams
 
 N_LINKS = 7
 REPRESENTATIONS = ("canonical", "world")
-BLOCKS = ("kin", "ws", "alg", "ctx", "loc")
+PAPER_BLOCKS = ("kin", "ws", "alg", "ctx", "loc")  # Eq. 17
+# "acc" (beyond the paper): running statistics of the push since its detected onset
+# (tatic.features.accumulate). Computed from the other blocks, so it always comes last.
+BLOCKS = PAPER_BLOCKS + ("acc",)
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,7 @@ def _block_names(representation: str, n_links: int) -> dict[str, tuple[str, ...]
         "alg": ("a_esc", "a_0", "a_1", "delta_a"),
         "ctx": ("q",),
         "loc": tuple(f"link_{j}" for j in range(n_links)) + ("s",),
+        "acc": accumulate.names(representation),
     }
 
 
@@ -52,7 +57,7 @@ class FeatureSpec:
     """Everything that decides the feature vector x[t] and the window X[t] (Eq. 8)."""
 
     representation: str = "canonical"
-    blocks: tuple[str, ...] = BLOCKS
+    blocks: tuple[str, ...] = PAPER_BLOCKS  # "acc" is opt-in: see tatic.features.accumulate
     semantic_stride: int = 20  # 1 kHz samples per semantic step (one force-fit window): 50 Hz
     window: int = 253  # T: the TCN receptive field (2 convs x k=3 x dilations 1..32), 5.06 s
     n_links: int = N_LINKS
@@ -74,6 +79,12 @@ class FeatureSpec:
         """Every feature of this representation, in block order (what the pipeline computes)."""
         b = _block_names(self.representation, self.n_links)
         return tuple(n for blk in BLOCKS for n in b[blk])
+
+    @property
+    def base_names(self) -> tuple[str, ...]:
+        """The stateless blocks' features (Eq. 17), the input of the acc block."""
+        b = _block_names(self.representation, self.n_links)
+        return tuple(n for blk in PAPER_BLOCKS for n in b[blk])
 
     @property
     def names(self) -> tuple[str, ...]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -73,7 +74,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     cfg = load_config(args.config) if args.config else None
     reproduce(Path(args.out), id_data=args.id_data, ood_data=args.ood_data,
               persons_data=args.persons_data, quick=args.quick, seeds=args.seeds,
-              est_config=_est_config(args.estimator_config), train_config=cfg)
+              est_config=_est_config(args.estimator_config), train_config=cfg,
+              jobs=args.jobs if args.jobs is not None else min(2, os.cpu_count() or 1))
     return 0
 
 
@@ -105,6 +107,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--persons-data", help="new-persons dataset (optional)")
     p.add_argument("--quick", action="store_true", help="one seed, fewer epochs (<= 10 min)")
     p.add_argument("--seeds", type=int, default=3, help="seeds per configuration (full mode)")
+    p.add_argument("--jobs", type=int, help="trainings run in parallel processes, one thread "
+                   "each (default: min(2, CPU count))")
     p.add_argument("--config", help="TOML [train] table for every model (replaces the "
                    "quick-mode settings)")
     p.add_argument("--estimator-config", help="estimator TOML/JSON (default: shipped)")

@@ -133,7 +133,7 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
         # simulated hold starts): later samples show the hold the daemon's Stop would cause.
         cut = min(off, hold) if hold >= 0 else off
         cols["cut_step"].append(cut // stride)
-        xs.append(ef.x_all)
+        xs.append(ef.x_all[:, :len(spec.base_names)])  # the cache holds the stateless blocks
         es.append(ef.E)
         cs.append(ef.contact)
         start.append(start[-1] + ef.x_all.shape[0])
@@ -147,7 +147,7 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
             "estimator_fingerprint": config_fingerprint(est_config),
             "split": m.get("split"), "episodes": len(entries)}
     return Table(
-        names=list(spec.all_names), part=np.array(cols["part"]),
+        names=list(spec.base_names), part=np.array(cols["part"]),
         trajectory=np.array(cols["trajectory"], dtype=np.int64),
         person=np.array(cols["person"], dtype=np.int64),
         op=np.array(cols["op"], dtype=np.int64),
@@ -177,7 +177,7 @@ def load_table(data: str | Path, spec: FeatureSpec, est_config: dict[str, Any],
         z = np.load(path, allow_pickle=False)
         meta = json.loads(str(z["meta"]))
         fields = {k: z[k] for k in z.files if k not in ("meta", "names")}
-        return Table(names=list(z["names"]), meta=meta, **fields)
+        return _with_acc(Table(names=list(z["names"]), meta=meta, **fields), spec)
     tab = build(d, spec, est_config, robot if robot is not None else default_robot(), progress)
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -186,7 +186,21 @@ def load_table(data: str | Path, spec: FeatureSpec, est_config: dict[str, Any],
                   if k not in ("meta", "names")}
         np.savez(tmp, names=np.array(tab.names), meta=np.array(json.dumps(tab.meta)), **arrays)
         tmp.replace(path)
-    return tab
+    return _with_acc(tab, spec)
+
+
+def _with_acc(tab: Table, spec: FeatureSpec) -> Table:
+    """Append the acc block (a causal function of the cached blocks and the detector flag)."""
+    from dataclasses import replace
+
+    from tatic.features.dataset import with_acc
+
+    if tab.names != list(spec.base_names):
+        raise TaticError(f"feature cache {tab.meta.get('data')} holds columns {tab.names[:3]}"
+                         "...; expected this tatic's base features: clear $TATIC_CACHE")
+    x = np.concatenate([with_acc(spec, tab.x_all[tab.rows(i)], tab.contact[tab.rows(i)])
+                        for i in range(len(tab))])
+    return replace(tab, names=list(spec.all_names), x_all=x)
 
 
 @dataclass

@@ -67,13 +67,12 @@ def _fmt(mean: float | None, std: float | None) -> str:
 
 def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None,
               persons_data: str | None = None, quick: bool = False, seeds: int = 3,
-              est_config: dict[str, Any] | None = None, train_config: Any = None
-              ) -> dict[str, Any]:
+              est_config: dict[str, Any] | None = None, train_config: Any = None,
+              jobs: int = 1) -> dict[str, Any]:
     from tatic.features.estimated import default_estimator_config
     from tatic.intent import baselines
-    from tatic.intent.api import load
-    from tatic.intent.evaluate import evaluate, per_class
-    from tatic.intent.train import TrainConfig, train
+    from tatic.intent.evaluate import per_class
+    from tatic.intent.train import TrainConfig
 
     t_start = time.time()
     out.mkdir(parents=True, exist_ok=True)
@@ -91,35 +90,38 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
         tables[rep] = {"id": load_table(id_dir, spec, est), "ood": load_table(ood_dir, spec, est)}
         if pers_dir is not None:
             tables[rep]["persons"] = load_table(pers_dir, spec, est)
-    runs: dict[str, list[dict[str, Any]]] = {}
     configs = [("full", base)] + [(k, replace(base, blocks=v)) for k, v in ABLATION.items()] + \
         [("world", replace(base, representation="world")),
          ("world+se2", replace(base, representation="world", augment_se2=True))]
-    for name, cfg in configs:
-        for seed in seed_list:
-            c = replace(cfg, seed=seed)
-            tabs = tables[c.representation]
-            path = out / "models" / f"{name}-s{seed}"
-            print(f"[reproduce] {name} seed {seed} ({time.time() - t_start:.0f} s)",
-                  file=sys.stderr, flush=True)
-            train(id_dir, path, c, est, tab=tabs["id"], progress=False)
-            model = load(path)
-            row: dict[str, Any] = {"seed": seed}
-            for split, tab, subset in (("train", tabs["id"], "train"),
-                                       ("test", tabs["id"], "test"),
-                                       ("ood", tabs["ood"], "test"),
-                                       *((("persons", tabs["persons"], "test"),)
-                                         if "persons" in tabs else ())):
-                res = evaluate(model, None, est, subset=subset, progress=False, tab=tab)
-                row[split] = {"macro_f1": res["episode"]["macro_f1"],
-                              "per_class": res["episode"]["per_class"],
-                              "ci95": res["episode"]["macro_f1_ci95"],
-                              "ece_before": res["calibration"]["ece_before"],
-                              "ece_after": res["calibration"]["ece_after"],
-                              "outcomes": res["episode"]["outcomes"],
-                              "latency_ms": res["episode"]["latency_ms"],
-                              "params": res["params"]}
-            runs.setdefault(name, []).append(row)
+    if "acc" not in base.blocks:
+        configs.append(("full+acc", replace(base, blocks=tuple(base.blocks) + ("acc",))))
+    jobs_list = [(name, replace(cfg, seed=seed), str(out / "models" / f"{name}-s{seed}"))
+                 for name, cfg in configs for seed in seed_list]
+    data_dirs = {"id": str(id_dir), "ood": str(ood_dir),
+                 **({"persons": str(pers_dir)} if pers_dir is not None else {})}
+    runs: dict[str, list[dict[str, Any]]] = {}
+    print(f"[reproduce] {len(jobs_list)} TCN trainings on {jobs} process(es)", file=sys.stderr,
+          flush=True)
+    if jobs <= 1:
+        for k, (name, cfg, path) in enumerate(jobs_list, 1):
+            print(f"[reproduce] {k}/{len(jobs_list)} {name} seed {cfg.seed} "
+                  f"({time.time() - t_start:.0f} s)", file=sys.stderr, flush=True)
+            runs.setdefault(name, []).append(_train_and_score(cfg, path, data_dirs, est))
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # spawn: torch and fork do not mix; every worker reads the feature cache written above.
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
+            futs = {ex.submit(_train_and_score, cfg, path, data_dirs, est): (name, cfg.seed)
+                    for name, cfg, path in jobs_list}
+            done: dict[tuple[str, int], dict[str, Any]] = {}
+            for k, f in enumerate(as_completed(futs), 1):
+                done[futs[f]] = f.result()
+                print(f"[reproduce] {k}/{len(jobs_list)} done: {futs[f][0]} seed {futs[f][1]} "
+                      f"({time.time() - t_start:.0f} s)", file=sys.stderr, flush=True)
+        for name, cfg, _ in jobs_list:
+            runs.setdefault(name, []).append(done[(name, cfg.seed)])
     # Non-temporal learners on per-episode summaries of the same estimated features.
     spec = FeatureSpec()
     tabs = tables["canonical"]
@@ -160,6 +162,37 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
     return result
 
 
+def _train_and_score(cfg: Any, path: str, data_dirs: dict[str, str], est: dict[str, Any]
+                     ) -> dict[str, Any]:
+    """Train one TCN and score it on every split (a worker process when --jobs > 1)."""
+    import torch
+
+    from tatic.intent.api import load
+    from tatic.intent.evaluate import evaluate
+    from tatic.intent.train import train
+
+    torch.set_num_threads(max(1, cfg.threads))
+    spec = FeatureSpec(representation=cfg.representation)
+    tabs = {k: load_table(d, spec, est, progress=False) for k, d in data_dirs.items()}
+    train(data_dirs["id"], path, cfg, est, tab=tabs["id"], progress=False)
+    model = load(path)
+    row: dict[str, Any] = {"seed": cfg.seed, "model": path}
+    for split, key, subset in (("train", "id", "train"), ("test", "id", "test"),
+                               ("ood", "ood", "test"), ("persons", "persons", "test")):
+        if key not in tabs:
+            continue
+        res = evaluate(model, None, est, subset=subset, progress=False, tab=tabs[key])
+        row[split] = {"macro_f1": res["episode"]["macro_f1"],
+                      "per_class": res["episode"]["per_class"],
+                      "ci95": res["episode"]["macro_f1_ci95"],
+                      "ece_before": res["calibration"]["ece_before"],
+                      "ece_after": res["calibration"]["ece_after"],
+                      "outcomes": res["episode"]["outcomes"],
+                      "latency_ms": res["episode"]["latency_ms"],
+                      "params": res["params"]}
+    return row
+
+
 def _get(rows: list[dict[str, Any]], *path: str) -> tuple[float | None, float | None]:
     vals = []
     for r in rows:
@@ -171,6 +204,8 @@ def _get(rows: list[dict[str, Any]], *path: str) -> tuple[float | None, float | 
 
 
 def _paper(vals: Any) -> str:
+    if not vals:
+        return "(beyond the paper)"
     return "[" + " / ".join(f"{v:.3f}" for v in vals) + "]"
 
 
@@ -199,14 +234,16 @@ def render(r: dict[str, Any]) -> str:
     lines += ["## Table II: feature ablation (ID test)", "",
               "| features | op F1 | tgt F1 | dir cos | mag RMSE | paper [op / tgt / cos / rmse] |",
               "|---|---|---|---|---|---|"]
-    for name in ("kin", "kin+ws", "kin+ws+alg", "full"):
+    for name in ("kin", "kin+ws", "kin+ws+alg", "full", "full+acc"):
         rows = tcn.get(name, [])
+        if not rows:
+            continue
         gt = ("test", "params", "gt_filtered")
         lines.append(f"| {name} | {_fmt(*_get(rows, 'test', 'macro_f1'))} | "
                      f"{_fmt(*_get(rows, *gt, 'switch_target_f1'))} | "
                      f"{_fmt(*_get(rows, *gt, 'guide_direction_cos'))} | "
                      f"{_fmt(*_get(rows, *gt, 'guide_magnitude_rmse'))} | "
-                     f"{_paper(paper['table2'][name])} |")
+                     f"{_paper(paper['table2'].get(name, ()))} |")
     lines.append(f"| trees (full features, summaries) | "
                  f"{_fmt(*_get(bl['trees'], 'test', 'macro_f1'))} | | | | |")
     lines += ["", "## Table III: canonicalization (episode macro-F1; Guide direction cosine)", "",
