@@ -137,6 +137,8 @@ def test_bad_state_is_dropped_and_counted(daemon):
 
 
 def test_a_gap_in_the_stream_holds_until_data_is_fresh(daemon):
+    daemon.send(daemon.records(20))  # a live stream first: the test must not rely on order
+    daemon.wait(lambda c: c["kind"] == "path", timeout=5)
     daemon.cmds.clear()
     daemon.t += 0.2  # 200 ms without state (> stale_ms = 50)
     daemon.send(daemon.records(5))

@@ -5,6 +5,7 @@ from .tatic_core import (  # noqa: F401
     ContactEstimator,
     Robot,
     StepResult,
+    TcnStream,
     __version__,
     fit_contact,
     isolate_contact,
@@ -15,6 +16,7 @@ __all__ = [
     "ContactEstimator",
     "Robot",
     "StepResult",
+    "TcnStream",
     "fit_contact",
     "isolate_contact",
 ]

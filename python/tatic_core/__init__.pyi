@@ -215,6 +215,45 @@ class ContactEstimator:
     def estimate(self) -> ContactFitResult | None:
         """The current contact's latest estimate (as `StepResult.fit`)."""
 
+F32 = npt.NDArray[np.float32]
+
+class TcnStream:
+    """The intent TCN's streaming step (tatic.intent.stream), one call per semantic step.
+
+    `weights`: the BN-folded float32 tensors of `tatic.intent.net.export_inference` by name
+    (every shape is checked, a missing or unknown tensor is a ValueError); `kernel`: the conv
+    kernel size; `dilations`: one per residual block. With `mean` and `std` (D,), `step`
+    takes raw features and standardises them first, `(x - mean) * (1 / std)` in float64 and
+    then float32, exactly as the numpy path does. Unlike the rest of this module, non-finite
+    features are not refused: they propagate to the outputs as in the numpy kernel (the
+    daemon's bounds map non-finite outputs to the conservative values). One stream holds
+    one sequence's state; `step` allocates nothing but its result (none with `out`).
+    """
+
+    def __init__(
+        self,
+        weights: dict[str, npt.NDArray[np.float32]],
+        kernel: int,
+        dilations: list[int],
+        mean: ArrayLike | None = None,
+        std: ArrayLike | None = None,
+    ) -> None: ...
+    def step(self, x: ArrayLike, out: F32 | None = None) -> F32:
+        """x (D,) -> float32 (13,): operator logits [0:5], target logits [5:7], unit Guide
+        direction [7:10], magnitude [10], speed scale [11], safety margin [12]. With `out`
+        (writable contiguous float32 (13,)) the result is written there and `out` returned."""
+    def reset(self) -> None:
+        """Back to the state before the first step (zero history)."""
+    @property
+    def steps(self) -> int:
+        """Steps since construction or the last reset."""
+    @property
+    def dim(self) -> int:
+        """Input features D."""
+    @property
+    def receptive_field(self) -> int:
+        """1 + 2 (kernel - 1) sum(dilations) steps."""
+
 def fit_contact(
     robot: Robot,
     link: Link,

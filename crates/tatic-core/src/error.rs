@@ -20,6 +20,8 @@ pub enum Error {
     Config(String),
     #[error("{0}")]
     Input(String),
+    #[error("TCN weights: {0}")]
+    Weights(String),
 }
 
 pub type Result<T> = std::result::Result<T, Error>;

@@ -2,6 +2,8 @@
 //!
 //! The crate knows nothing of Python; `tatic-py` wraps it. Layout follows Pinocchio: an
 //! immutable [`model::Model`] built from a URDF and a reusable [`dynamics::Data`] workspace.
+//! [`tcn`] is the intent model's streaming step (semantic rate, not 1 kHz): compiled here so
+//! the daemon's per-step inference is one call.
 
 // Indexed loops read like the equations they implement; iterator chains would not.
 #![allow(clippy::needless_range_loop)]
@@ -14,6 +16,7 @@ pub mod model;
 pub mod robot_file;
 pub mod spatial;
 pub mod surface;
+pub mod tcn;
 pub mod urdf;
 
 pub use dynamics::Data;

@@ -8,12 +8,14 @@ mod convert;
 mod estimator;
 mod fit;
 mod robot;
+mod tcn;
 
 #[pymodule]
 fn tatic_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
     m.add_class::<estimator::PyContactEstimator>()?;
     m.add_class::<estimator::PyStepResult>()?;
+    m.add_class::<tcn::PyTcnStream>()?;
     m.add_function(wrap_pyfunction!(fit::fit_contact, m)?)?;
     m.add_function(wrap_pyfunction!(fit::isolate_contact, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

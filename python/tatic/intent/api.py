@@ -6,14 +6,16 @@
     out = stream.step(x)                # x: OnlineFeatures(model.spec).step(...).x
     out.probs, out.direction, ...
 
-Imports numpy and safetensors only (the TCN runs in the numpy kernel of `stream.py` on
-BN-folded weights): it loads on any machine, no GPU, no torch needed at run time.
+Imports numpy and safetensors only (the TCN runs on BN-folded weights in the Rust kernel of
+`tatic_core`, or in the numpy reference kernel of `stream.py`): it loads on any machine, no
+GPU, no torch needed at run time.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +27,7 @@ from numpy.typing import NDArray
 from tatic.errors import TaticError
 from tatic.features.spec import FeatureSpec
 from tatic.intent.decision import DecisionParams
-from tatic.intent.stream import Kernel, StreamState
+from tatic.intent.stream import Backend, Kernel, RustStreamState, StreamState
 
 CARD_SCHEMA = "tatic.intent-model/1"
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "models" / "intent"
@@ -47,18 +49,33 @@ class IntentOutput:
     safety_margin: float  # Yield r_s in [0, 1]
 
 
-def _softmax(z: np.ndarray) -> F64:
-    z = np.asarray(z, dtype=float)
-    e = np.exp(z - z.max(axis=-1, keepdims=True))
-    return e / e.sum(axis=-1, keepdims=True)
+def _softmax(z: list[float]) -> F64:
+    """Softmax of a handful of logits in Python floats: per step, a dozen numpy calls on
+    5-element arrays cost more than the arithmetic (~20 us on a loaded box, vs ~3 here).
+    Every argument of exp is <= 0 or NaN, so it cannot overflow; NaN gives all-NaN as numpy
+    does."""
+    top = max(z)
+    e = [math.exp(a - top) for a in z]
+    total = sum(e)
+    return np.array([a / total for a in e])
 
 
 class IntentStream:
-    """Streaming inference: one `step` per semantic step; `reset` at each contact onset."""
+    """Streaming inference: one `step` per semantic step; `reset` at each contact onset.
 
-    def __init__(self, model: IntentModel) -> None:
+    `backend`: see `Kernel.stream` ("auto": the Rust kernel when built, else numpy). The
+    kernel standardises the raw features itself, exactly as `(x - mean) * (1 / std)` here
+    would, so a Rust step is one call.
+    """
+
+    def __init__(self, model: IntentModel, backend: Backend = "auto") -> None:
         self.model = model
-        self._state: StreamState = model.kernel.stream()
+        self._state: StreamState | RustStreamState = model.kernel.stream(
+            backend, mean=model.mean, std=model.std)
+
+    @property
+    def backend(self) -> str:
+        return "rust" if isinstance(self._state, RustStreamState) else "numpy"
 
     def reset(self) -> None:
         self._state.reset()
@@ -69,8 +86,7 @@ class IntentStream:
         if xv.shape != (m.spec.dim,):
             raise ValueError(f"feature vector has shape {xv.shape}, model expects "
                              f"({m.spec.dim},)")
-        raw = self._state.step(((xv - m.mean) * m.inv_std).astype(np.float32))
-        return m.output(raw)
+        return m.output(self._state.step(xv))
 
 
 class IntentModel:
@@ -88,18 +104,23 @@ class IntentModel:
         if self.mean.shape != (self.spec.dim,) or self.std.shape != (self.spec.dim,):
             raise TaticError("model card: normalization statistics do not match the feature "
                              f"spec's {self.spec.dim} features")
+        if not (np.all(np.isfinite(self.mean)) and np.all(np.isfinite(self.std))
+                and np.all(self.std > 0)):
+            raise TaticError("model card: normalization mean must be finite and std finite "
+                             "and > 0")
         cal = card["calibration"]
         self.temperature = float(cal["temperature"])
         self.decision = DecisionParams(**card["decision"])
         self.abstain_threshold = self.decision.threshold
         self.model_id = str(card["model_id"])
 
-    def stream(self) -> IntentStream:
-        return IntentStream(self)
+    def stream(self, backend: Backend = "auto") -> IntentStream:
+        return IntentStream(self, backend)
 
     def output(self, raw: dict[str, np.ndarray]) -> IntentOutput:
         return IntentOutput(
-            probs=_softmax(raw["op"] / self.temperature), target_probs=_softmax(raw["tgt"]),
+            probs=_softmax([a / self.temperature for a in np.asarray(raw["op"]).tolist()]),
+            target_probs=_softmax(np.asarray(raw["tgt"]).tolist()),
             direction=np.asarray(raw["dir"], dtype=float), magnitude=float(raw["mag"]),
             speed_scale=float(raw["spd"]), safety_margin=float(raw["saf"]))
 

@@ -6,17 +6,20 @@
 Uses the shipped model when present (else the same architecture with fresh weights: the
 cost does not depend on the weight values). Per-call latencies are timed one call at a time
 (perf_counter_ns), so p99 includes the scheduler noise a daemon would see; p50 is the
-typical cost. Nothing here is a test.
+typical cost. The numpy and the Rust kernel (when tatic_core has it) are timed alternately
+on the same inputs, so both see the same machine load. Nothing here is a test.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 TARGET_P99_MS = 0.3
+_LABEL = {"numpy": "numpy", "rust": "Rust"}
 
 
 def _kernel_and_dim() -> tuple[Any, int, str]:
@@ -48,23 +51,56 @@ def _percentiles(ns: list[int]) -> tuple[float, float]:
     return float(np.percentile(a, 50)), float(np.percentile(a, 99))
 
 
+def _interleaved(calls: list[Callable[[np.ndarray], Any]], inputs: list[np.ndarray]
+                 ) -> list[list[int]]:
+    """Per-call ns of each callable on its own inputs (row t of each: the same step in the
+    form that callable takes), alternating them step by step: on a loaded machine every
+    variant then sees the same load, so their rows compare."""
+    ns: list[list[int]] = [[] for _ in calls]
+    for t in range(len(inputs[0])):
+        for f, xs, out in zip(calls, inputs, ns, strict=True):
+            x = xs[t]
+            t0 = time.perf_counter_ns()
+            f(x)
+            out.append(time.perf_counter_ns() - t0)
+    return ns
+
+
 def run(steps: int = 3000, windows: int = 50, seed: int = 0) -> list[dict[str, Any]]:
+    from tatic.intent.stream import rust_available
+
     model, dim, mid = _kernel_and_dim()
     rng = np.random.default_rng(seed)
     xs = rng.normal(size=(steps, dim)) * model.std + model.mean
-    stream = model.stream()
-    for x in xs[:100]:  # warm-up
-        stream.step(x)
-    stream.reset()
-    ns = []
-    for x in xs:
-        t0 = time.perf_counter_ns()
-        stream.step(x)
-        ns.append(time.perf_counter_ns() - t0)
-    p50, p99 = _percentiles(ns)
-    rows = [{"name": "intent stream step (numpy, batch 1, incl. calibration)",
-             "p50_ms": p50, "p99_ms": p99, "target": f"p99 <= {TARGET_P99_MS} ms",
-             "met": p99 <= TARGET_P99_MS, "model": mid}]
+    zs = (xs - model.mean) / model.std  # standardized: float32 for numpy, float64 for Rust
+    backends = ["numpy"] + (["rust"] if rust_available() else [])
+    streams = [model.stream(backend=b) for b in backends]
+    kernels = [model.kernel.stream(backend=b) for b in backends]
+    raw_steps: list[Callable[[np.ndarray], Any]] = [k.step for k in kernels]
+    if rust_available():
+        # The bare extension call with a reused output buffer: the floor of the Rust path.
+        rust = kernels[-1].rust  # type: ignore[union-attr]
+        buf = np.empty(13, np.float32)
+        raw_steps[-1] = lambda z: rust.step(z, buf)
+    for s in streams:
+        for x in xs[:100]:  # warm-up
+            s.step(x)
+        s.reset()
+    rows = []
+    for b, ns in zip(backends, _interleaved([s.step for s in streams], [xs] * len(streams)),
+                     strict=True):
+        p50, p99 = _percentiles(ns)
+        rows.append({"name": f"intent stream step ({_LABEL[b]} kernel, batch 1, incl. "
+                             "calibration)",
+                     "p50_ms": p50, "p99_ms": p99, "target": f"p99 <= {TARGET_P99_MS} ms",
+                     "met": p99 <= TARGET_P99_MS, "model": mid})
+    raw_in = [zs.astype(np.float32) if b == "numpy" else zs for b in backends]
+    for b, ns in zip(backends, _interleaved(raw_steps, raw_in), strict=True):
+        p50, p99 = _percentiles(ns)
+        what = "Kernel stream" if b == "numpy" else "tatic_core.TcnStream, out= buffer"
+        rows.append({"name": f"TCN step alone ({_LABEL[b]}: {what}; standardized input)",
+                     "p50_ms": p50, "p99_ms": p99, "target": "reference", "met": None,
+                     "model": mid})
     t_win = model.spec.window
     win = xs[:t_win]
     ns = []

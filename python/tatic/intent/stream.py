@@ -1,17 +1,43 @@
-"""Numpy inference kernel for the TCN: the streaming step and the whole-sequence pass.
+"""Inference kernels for the TCN: the streaming step and the whole-sequence pass.
 
 Loads the BN-folded weights that `net.export_inference` writes (safetensors), so inference
 needs numpy only: no torch import, no GPU. The streaming path keeps, per convolution, a ring
 of its last (k-1) d + 1 inputs; its output at each step equals the whole-sequence causal pass
 (and the window pass over the last T = receptive-field steps), tested against torch.
+
+`Kernel.stream()` runs the step in Rust (`tatic_core.TcnStream`, one call per step) when the
+extension has it, else in numpy; `stream(backend="numpy")` forces the numpy reference. Both
+return the same dict of outputs and agree to float32 rounding (tests/test_intent_stream_rust.py).
 """
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from numpy.typing import NDArray
 
+try:
+    from tatic_core import TcnStream
+except ImportError:  # an extension built before the Rust kernel: numpy only
+    TcnStream = None  # type: ignore[assignment,misc]
+
 F32 = NDArray[np.float32]
+Backend = Literal["auto", "rust", "numpy"]
+
+# The Rust step's flat output (tatic_core::tcn::OUT_*): op logits, target logits, direction,
+# then magnitude, speed scale, safety margin.
+OUT_LEN = 13
+
+
+def rust_available() -> bool:
+    return TcnStream is not None
+
+
+def split_outputs(v: F32) -> dict[str, F32]:
+    """The flat (13,) output of `tatic_core.TcnStream.step` as the numpy kernel's dict."""
+    return {"op": v[0:5], "tgt": v[5:7], "dir": v[7:10], "mag": v[10], "spd": v[11],
+            "saf": v[12]}
 
 
 def _relu(x: F32) -> F32:
@@ -92,15 +118,33 @@ class Kernel:
             h = _relu(res + h)
         return self._heads(h)
 
-    def stream(self) -> StreamState:
-        return StreamState(self)
+    def stream(self, backend: Backend = "auto", mean: np.ndarray | None = None,
+               std: np.ndarray | None = None) -> StreamState | RustStreamState:
+        """Per-sequence state. With `mean` and `std`, `step` takes raw features and
+        standardises them first as `(x - mean) * (1 / std)` in float64, then float32.
+
+        backend "auto": Rust when `tatic_core.TcnStream` exists, else numpy; "rust" fails
+        without it; "numpy" is the reference implementation.
+        """
+        if backend not in ("auto", "rust", "numpy"):
+            raise ValueError(f"backend must be 'auto', 'rust' or 'numpy', got {backend!r}")
+        if backend == "numpy" or (backend == "auto" and TcnStream is None):
+            return StreamState(self, mean, std)
+        if TcnStream is None:
+            raise RuntimeError("backend='rust': this tatic_core has no TcnStream (rebuild it)")
+        return RustStreamState(self, mean, std)
 
 
 class StreamState:
     """Per-layer ring buffers: one `step` per semantic step, O(1) work per step."""
 
-    def __init__(self, kernel: Kernel) -> None:
+    def __init__(self, kernel: Kernel, mean: np.ndarray | None = None,
+                 std: np.ndarray | None = None) -> None:
         self.kern = kernel
+        if (mean is None) != (std is None):
+            raise ValueError("give both mean and std, or neither")
+        self._mean = None if mean is None else np.asarray(mean, dtype=float)
+        self._inv_std = None if std is None else 1.0 / np.asarray(std, dtype=float)
         self.reset()
 
     def reset(self) -> None:
@@ -116,6 +160,8 @@ class StreamState:
     def step(self, x: np.ndarray) -> dict[str, F32]:
         kern = self.kern
         w = kern.w
+        if self._mean is not None:
+            x = ((np.asarray(x, dtype=float) - self._mean) * self._inv_std).astype(np.float32)
         h = w["enc1.w"] @ np.asarray(x, dtype=np.float32) + w["enc1.b"]
         np.maximum(h, 0.0, out=h)
         h = w["enc2.w"] @ h + w["enc2.b"]
@@ -134,3 +180,25 @@ class StreamState:
             np.maximum(h, 0.0, out=h)
         self.steps += 1
         return kern.heads_step(h)
+
+
+class RustStreamState:
+    """`StreamState` with the step in Rust: same outputs (to float32 rounding), one call."""
+
+    def __init__(self, kernel: Kernel, mean: np.ndarray | None = None,
+                 std: np.ndarray | None = None) -> None:
+        if TcnStream is None:
+            raise RuntimeError("this tatic_core has no TcnStream (rebuild it)")
+        self.kern = kernel
+        self.rust = TcnStream(kernel.w, kernel.k, kernel.dilations, mean, std)
+
+    @property
+    def steps(self) -> int:
+        return self.rust.steps
+
+    def reset(self) -> None:
+        self.rust.reset()
+
+    def step(self, x: np.ndarray) -> dict[str, F32]:
+        # A fresh output array per step: callers may keep the returned dict's views.
+        return split_outputs(self.rust.step(x))
