@@ -62,7 +62,8 @@ def _ms(vals: list[float | None]) -> tuple[float | None, float | None]:
 def _fmt(mean: float | None, std: float | None) -> str:
     if mean is None:
         return "—"
-    return f"{mean:.3f}" if not std else f"{mean:.3f} ± {std:.3f}"
+    # A std that rounds to zero (the tree and linear fits do not depend on the seed) is none.
+    return f"{mean:.3f}" if not std or std < 5e-4 else f"{mean:.3f} ± {std:.3f}"
 
 
 def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None,
