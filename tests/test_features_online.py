@@ -55,6 +55,13 @@ def test_online_equals_offline_on_whole_episodes(episodes: list[Path],
         assert off.contact.any()
         names = list(spec.all_names)
         assert np.any(off.x_all[:, names.index("f_norm")] > 3.0)
+        # ... and so are the opt-in blocks: a link posterior that sums to one wherever a link
+        # is isolated, and running push statistics inside the contact episode.
+        post = off.x_all[:, [names.index(f"post_{j}") for j in range(7)]]
+        has = off.link >= 0
+        assert has.any() and np.allclose(post[has].sum(axis=1), 1.0, atol=1e-6)
+        assert np.all(post[~has] == 0.0)
+        assert np.any(off.x_all[:, names.index("acc_max_f_norm")] > 3.0)
 
 
 def test_features_use_no_ground_truth(episodes: list[Path], tmp_path: Path) -> None:

@@ -377,7 +377,8 @@ class Daemon:
             self.emit("resume", "stop", np.eye(len(OPERATORS))[3], {}, None, 0,
                       1e3 * (time.monotonic() - t_in))
         inp = self.sampler.push(stamp, np.asarray(rec["q"]), np.asarray(r.tau_ext),
-                                bool(r.contact), int(r.link), np.asarray(rec["v_ref"]))
+                                bool(r.contact), int(r.link), np.asarray(rec["v_ref"]),
+                                np.asarray(r.posterior))
         if inp is not None:
             if time.monotonic() - t_in > self.stride / 1000.0 and not self.lockstep:
                 self.c.late += 1

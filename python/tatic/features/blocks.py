@@ -28,14 +28,26 @@ def _cos(a: Array, b: Array) -> Array:
     return np.sum(a * b, axis=-1)
 
 
+def posterior_or_zeros(posterior: Array | None, n_links: int) -> Array:
+    """The estimator's link posterior as a (n_links,) float array; zeros when it has none."""
+    if posterior is None:
+        return np.zeros(n_links)
+    p = np.asarray(posterior, dtype=float).reshape(-1)
+    if p.size != n_links:
+        raise ValueError(f"link posterior has {p.size} entries, the feature spec {n_links}")
+    return p
+
+
 def compute(spec: FeatureSpec, E: Array, v_ref: Array, p_ee: Array, force: Array,
             point: Array, link: NDArray[np.int64], s: Array, q_bit: Array,
-            hw_centre: Array, hw_radius: float, goals: Array) -> Array:
+            hw_centre: Array, hw_radius: float, goals: Array,
+            posterior: Array | None = None) -> Array:
     """All features of `spec.representation` (spec.all_names order), shape (..., D_all).
 
     E (...,3,3) canonical frame; v_ref, p_ee, force (world, N), point (world contact point)
     (...,3); link (...) int, -1 without an isolated contact; s (...) on-link position;
-    q_bit (...) query context; hw_centre (3,), hw_radius, goals (2,3) from the task.
+    q_bit (...) query context; hw_centre (3,), hw_radius, goals (2,3) from the task;
+    posterior (...,L) the estimator's link posterior (zeros without an isolated contact).
     """
     has = link >= 0
     v_mag = np.linalg.norm(v_ref, axis=-1)
@@ -60,4 +72,7 @@ def compute(spec: FeatureSpec, E: Array, v_ref: Array, p_ee: Array, force: Array
              (a0 - a1)[..., None], np.asarray(q_bit, dtype=float)[..., None]]
     onehot = (link[..., None] == np.arange(spec.n_links)).astype(float)
     cols += [onehot, np.where(has, s, 0.0)[..., None]]
+    post = np.zeros(link.shape + (spec.n_links,)) if posterior is None else \
+        np.where(has[..., None], posterior, 0.0)
+    cols += [post]
     return np.concatenate(cols, axis=-1)

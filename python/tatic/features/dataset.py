@@ -63,7 +63,7 @@ def read_recording(path: str | Path) -> Recording:
                          v_ref=f["reference/v_ref"][:].astype(float), ctx=ctx)
 
 
-def _stack(inputs: list[SemanticInput]) -> dict[str, Array]:
+def _stack(inputs: list[SemanticInput], n_links: int) -> dict[str, Array]:
     return {
         "stamp": np.array([i.stamp for i in inputs]),
         "p_ee": np.array([i.p_ee for i in inputs]),
@@ -74,18 +74,21 @@ def _stack(inputs: list[SemanticInput]) -> dict[str, Array]:
         "s": np.array([i.s for i in inputs]),
         "force": np.array([i.force for i in inputs]),
         "point": np.array([i.point for i in inputs]),
+        "posterior": np.array([blocks.posterior_or_zeros(i.link_posterior, n_links)
+                               for i in inputs]).reshape(len(inputs), n_links),
     }
 
 
 def features_from_inputs(spec: FeatureSpec, inputs: list[SemanticInput], ctx: TaskContext
                          ) -> EpisodeFeatures:
     """Batch form of OnlineFeatures over a whole sequence of semantic inputs."""
-    a = _stack(inputs)
+    a = _stack(inputs, spec.n_links)
     E = frames(a["v_ref"], a["R_ee"], spec.canonical)
     mon = QueryMonitor(spec.query)
     q = np.array([mon.step(ctx.admissible, ctx.costs) for _ in inputs], dtype=np.int64)
     x_base = blocks.compute(spec, E, a["v_ref"], a["p_ee"], a["force"], a["point"], a["link"],
-                            a["s"], q.astype(float), ctx.hw_centre, ctx.hw_radius, ctx.goals)
+                            a["s"], q.astype(float), ctx.hw_centre, ctx.hw_radius, ctx.goals,
+                            a["posterior"])
     x_all = with_acc(spec, x_base, a["contact"])
     return EpisodeFeatures(x_all=x_all, E=E, q=q, contact=a["contact"], link=a["link"],
                            stamp=a["stamp"])
@@ -120,7 +123,7 @@ def episode_features_online(rec: Recording, spec: FeatureSpec, robot: Any,
     for k in range(rec.q.shape[0]):
         r = est.step(rec.q[k], rec.qd[k], rec.tau[k])
         inp = sampler.push(float(rec.t[k]), rec.q[k], np.asarray(r.tau_ext), bool(r.contact),
-                           int(r.link), rec.v_ref[k])
+                           int(r.link), rec.v_ref[k], np.asarray(r.posterior))
         if inp is None:
             continue
         fs = feats.step(inp, rec.ctx)

@@ -60,17 +60,22 @@ def fit_kwargs(est_config: dict[str, Any]) -> dict[str, Any]:
 
 def window_input(robot: Any, fit_kw: dict[str, Any], stamp: float, q: Array, tau_ext: Array,
                  contact: NDArray[np.bool_], link: NDArray[np.int64],
-                 v_ref: Array) -> SemanticInput:
-    """One semantic window's estimate; q, tau_ext (S,7), contact, link (S,), v_ref (3,)."""
+                 v_ref: Array, posterior: Array | None = None) -> SemanticInput:
+    """One semantic window's estimate; q, tau_ext (S,7), contact, link (S,), v_ref (3,);
+    posterior (S,n): the estimator's link posterior per sample, if it has one (the input
+    carries the row of the sample the link was taken from)."""
     import tatic_core as tc
 
     r_ee, p_ee = tcp_pose(robot, q[-1])
     in_contact = bool(np.any(contact))
     lk = -1
+    post = None
     if in_contact:
         valid = np.flatnonzero((link >= 0) & contact)
         if valid.size:
             lk = int(link[valid[-1]])
+            if posterior is not None:
+                post = np.array(posterior[valid[-1]], dtype=float)
     force = np.zeros(3)
     point = np.zeros(3)
     s = 0.0
@@ -80,7 +85,8 @@ def window_input(robot: Any, fit_kw: dict[str, Any], stamp: float, q: Array, tau
         point = np.asarray(fit["point"], dtype=float)
         s = float(fit["s"])
     return SemanticInput(stamp=stamp, p_ee=p_ee, R_ee=r_ee, v_ref=np.asarray(v_ref, float),
-                         contact=in_contact, link=lk, s=s, force=force, point=point)
+                         contact=in_contact, link=lk, s=s, force=force, point=point,
+                         link_posterior=post)
 
 
 class SemanticSampler:
@@ -94,6 +100,8 @@ class SemanticSampler:
 
     def reset(self) -> None:
         n = self.robot.dof
+        self._post = np.zeros((self.stride, n))
+        self._has_post = False
         self._q = np.zeros((self.stride, n))
         self._tau = np.zeros((self.stride, n))
         self._c = np.zeros(self.stride, bool)
@@ -101,15 +109,19 @@ class SemanticSampler:
         self._i = 0
 
     def push(self, stamp: float, q: Array, tau_ext: Array, contact: bool, link: int,
-             v_ref: Array) -> SemanticInput | None:
+             v_ref: Array, posterior: Array | None = None) -> SemanticInput | None:
         i = self._i
         self._q[i], self._tau[i], self._c[i], self._l[i] = q, tau_ext, contact, link
+        if posterior is not None:
+            self._post[i] = posterior
+            self._has_post = True
         self._i += 1
         if self._i < self.stride:
             return None
         self._i = 0
         return window_input(self.robot, self._kw, stamp, self._q.copy(), self._tau.copy(),
-                            self._c.copy(), self._l.copy(), v_ref)
+                            self._c.copy(), self._l.copy(), v_ref,
+                            self._post if self._has_post else None)
 
 
 def batch_inputs(robot: Any, est_config: dict[str, Any], t: Array, q: Array,
@@ -119,10 +131,11 @@ def batch_inputs(robot: Any, est_config: dict[str, Any], t: Array, q: Array,
     contact = np.asarray(est_out["contact"]).astype(bool)
     link = np.asarray(est_out["link"]).astype(np.int64)
     tau_ext = np.asarray(est_out["tau_ext"])
+    post = np.asarray(est_out["posterior"]) if "posterior" in est_out else None
     out = []
     for k in range(q.shape[0] // stride):
         w = slice(k * stride, (k + 1) * stride)
         last = (k + 1) * stride - 1
         out.append(window_input(robot, kw, float(t[last]), q[w], tau_ext[w], contact[w],
-                                link[w], v_ref[last]))
+                                link[w], v_ref[last], None if post is None else post[w]))
     return out

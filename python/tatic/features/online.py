@@ -93,6 +93,7 @@ class OnlineFeatures:
             np.asarray(inp.link if inp.contact else -1, dtype=np.int64),
             np.asarray(inp.s, float), np.asarray(q, float),
             np.asarray(ctx.hw_centre, float), float(ctx.hw_radius),
-            np.asarray(ctx.goals, float))
+            np.asarray(ctx.goals, float),
+            blocks.posterior_or_zeros(inp.link_posterior, self.spec.n_links))
         x_all = np.concatenate([x_base, self._acc.step(x_base, inp.contact)])
         return FeatureStep(x=x_all[self._cols], E=E, q=q, x_all=x_all)

@@ -18,9 +18,12 @@ from tatic.features.canonical import CanonicalParams
 N_LINKS = 7
 REPRESENTATIONS = ("canonical", "world")
 PAPER_BLOCKS = ("kin", "ws", "alg", "ctx", "loc")  # Eq. 17
-# "acc" (beyond the paper): running statistics of the push since its detected onset
-# (tatic.features.accumulate). Computed from the other blocks, so it always comes last.
-BLOCKS = PAPER_BLOCKS + ("acc",)
+# Beyond the paper, opt-in: "post", the estimator's link posterior (the richer localization
+# the issue allows; zeros without an isolated contact); "acc", running statistics of the push
+# since its detected onset (tatic.features.accumulate), computed from the stateless blocks,
+# so it always comes last.
+STATELESS_BLOCKS = PAPER_BLOCKS + ("post",)
+BLOCKS = STATELESS_BLOCKS + ("acc",)
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,7 @@ def _block_names(representation: str, n_links: int) -> dict[str, tuple[str, ...]
         "alg": ("a_esc", "a_0", "a_1", "delta_a"),
         "ctx": ("q",),
         "loc": tuple(f"link_{j}" for j in range(n_links)) + ("s",),
+        "post": tuple(f"post_{j}" for j in range(n_links)),
         "acc": accumulate.names(representation),
     }
 
@@ -82,9 +86,9 @@ class FeatureSpec:
 
     @property
     def base_names(self) -> tuple[str, ...]:
-        """The stateless blocks' features (Eq. 17), the input of the acc block."""
+        """The stateless blocks' features (Eq. 17 and post), the input of the acc block."""
         b = _block_names(self.representation, self.n_links)
-        return tuple(n for blk in PAPER_BLOCKS for n in b[blk])
+        return tuple(n for blk in STATELESS_BLOCKS for n in b[blk])
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -104,8 +108,10 @@ class FeatureSpec:
 
     @property
     def loc_columns(self) -> list[int]:
-        """Indices (within `names`) of the localization subvector [j, s] (dropped out jointly)."""
-        return [i for i, n in enumerate(self.names) if n.startswith("link_") or n == "s"]
+        """Indices (within `names`) of the localization subvector [j, s] and, when selected, the
+        link posterior (dropped out jointly)."""
+        return [i for i, n in enumerate(self.names)
+                if n.startswith(("link_", "post_")) or n == "s"]
 
     def with_(self, **changes: Any) -> FeatureSpec:
         return dataclasses.replace(self, **changes)
