@@ -167,18 +167,30 @@ def test_reproduce_runs_every_table_row_in_parallel_workers(trained: dict[str, P
     out = trained["root"] / "reproduce"
     assert main(["reproduce", "--out", str(out), "--id-data", str(trained["data"]),
                  "--ood-data", str(trained["data"]), "--quick", "--config",
-                 str(trained["root"] / "train.toml"), "--jobs", "2"]) == 0
+                 str(trained["root"] / "train.toml"), "--jobs", "2",
+                 "--extra-data", f"again={trained['data']}"]) == 0
     rep = json.loads((out / "reproduce.json").read_text())
     assert rep["schema"] == "tatic.reproduce/1" and rep["simulated"] is True
     expected = {"full", "kin", "kin+ws", "kin+ws+alg", "world", "world+se2", "full+acc"}
     assert set(rep["tcn"]) == expected
     for name, rows in rep["tcn"].items():
         assert len(rows) == 1 and rows[0]["seed"] == 0, name
-        for split in ("train", "test", "ood"):
+        for split in ("train", "test", "ood", "again"):
             assert 0.0 <= rows[0][split]["macro_f1"] <= 1.0, (name, split)
         # Each row is its own trained model, written where the report says.
         assert Path(rows[0]["model"]).with_suffix(".json").is_file()
     assert set(rep["baselines"]) == {"trees", "mlp", "lin"}
+    assert all("again" in rep["baselines"][k][0] for k in rep["baselines"])
     md = (out / "tables.md").read_text()
-    for heading in ("Table I", "Table II", "Table III", "Table IV", "full+acc", "trees"):
+    for heading in ("Table I", "Table II", "Table III", "Table IV", "full+acc", "trees",
+                    "Every split", "| again |"):
         assert heading in md
+
+
+def test_reproduce_refuses_a_bad_extra_dataset(trained: dict[str, Path],
+                                               capsys: pytest.CaptureFixture) -> None:
+    out = trained["root"] / "reproduce-bad"
+    assert main(["reproduce", "--out", str(out), "--extra-data", "nodir"]) == 2
+    assert main(["reproduce", "--out", str(out), "--extra-data",
+                 f"x={trained['root'] / 'missing'}"]) == 2
+    assert not (out / "reproduce.json").exists()

@@ -67,6 +67,18 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _named_dirs(items: list[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, d = item.partition("=")
+        if not sep or not name or not d:
+            raise TaticError(f"--extra-data wants NAME=DIR, got {item!r}")
+        if not (Path(d) / "manifest.json").is_file():
+            raise TaticError(f"--extra-data {name}: {d} is not a dataset (no manifest.json)")
+        out[name] = d
+    return out
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from tatic.intent.reproduce import reproduce
     from tatic.intent.train import load_config
@@ -75,7 +87,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     reproduce(Path(args.out), id_data=args.id_data, ood_data=args.ood_data,
               persons_data=args.persons_data, quick=args.quick, seeds=args.seeds,
               est_config=_est_config(args.estimator_config), train_config=cfg,
-              jobs=args.jobs if args.jobs is not None else min(2, os.cpu_count() or 1))
+              jobs=args.jobs if args.jobs is not None else min(2, os.cpu_count() or 1),
+              extra_data=_named_dirs(args.extra_data or []))
     return 0
 
 
@@ -107,6 +120,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--persons-data", help="new-persons dataset (optional)")
     p.add_argument("--quick", action="store_true", help="one seed, fewer epochs (<= 10 min)")
     p.add_argument("--seeds", type=int, default=3, help="seeds per configuration (full mode)")
+    p.add_argument("--extra-data", action="append", metavar="NAME=DIR",
+                   help="one more dataset every model is scored on (all its episodes), e.g. "
+                   "fresh_id=F/id; repeatable")
     p.add_argument("--jobs", type=int, help="trainings run in parallel processes, one thread "
                    "each (default: min(2, CPU count))")
     p.add_argument("--config", help="TOML [train] table for every model (replaces the "

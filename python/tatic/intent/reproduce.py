@@ -1,6 +1,7 @@
 """`tatic reproduce`: the paper's Tables I-IV on tatic's simulated benchmark, end to end.
 
-    tatic reproduce [--out DIR] [--id-data D] [--ood-data D] [--persons-data D] [--quick]
+    tatic reproduce [--out DIR] [--id-data D] [--ood-data D] [--persons-data D]
+                    [--extra-data NAME=DIR ...] [--quick] [--seeds N] [--jobs N]
 
 Without data directories it generates the default ID and OOD splits into OUT/data (through
 the `tatic dataset generate` command, so this runtime module never imports the simulator).
@@ -23,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from tatic.errors import TaticError
 from tatic.features.spec import FeatureSpec
 from tatic.intent.data import load_table
 
@@ -69,7 +71,7 @@ def _fmt(mean: float | None, std: float | None) -> str:
 def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None,
               persons_data: str | None = None, quick: bool = False, seeds: int = 3,
               est_config: dict[str, Any] | None = None, train_config: Any = None,
-              jobs: int = 1) -> dict[str, Any]:
+              jobs: int = 1, extra_data: dict[str, str] | None = None) -> dict[str, Any]:
     from tatic.features.estimated import default_estimator_config
     from tatic.intent import baselines
     from tatic.intent.evaluate import per_class
@@ -82,6 +84,10 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
     ood_dir = Path(ood_data) if ood_data else _generate("ood", out / "data" / "ood")
     pers_dir = Path(persons_data) if persons_data else None
     seed_list = [0] if quick else list(range(seeds))
+    extras = dict(extra_data or {})
+    clash = set(extras) & {"train", "test", "ood", "persons", "id"}
+    if clash:
+        raise TaticError(f"--extra-data names {sorted(clash)} are taken by the standard splits")
     base = train_config if train_config is not None else TrainConfig()
     if quick and train_config is None:
         base = replace(base, epochs=8, patience=8, max_steps=48)
@@ -91,6 +97,8 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
         tables[rep] = {"id": load_table(id_dir, spec, est), "ood": load_table(ood_dir, spec, est)}
         if pers_dir is not None:
             tables[rep]["persons"] = load_table(pers_dir, spec, est)
+        for name, d in extras.items():  # also fills the cache the workers read
+            tables[rep][name] = load_table(d, spec, est)
     configs = [("full", base)] + [(k, replace(base, blocks=v)) for k, v in ABLATION.items()] + \
         [("world", replace(base, representation="world")),
          ("world+se2", replace(base, representation="world", augment_se2=True))]
@@ -99,7 +107,7 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
     jobs_list = [(name, replace(cfg, seed=seed), str(out / "models" / f"{name}-s{seed}"))
                  for name, cfg in configs for seed in seed_list]
     data_dirs = {"id": str(id_dir), "ood": str(ood_dir),
-                 **({"persons": str(pers_dir)} if pers_dir is not None else {})}
+                 **({"persons": str(pers_dir)} if pers_dir is not None else {}), **extras}
     runs: dict[str, list[dict[str, Any]]] = {}
     print(f"[reproduce] {len(jobs_list)} TCN trainings on {jobs} process(es)", file=sys.stderr,
           flush=True)
@@ -140,7 +148,8 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
                     *((("persons", tabs["persons"],
                         np.flatnonzero(tabs["persons"].part == "test")
                         if (tabs["persons"].part == "test").any()
-                        else np.arange(len(tabs["persons"]))),) if "persons" in tabs else ())):
+                        else np.arange(len(tabs["persons"]))),) if "persons" in tabs else ()),
+                    *((name, tabs[name], np.arange(len(tabs[name]))) for name in extras)):
                 pred = baselines.classify(tab, idx, spec, m, h)
                 row[split] = {"macro_f1": per_class(pred, tab.op[idx])["macro_f1"]}
             if kind == "trees":
@@ -149,7 +158,7 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
             base_rows.setdefault(kind, []).append(row)
     result = {"schema": "tatic.reproduce/1", "simulated": True, "quick": quick,
               "seeds": seed_list, "id_data": str(id_dir), "ood_data": str(ood_dir),
-              "persons_data": str(pers_dir) if pers_dir else None,
+              "persons_data": str(pers_dir) if pers_dir else None, "extra_data": extras,
               "train_config": {"epochs": base.epochs, "patience": base.patience,
                                "max_steps": base.max_steps},
               "tcn": runs, "baselines": base_rows, "paper": PAPER,
@@ -178,8 +187,10 @@ def _train_and_score(cfg: Any, path: str, data_dirs: dict[str, str], est: dict[s
     train(data_dirs["id"], path, cfg, est, tab=tabs["id"], progress=False)
     model = load(path)
     row: dict[str, Any] = {"seed": cfg.seed, "model": path}
+    standard = {"id", "ood", "persons"}
     for split, key, subset in (("train", "id", "train"), ("test", "id", "test"),
-                               ("ood", "ood", "test"), ("persons", "persons", "test")):
+                               ("ood", "ood", "test"), ("persons", "persons", "test"),
+                               *((k, k, "all") for k in data_dirs if k not in standard)):
         if key not in tabs:
             continue
         res = evaluate(model, None, est, subset=subset, progress=False, tab=tabs[key])
@@ -267,6 +278,20 @@ def render(r: dict[str, Any]) -> str:
     if any("persons" in x for x in full):
         lines += ["", f"New-persons split: TCN {_fmt(*_get(full, 'persons', 'macro_f1'))}, "
                       f"trees {_fmt(*_get(bl['trees'], 'persons', 'macro_f1'))}."]
+    splits = ["test", "ood"] + (["persons"] if any("persons" in x for x in full) else []) + \
+        list(r.get("extra_data") or {})
+    lines += ["", "## Every split (episode macro-F1)", "",
+              "`test`: the ID test split; `ood`, `persons`: those splits' test episodes (all "
+              "if they have no test part); extra sets (`--extra-data`): all their episodes.",
+              "", "| model | " + " | ".join(splits) + " |",
+              "|---|" + "---|" * len(splits)]
+    for name in ("full", "kin", "kin+ws", "kin+ws+alg", "world", "world+se2", "full+acc"):
+        if tcn.get(name):
+            lines.append(f"| TCN {name} | " + " | ".join(
+                _fmt(*_get(tcn[name], sp, "macro_f1")) for sp in splits) + " |")
+    for kind in ("trees", "mlp", "lin"):
+        lines.append(f"| {kind} (canonical summaries) | " + " | ".join(
+            _fmt(*_get(bl[kind], sp, "macro_f1")) for sp in splits) + " |")
     lines += ["", "## Table IV: regression (ID test)", "",
               "| target | mean | lin | mlp | trees | TCN GT-filt | TCN E2E | paper [mean / lin / "
               "mlp / GT / E2E] |", "|---|---|---|---|---|---|---|---|"]
