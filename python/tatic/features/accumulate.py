@@ -1,14 +1,14 @@
 """The contact-episode block "acc": running statistics of the push since its detected onset.
 
-Beyond the paper's Eq. 17. The paper's blocks are instantaneous; the network must integrate
-them over the push itself. On tatic's benchmark (about 350 training pushes) the TCN learns
-that integration poorly, while summary statistics over the push (what the gradient-boosted
-trees baseline is given) separate Slow from Stop and Guide from Yield better. This block
-hands the network those statistics causally: at each semantic step, over the steps since the
-contact episode's detected onset (the `ContactSegmenter`'s, so the same episodes the daemon
-and the evaluation use), the elapsed time, the running mean of the force direction and of
-the alignment / workspace cues, and the running mean, standard deviation and maximum of the
-force magnitude. Outside a contact episode it reads zeros.
+Beyond the paper's Eq. 17, and opt-in. The paper's blocks are instantaneous; the network
+must integrate them over the push itself, while the gradient-boosted-trees baseline is given
+summary statistics of the push and beats the TCN on benchmark v2. This block hands the
+network those statistics causally (on v2 it did not close the gap: docs/results.md). At each
+semantic step, over the steps since the contact episode's detected onset (the
+`ContactSegmenter`'s, so the same episodes the daemon and the evaluation use): the elapsed
+time, the running mean of the force direction and of the alignment / workspace cues, and the
+running mean, standard deviation and maximum of the force magnitude. Outside a contact
+episode it reads zeros.
 
 One stateful implementation (`Accumulator.step`) serves the daemon; the offline form
 (`batch`) runs the very same steps over a recorded stream, so online == offline exactly.
