@@ -9,26 +9,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from intent_nets import D, random_net
 
 from tatic.intent.net import IntentTCN, MaskedBatchNorm, NetConfig, export_inference
 from tatic.intent.stream import Kernel
 
 ATOL = 2e-5
-D = 19
 
 
 def _net(seed: int = 0, channels: int = 128) -> IntentTCN:
-    torch.manual_seed(seed)
-    net = IntentTCN(NetConfig(d_in=D, channels=channels, loc_columns=tuple(range(11, 19))))
-    # Non-trivial frozen BN statistics, so folding BN into the weights is really exercised.
-    with torch.no_grad():
-        for m in net.modules():
-            if isinstance(m, MaskedBatchNorm):
-                m.running_mean.uniform_(-0.5, 0.5)
-                m.running_var.uniform_(0.5, 2.0)
-                m.weight.uniform_(0.5, 1.5)
-                m.bias.uniform_(-0.2, 0.2)
-    return net.eval()
+    return random_net(seed, channels)
 
 
 def _torch_out(net: IntentTCN, x: np.ndarray) -> dict[str, np.ndarray]:

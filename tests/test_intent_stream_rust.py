@@ -13,29 +13,19 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from intent_nets import D, random_net
 
 import tatic_core as tc
 from tatic.intent import load
-from tatic.intent.net import IntentTCN, MaskedBatchNorm, NetConfig, export_inference
+from tatic.intent.net import IntentTCN, export_inference
 from tatic.intent.stream import Kernel, RustStreamState, StreamState, split_outputs
 
 ATOL = 1e-5
 KEYS = ("op", "tgt", "dir", "mag", "spd", "saf")
-D = 19
 
 
 def _random_kernel(seed: int = 0) -> tuple[IntentTCN, Kernel]:
-    torch.manual_seed(seed)
-    net = IntentTCN(NetConfig(d_in=D, loc_columns=tuple(range(11, 19))))
-    # Non-trivial frozen BN statistics: the folded weights are not the raw ones.
-    with torch.no_grad():
-        for m in net.modules():
-            if isinstance(m, MaskedBatchNorm):
-                m.running_mean.uniform_(-0.5, 0.5)
-                m.running_var.uniform_(0.5, 2.0)
-                m.weight.uniform_(0.5, 1.5)
-                m.bias.uniform_(-0.2, 0.2)
-    net.eval()
+    net = random_net(seed)
     w = {k: v.numpy() for k, v in export_inference(net).items()}
     return net, Kernel(w, net.cfg.kernel, net.cfg.dilations)
 
