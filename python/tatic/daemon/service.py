@@ -378,7 +378,8 @@ class Daemon:
                       1e3 * (time.monotonic() - t_in))
         inp = self.sampler.push(stamp, np.asarray(rec["q"]), np.asarray(r.tau_ext),
                                 bool(r.contact), int(r.link), np.asarray(rec["v_ref"]),
-                                np.asarray(r.posterior))
+                                # read only for isolated samples: no copy in free motion
+                                np.asarray(r.posterior) if r.contact and r.link >= 0 else None)
         if inp is not None:
             if time.monotonic() - t_in > self.stride / 1000.0 and not self.lockstep:
                 self.c.late += 1

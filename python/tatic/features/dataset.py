@@ -123,7 +123,8 @@ def episode_features_online(rec: Recording, spec: FeatureSpec, robot: Any,
     for k in range(rec.q.shape[0]):
         r = est.step(rec.q[k], rec.qd[k], rec.tau[k])
         inp = sampler.push(float(rec.t[k]), rec.q[k], np.asarray(r.tau_ext), bool(r.contact),
-                           int(r.link), rec.v_ref[k], np.asarray(r.posterior))
+                           int(r.link), rec.v_ref[k],
+                           np.asarray(r.posterior) if r.contact and r.link >= 0 else None)
         if inp is None:
             continue
         fs = feats.step(inp, rec.ctx)

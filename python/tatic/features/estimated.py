@@ -112,7 +112,7 @@ class SemanticSampler:
              v_ref: Array, posterior: Array | None = None) -> SemanticInput | None:
         i = self._i
         self._q[i], self._tau[i], self._c[i], self._l[i] = q, tau_ext, contact, link
-        if posterior is not None:
+        if posterior is not None and contact and link >= 0:  # the only rows window_input reads
             self._post[i] = posterior
             self._has_post = True
         self._i += 1
