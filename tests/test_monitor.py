@@ -66,3 +66,21 @@ def test_bad_params_and_shapes() -> None:
         monitor.softmin([1.0, 2.0, 3.0], [1, 1], 0.1)
     with pytest.raises(ValueError):
         monitor.query_sequence([[1, 1]], [[0.1, 0.2], [0.1, 0.2]])
+
+
+def test_query_sequence_equals_the_streaming_monitor_on_piecewise_constant_states():
+    # The batch form evaluates q~ once per run of identical planner states; it must give
+    # exactly what stepping QueryMonitor sample by sample gives, switches and hysteresis too.
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        n = int(rng.integers(1, 300))
+        chi, costs = np.ones((n, 2), int), np.ones((n, 2))
+        k = 0
+        while k < n:
+            m = int(rng.integers(1, 40))
+            chi[k:k + m] = rng.integers(0, 2, 2)
+            costs[k:k + m] = rng.uniform(0, 1, 2) * rng.integers(0, 2)
+            k += m
+        mon = monitor.QueryMonitor()
+        ref = [mon.step(chi[t], costs[t]) for t in range(n)]
+        assert monitor.query_sequence(chi, costs).tolist() == ref

@@ -133,5 +133,26 @@ def query_sequence(chi: ArrayLike, costs: ArrayLike,
     c = np.asarray(costs, float)
     if a.ndim != 2 or a.shape[1] != 2 or c.shape != a.shape:
         raise ValueError("query_sequence needs (T, 2) admissibility and (T, 2) costs")
-    mon = QueryMonitor(params)
-    return np.array([mon.step(a[t], c[t]) for t in range(a.shape[0])], np.int8)
+    p = params or MonitorParams()
+    n = a.shape[0]
+    out = np.empty(n, np.int8)
+    if n == 0:
+        return out
+    # The planner state changes rarely, so q~ is evaluated once per run of identical rows;
+    # only the scalar smoother runs per sample (the same arithmetic as QueryMonitor.step).
+    change = np.flatnonzero(np.any(a[1:] != a[:-1], axis=1) | np.any(c[1:] != c[:-1], axis=1))
+    starts = np.concatenate(([0], change + 1))
+    q_raw = np.empty(n, np.int8)
+    for i, k in enumerate(starts):
+        end = starts[i + 1] if i + 1 < starts.size else n
+        q_raw[k:end] = evaluate(a[k], c[k], p).q_raw
+    s, q = float(q_raw[0]), int(q_raw[0])
+    out[0] = q
+    for t in range(1, n):
+        s += p.smoothing * (int(q_raw[t]) - s)
+        if s >= p.on:
+            q = 1
+        elif s <= p.off:
+            q = 0
+        out[t] = q
+    return out

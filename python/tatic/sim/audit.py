@@ -26,6 +26,11 @@ from tatic.taxonomy import OPERATORS
 
 Array = NDArray[np.float64]
 BLOCKS = ("kin", "ws", "alg", "ctx", "loc")
+EARLY_S = 0.3  # the early-decision window of the Slow / Stop target
+# Context alone, with no push at all: where and when the arm is touched and the task state.
+CONTEXT_ONLY = ("d_hw", "q", "u", "n_adm", "phase_onset", "v_onset") + tuple(
+    f"link{j}" for j in range(7)) + ("s",)
+WORLD_DIRS = ("f_w_x", "f_w_y", "f_w_z", "v_w_x", "v_w_y", "v_w_z")
 KIN = ("v_onset", "v_peak", "f_loc_x", "f_loc_y", "f_loc_z", "peak_force", "mean_force",
        "rise50", "t_peak", "fall50", "duration")
 KIN_WORLD = ("v_onset", "v_peak", "f_w_x", "f_w_y", "f_w_z", "v_w_x", "v_w_y", "v_w_z",
@@ -63,22 +68,34 @@ def episode_features(path: Path) -> dict[str, Any]:
         pl = dict(f["planner"].attrs)
         meta = {
             "name": str(f.attrs["name"]), "trajectory": int(f.attrs["trajectory"]),
+            "u": float(pl.get("ambiguity", 0.0)),
+            "n_adm": float(sum(int(a) for a in pl.get("admissible", [1, 1]))),
+            "context_near": int(tr.attrs.get("context_near", -1)),
+            "context_late": int(tr.attrs.get("context_late", -1)),
             "operator": str(tr.attrs["operator"]), "target": int(tr.attrs["target"]),
             "link": int(tr.attrs["link"]), "s": float(tr.attrs["s"]),
             "person": int(tr.attrs["person"]),
             "preferred": int(pl.get("preferred", pl.get("committed", 0))),
             "capsule_gap": float(tr.attrs.get("capsule_gap", float("nan"))),
         }
-        return features_from_arrays(
-            meta, force=tr["force"][on:off].astype(float),
-            point=tr["point"][on:off].astype(float), dt=float(f.attrs["dt"]),
-            v_ref=f["reference/v_ref"][on:off].astype(float),
-            sigma_on=float(f["reference/sigma"][on]), ee=f["ee/pos"][on:off].astype(float),
-            frames=f["canonical/E"][:], stride=int(idx[1]) if idx.shape[0] > 1 else 20,
-            onset=on, goals=f["layout/goals"][:], o_hw=f["layout/hw_centre"][:],
-            r_hw=float(f["layout"].attrs["hw_radius"]),
-            q=int(f["planner/q"][on]) if "planner/q" in f else int(pl["query"]),
-            active=tr["force_active"][on:off])
+        dt = float(f.attrs["dt"])
+        arrays = {"force": tr["force"][on:off].astype(float),
+                  "point": tr["point"][on:off].astype(float),
+                  "v_ref": f["reference/v_ref"][on:off].astype(float),
+                  "ee": f["ee/pos"][on:off].astype(float),
+                  "active": tr["force_active"][on:off]}
+        common = dict(dt=dt, sigma_on=float(f["reference/sigma"][on]),
+                      frames=f["canonical/E"][:], stride=int(idx[1]) if idx.shape[0] > 1 else 20,
+                      onset=on, goals=f["layout/goals"][:], o_hw=f["layout/hw_centre"][:],
+                      r_hw=float(f["layout"].attrs["hw_radius"]),
+                      q=int(f["planner/q"][on]) if "planner/q" in f else int(pl["query"]))
+        row = features_from_arrays(meta, **arrays, **common)
+        # The same cues from the first EARLY_S of the push only: what a decision that must be
+        # taken early (a Stop) can see.
+        k = max(2, round(EARLY_S / dt))
+        row["early"] = features_from_arrays(dict(meta), **{a: v[:k] for a, v in arrays.items()},
+                                            **common)
+        return row
 
 
 def features_from_arrays(meta: dict[str, Any], *, force: Array, point: Array, dt: float,
@@ -180,7 +197,9 @@ def _macro_f1(y: NDArray[np.int64], p: NDArray[np.int64]) -> tuple[float, list[f
 
 
 def _cv_predict(x: Array, y: NDArray[np.int64], groups: NDArray[np.int64], folds: int,
-                seed: int) -> NDArray[np.int64]:
+                seed: int, learner: Any = None) -> NDArray[np.int64]:
+    from sklearn.base import clone
+
     uniq = np.unique(groups)
     perm = np.random.default_rng(seed).permutation(uniq)
     fold_of = {int(g): i % folds for i, g in enumerate(perm)}
@@ -190,7 +209,8 @@ def _cv_predict(x: Array, y: NDArray[np.int64], groups: NDArray[np.int64], folds
         tr, te = fid != k, fid == k
         if not te.any():
             continue
-        pred[te] = _learner(seed).fit(x[tr], y[tr]).predict(x[te])
+        est = _learner(seed) if learner is None else clone(learner)
+        pred[te] = est.fit(x[tr], y[tr]).predict(x[te])
     return pred
 
 
@@ -218,6 +238,129 @@ def ablation(rows: list[dict[str, Any]], ood: list[dict[str, Any]] | None, folds
                 po = model.predict(_matrix(ood, cols))
                 res["ood_f1"], res["ood_per_class"] = _macro_f1(yo, po)  # type: ignore[arg-type]
             out.append(res)
+    return out
+
+
+def _cv_f1(rows: list[dict[str, Any]], cols: tuple[str, ...], folds: int, seed: int,
+           learner: Any = None) -> tuple[float, list[float]]:
+    y = np.array([OPERATORS.index(r["operator"]) for r in rows])
+    g = np.array([r["trajectory"] for r in rows])
+    pred = _cv_predict(_matrix(rows, cols), y, g, folds, seed, learner)
+    return _macro_f1(y, pred)
+
+
+RULE_GRID = {
+    "oppose_cos": (0.3, 0.45, 0.6, 0.75),
+    "stop_force": tuple(float(x) for x in range(10, 31, 2)),
+    "near_hw": (0.0, 0.05, 0.1, 0.15, 0.22, 0.3),
+    "escape_cos": (0.0, 0.15, 0.3, 0.45, 0.6),
+    "goal_cos": (0.3, 0.45, 0.6, 0.75),
+    "goal_gap": (0.0, 0.15, 0.3, 0.45),
+}
+
+
+def rule_predict(rows: list[dict[str, Any]], th: dict[str, float]) -> NDArray[np.int64]:
+    """The daemon's rule engine (tatic.daemon.engine.RuleEngine) on episode cues: against the
+    motion is Slow or Stop by peak force; else aligned with one goal at an undecided planner
+    is Switch; else escaping O_hw nearby is Yield; else Guide."""
+    out = np.empty(len(rows), np.int64)
+    for i, r in enumerate(rows):
+        if -r["f_loc_x"] >= th["oppose_cos"]:
+            op = "stop" if r["peak_force"] >= th["stop_force"] else "slow"
+        elif (r["q"] > 0.5 and max(r["a0"], r["a1"]) >= th["goal_cos"]
+              and abs(r["da"]) >= th["goal_gap"]):
+            op = "switch"
+        elif r["d_hw"] > -th["near_hw"] and r["a_esc"] >= th["escape_cos"]:
+            op = "yield"
+        else:
+            op = "guide"
+        out[i] = OPERATORS.index(op)
+    return out
+
+
+def fit_rules(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """The rule engine's thresholds fitted on labelled episodes: coordinate ascent on macro-F1
+    over RULE_GRID, from the shipped defaults (three sweeps)."""
+    y = np.array([OPERATORS.index(r["operator"]) for r in rows])
+    th = {"oppose_cos": 0.6, "stop_force": 22.0, "near_hw": 0.22, "escape_cos": 0.3,
+          "goal_cos": 0.6, "goal_gap": 0.3}
+    best = _macro_f1(y, rule_predict(rows, th))[0]
+    for _ in range(3):
+        for k, grid in RULE_GRID.items():
+            for v in grid:
+                cand = {**th, k: float(v)}
+                f = _macro_f1(y, rule_predict(rows, cand))[0]
+                if f > best + 1e-12:
+                    best, th = f, cand
+    return th
+
+
+def rule_cv(rows: list[dict[str, Any]], folds: int, seed: int
+            ) -> tuple[float, list[float], dict[str, float]]:
+    """Rules refitted per fold (trajectory-grouped CV), and the thresholds fitted on all."""
+    y = np.array([OPERATORS.index(r["operator"]) for r in rows])
+    g = np.array([r["trajectory"] for r in rows])
+    perm = np.random.default_rng(seed).permutation(np.unique(g))
+    fold_of = {int(t): i % folds for i, t in enumerate(perm)}
+    fid = np.array([fold_of[int(t)] for t in g])
+    pred = np.empty_like(y)
+    for k in range(folds):
+        tr = [r for r, f in zip(rows, fid, strict=True) if f != k]
+        te = [r for r, f in zip(rows, fid, strict=True) if f == k]
+        if te:
+            pred[fid == k] = rule_predict(te, fit_rules(tr))
+    f1, per = _macro_f1(y, pred)
+    return f1, per, fit_rules(rows)
+
+
+def probes(rows: list[dict[str, Any]], persons: list[dict[str, Any]] | None, folds: int,
+           seed: int) -> dict[str, Any]:
+    """v3's shortcut and early-decision probes (trajectory-grouped CV on ID unless named):
+    context alone with no push; a depth-3 decision tree on the full features; the full
+    features from the first EARLY_S of the push only (Slow and Stop must be told apart
+    early); and the model trained on all of ID tested on persons it never saw."""
+    from sklearn.tree import DecisionTreeClassifier
+
+    full = block_columns(("kin", "ws", "alg", "ctx", "loc"), "canonical")
+    out: dict[str, Any] = {}
+    out["context_only_f1"], out["context_only_per_class"] = _cv_f1(rows, CONTEXT_ONLY, folds,
+                                                                   seed)
+    out["tree3_f1"], out["tree3_per_class"] = _cv_f1(
+        rows, full, folds, seed, DecisionTreeClassifier(max_depth=3, random_state=seed))
+    out["rules_f1"], out["rules_per_class"], out["rules_fit"] = rule_cv(rows, folds, seed)
+    early = [r["early"] for r in rows]
+    out["early_f1"], out["early_per_class"] = _cv_f1(early, full, folds, seed)
+    if persons:
+        y = np.array([OPERATORS.index(r["operator"]) for r in rows])
+        yp = np.array([OPERATORS.index(r["operator"]) for r in persons])
+        model = _learner(seed).fit(_matrix(rows, full), y)
+        out["persons_f1"], out["persons_per_class"] = _macro_f1(
+            yp, model.predict(_matrix(persons, full)))
+    # World-frame directions between two lateral classes (ID layouts keep their orientation,
+    # so a world cue that separates them would be a shortcut the canonical frame hides).
+    ops = np.array([r["operator"] for r in rows])
+    worst = ("", "", 0.5)
+    lat = [o for o in OPERATORS if o in LATERAL]
+    for i, a in enumerate(lat):
+        for b in lat[i + 1:]:
+            sel = (ops == a) | (ops == b)
+            for c in WORLD_DIRS:
+                v = auc(np.array([r[c] for r, m in zip(rows, sel, strict=True) if m]),
+                        ops[sel] == a)
+                if np.isfinite(v) and v > worst[2]:
+                    worst = (f"{a}-{b}", c, v)
+    out["world_lateral_auc"] = list(worst)
+    # What the context table does in the data: P(operator | near, undecided).
+    table: dict[str, dict[str, float]] = {}
+    for r in rows:
+        if r["context_near"] < 0:
+            continue
+        key = f"{'near' if r['context_near'] else 'far'}/" \
+              f"{'undecided' if r['q'] > 0.5 else 'committed'}"
+        table.setdefault(key, dict.fromkeys(OPERATORS, 0.0))[r["operator"]] += 1
+    out["context_table"] = {k: {o: n / max(sum(v.values()), 1) for o, n in v.items()}
+                            for k, v in sorted(table.items())}
+    out["context_counts"] = {k: int(sum(v.values())) for k, v in sorted(table.items())}
     return out
 
 
@@ -280,32 +423,59 @@ def switch_rules(rows: list[dict[str, Any]]) -> dict[str, float]:
 
 
 def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
+    """Benchmark v3's targets (issue: benchmark v3, section 4), on ground-truth features."""
     ab = {(r["frame"], r["blocks"]): r for r in res["ablation"]}
-    kin = ab[("canonical", "kin")]["id_cv_f1"]
+    kin_r = ab[("canonical", "kin")]
+    kin = kin_r["id_cv_f1"]
     ws = ab[("canonical", "kin+ws")]["id_cv_f1"]
     alg = ab[("canonical", "kin+ws+alg")]["id_cv_f1"]
-    full = ab[("canonical", "kin+ws+alg+ctx+loc")]["id_cv_f1"]
+    full_r = ab[("canonical", "kin+ws+alg+ctx+loc")]
+    full = full_r["id_cv_f1"]
+    lat_kin = [kin_r["id_per_class"][OPERATORS.index(o)] for o in ("guide", "yield", "switch")]
     out = [
-        {"target": "kinematic-only macro-F1 <= 0.70", "value": kin, "pass": kin <= 0.70},
-        {"target": "each block adds (kin < +ws < +alg < full)", "value": [kin, ws, alg, full],
-         "pass": kin < ws < alg < full},
-        {"target": "full - kinematic >= +0.15", "value": full - kin, "pass": full - kin >= 0.15},
-        {"target": "0.85 <= full <= 0.97", "value": full, "pass": 0.85 <= full <= 0.97},
+        {"target": "kinematic-only macro-F1 in [0.55, 0.68]", "value": kin,
+         "pass": 0.55 <= kin <= 0.68},
+        {"target": "kinematic-only Guide, Yield, Switch each <= 0.60", "value": lat_kin,
+         "pass": max(lat_kin) <= 0.60},
+        {"target": "+workspace >= kinematic + 0.06", "value": ws - kin, "pass": ws - kin >= 0.06},
+        {"target": "+alignment >= +workspace + 0.06", "value": alg - ws,
+         "pass": alg - ws >= 0.06},
+        {"target": "full >= +alignment + 0.03", "value": full - alg, "pass": full - alg >= 0.03},
+        {"target": "full in [0.90, 0.97]", "value": full, "pass": 0.90 <= full <= 0.97},
+        {"target": "full: every class >= 0.85", "value": min(full_r["id_per_class"]),
+         "pass": min(full_r["id_per_class"]) >= 0.85},
     ]
-    if "ood_f1" in ab[("canonical", "kin+ws+alg+ctx+loc")]:
-        c = ab[("canonical", "kin+ws+alg+ctx+loc")]["ood_f1"]
+    pr = res["probes"]
+    early = [pr["early_per_class"][OPERATORS.index(o)] for o in ("slow", "stop")]
+    out.append({"target": f"Slow and Stop from the first {int(EARLY_S * 1000)} ms >= 0.85",
+                "value": early, "pass": min(early) >= 0.85})
+    if "ood_f1" in full_r:
+        c = full_r["ood_f1"]
         w = ab[("world", "kin+ws+alg+ctx+loc")]["ood_f1"]
-        out.append({"target": "OOD canonical - world >= +0.10", "value": c - w,
-                    "pass": c - w >= 0.10})
+        out.append({"target": "OOD canonical full >= 0.85", "value": c, "pass": c >= 0.85})
+        out.append({"target": "OOD world <= canonical - 0.20", "value": c - w,
+                    "pass": c - w >= 0.20})
     worst = max(res["pairwise"], key=lambda p: p["auc"])
     out.append({"target": "no single cue AUC > 0.90 (angle exempt for lateral vs opposing)",
                 "value": [worst["pair"], worst["best_cue"], worst["auc"]],
                 "pass": worst["auc"] <= 0.90})
+    wl = pr["world_lateral_auc"]
+    out.append({"target": "ID: no world-frame direction separates two lateral classes, AUC "
+                "<= 0.70", "value": wl, "pass": wl[2] <= 0.70})
+    out.append({"target": "context alone (no push) <= 0.45", "value": pr["context_only_f1"],
+                "pass": pr["context_only_f1"] <= 0.45})
+    out.append({"target": "depth-3 decision tree on the full features <= 0.80",
+                "value": pr["tree3_f1"], "pass": pr["tree3_f1"] <= 0.80})
+    out.append({"target": "rule engine refitted on this data <= 0.80",
+                "value": pr["rules_f1"], "pass": pr["rules_f1"] <= 0.80})
     sr = res["switch_rules"]
     if sr:
         m = max(sr["heading"], sr["preferred"], sr["other"])
         out.append({"target": "Switch rules heading / preferred / other each <= 0.65",
                     "value": [sr["heading"], sr["preferred"], sr["other"]], "pass": m <= 0.65})
+    if "persons_f1" in pr:
+        out.append({"target": "new persons, full features >= 0.85", "value": pr["persons_f1"],
+                    "pass": pr["persons_f1"] >= 0.85})
     return out
 
 
@@ -319,10 +489,11 @@ def _limited(fn: Any, *args: Any) -> Any:
         return fn(*args)
 
 
-def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0
-          ) -> dict[str, Any]:
+def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0,
+          persons: Path | None = None) -> dict[str, Any]:
     rows = load_split(Path(data))
     orows = load_split(Path(ood)) if ood else None
+    prows = load_split(Path(persons)) if persons else None
     _learner(seed)  # fail early, with the install hint, if scikit-learn is missing
     gaps = np.array([r["capsule_gap"] for r in rows])
     res: dict[str, Any] = {
@@ -333,6 +504,8 @@ def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0
         "cues": cue_table(rows), "pairwise": pairwise(rows),
         "ablation": _limited(ablation, rows, orows, folds, seed),
         "switch_rules": switch_rules(rows),
+        "probes": _limited(probes, rows, prows, folds, seed),
+        "persons": str(persons) if persons else None,
         "capsule_gap_m": {"mean": float(np.nanmean(gaps)), "p5": float(np.nanpercentile(gaps, 5)),
                           "p95": float(np.nanpercentile(gaps, 95)),
                           "abs_max": float(np.nanmax(np.abs(gaps)))},
@@ -367,6 +540,28 @@ def markdown(res: dict[str, Any]) -> str:
     for r in res["ablation"]:
         lines.append(f"| {r['frame']} | {r['blocks']} | {r['id_cv_f1']:.3f} | "
                      f"{_f(r.get('ood_f1', float('nan')))} | {_f(r['id_per_class'])} |")
+    pr = res.get("probes")
+    if pr:
+        lines += ["", "Shortcut and early-decision probes (macro-F1; per class " + " / ".join(ops)
+                  + "):", "",
+                  "| probe | macro-F1 | per class |", "|---|---|---|",
+                  f"| context alone, no push ({', '.join(CONTEXT_ONLY[:6])}, link, s) | "
+                  f"{pr['context_only_f1']:.3f} | {_f(pr['context_only_per_class'])} |",
+                  f"| depth-3 decision tree, full features | {pr['tree3_f1']:.3f} | "
+                  f"{_f(pr['tree3_per_class'])} |",
+                  f"| the daemon's rule engine, thresholds refitted per fold | "
+                  f"{pr['rules_f1']:.3f} | {_f(pr['rules_per_class'])} |",
+                  f"| full features, first {int(EARLY_S * 1000)} ms of the push | "
+                  f"{pr['early_f1']:.3f} | {_f(pr['early_per_class'])} |"]
+        if "persons_f1" in pr:
+            lines.append(f"| trained on ID, tested on new persons (`{res['persons']}`) | "
+                         f"{pr['persons_f1']:.3f} | {_f(pr['persons_per_class'])} |")
+        if pr.get("context_table"):
+            lines += ["", "P(operator | context) as drawn (rows: state, episodes):", "",
+                      "| state | n | " + " | ".join(ops) + " |", "|---" * (len(ops) + 2) + "|"]
+            for k, v in pr["context_table"].items():
+                lines.append(f"| {k} | {pr['context_counts'][k]} | "
+                             + " | ".join(f"{v[o]:.2f}" for o in ops) + " |")
     full = next(r for r in res["ablation"]
                 if r["frame"] == "canonical" and r["blocks"] == "kin+ws+alg+ctx+loc")
     lines += ["", "Confusion of the full canonical model (rows truth, columns predicted, "

@@ -15,14 +15,18 @@ def register(sub: Any) -> None:
     ds_sub = ds.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
     gen = ds_sub.add_parser("generate", help="generate the ID, OOD or new-persons split (MuJoCo "
                             "+ simulated human), HDF5 episodes + manifest.json")
-    gen.add_argument("--split", required=True, choices=["id", "ood", "persons"],
+    gen.add_argument("--split", required=True, choices=["id", "ood", "persons", "train"],
                      help="id: 100 trajectories x 5; ood: 50 reconfigured layouts x 5; persons: "
-                     "50 x 5 by persons never seen in id")
+                     "50 x 5 by persons never seen in id; train: a training split of any size "
+                     "(--episodes N, default 10,000) from the ID layout distribution, its own "
+                     "trajectories and 120 persons of its own, stored compactly")
     gen.add_argument("--out", required=True, type=Path, help="output directory")
     gen.add_argument("--config", type=Path, default=None,
                      help="TOML overriding the shipped defaults (tatic/sim/configs/dataset.toml)")
     gen.add_argument("--episodes", type=int, default=None,
-                     help="only the first N episodes of the split (the split plan is unchanged)")
+                     help="id/ood/persons: only the first N episodes of the split (the split "
+                     "plan is unchanged); train: the split's size. An interrupted run with the "
+                     "same arguments goes on where it stopped")
     gen.add_argument("--seed", type=int, default=None, help="overrides [dataset] seed")
     gen.add_argument("--workers", type=int, default=1, help="parallel processes")
     gen.add_argument("--shard", default=None, metavar="I/N",
@@ -63,6 +67,8 @@ def register(sub: Any) -> None:
                     "per generator seed, are audited one by one and summarised together")
     au.add_argument("--ood", type=Path, nargs="+", default=None,
                     help="OOD split(s), one per DATA: train on DATA, test here")
+    au.add_argument("--persons", type=Path, nargs="+", default=None,
+                    help="new-persons split(s), one per DATA: train on DATA, test here")
     au.add_argument("--out", type=Path, default=None,
                     help="write audit.json and audit.md (the card's tables) into this directory")
     au.add_argument("--card", type=Path, default=None,
@@ -94,8 +100,12 @@ def _audit(args: argparse.Namespace) -> int:
     if len(oods) != len(args.data):
         raise TaticError(f"--ood needs one directory per DATA ({len(args.data)}), "
                          f"got {len(oods)}")
-    results = [audit.audit(d, o, folds=args.folds, seed=args.seed)
-               for d, o in zip(args.data, oods, strict=True)]
+    persons = args.persons or [None] * len(args.data)
+    if len(persons) != len(args.data):
+        raise TaticError(f"--persons needs one directory per DATA ({len(args.data)}), "
+                         f"got {len(persons)}")
+    results = [audit.audit(d, o, folds=args.folds, seed=args.seed, persons=p)
+               for d, o, p in zip(args.data, oods, persons, strict=True)]
     text = audit.report(results)
     print(text)
     if args.out:

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tatic import config as tconfig
 from tatic.errors import TaticError
 from tatic.taxonomy import OPERATORS  # re-exported: tatic.sim.config.OPERATORS stays importable
@@ -169,11 +171,17 @@ class OperatorProfile:
     azimuth_spread_deg: float = 25.0  # "escape": spread of the sideways-away direction
     min_escape: float = 0.2  # "escape": least cosine of the push with u_esc (horizontal)
     link_bias: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)  # x person preference, per link
+    # "guide" (v3): a path-shaping push that the context tells apart from the other lateral
+    # operators: never toward a candidate goal while the planner is undecided, never away
+    # from O_hw while the arm skirts it.
+    elevation_deg: Range = (-20.0, 35.0)  # "guide": tilt of the push out of the horizontal
+    max_goal_cos: float = 0.5  # "guide", undecided planner: most cosine with a goal ray
+    max_escape_cos: float = 0.1  # "guide", near O_hw: most cosine with u_esc (horizontal)
 
     def validate(self, where: str) -> None:
-        if self.direction not in ("lateral", "escape", "goal", "oppose"):
-            raise TaticError(f"config: {where}.direction must be lateral, escape, goal or "
-                             f"oppose, got {self.direction!r}")
+        if self.direction not in ("lateral", "guide", "escape", "goal", "oppose"):
+            raise TaticError(f"config: {where}.direction must be lateral, guide, escape, goal "
+                             f"or oppose, got {self.direction!r}")
         for name in ("force", "duration", "rise", "release", "onset", "azimuth_deg",
                      "forward_drop", "escape_blend"):
             _check_range(where, name, getattr(self, name), 0.0)
@@ -275,7 +283,56 @@ class HumanConfig:
     def profile(self, op: str) -> OperatorProfile:
         return getattr(self, "yield_" if op == "yield" else op)
 
-    operator_force = profile  # the v1 name
+
+
+@dataclass(frozen=True)
+class ContextConfig:
+    """v3: the task context is drawn first, then the operator from P(operator | context).
+
+    A context state is (near or far from O_hw) x (planner committed or undecided) x (early or
+    late on the segment); `table` holds one row per (near, undecided) state over OPERATORS,
+    and `late_weight` reweights a row late in the segment (then renormalised)."""
+
+    enabled: bool = True  # false: v2's draw (operator quotas, then each operator's near_hw)
+    near: float = 0.45  # P(the push happens where the arm skirts O_hw)
+    late: float = 0.5  # P(the push starts in the late half of its onset range)
+    far_committed: tuple[float, ...] = (0.40, 0.0, 0.30, 0.30, 0.0)
+    far_undecided: tuple[float, ...] = (0.25, 0.0, 0.15, 0.15, 0.45)
+    near_committed: tuple[float, ...] = (0.25, 0.45, 0.15, 0.15, 0.0)
+    near_undecided: tuple[float, ...] = (0.15, 0.30, 0.10, 0.10, 0.35)
+    late_weight: tuple[float, ...] = (0.9, 1.0, 1.0, 1.2, 1.0)
+    far_band: float = 0.12  # a "far" push keeps the contact point this far outside O_hw, m
+
+    def row(self, near: bool, undecided: bool, late: bool) -> tuple[float, ...]:
+        r = np.asarray(getattr(self, f"{'near' if near else 'far'}_"
+                                     f"{'undecided' if undecided else 'committed'}"), float)
+        if late:
+            r = r * np.asarray(self.late_weight, float)
+        return tuple(float(x) for x in r / r.sum())
+
+    def validate(self, where: str) -> None:
+        for p in ("near", "late"):
+            if not 0.0 <= getattr(self, p) <= 1.0:
+                raise TaticError(f"config: {where}.{p} must be in [0, 1]")
+        for name in ("far_committed", "far_undecided", "near_committed", "near_undecided",
+                     "late_weight"):
+            v = getattr(self, name)
+            if len(v) != len(OPERATORS) or min(v) < 0 or sum(v) <= 0:
+                raise TaticError(f"config: {where}.{name} needs {len(OPERATORS)} weights >= 0 "
+                                 f"({', '.join(OPERATORS)})")
+        for name in ("far_committed", "near_committed"):
+            if getattr(self, name)[OPERATORS.index("switch")] > 0:
+                raise TaticError(f"config: {where}.{name}: a Switch needs an undecided planner")
+        for name in ("far_committed", "far_undecided"):
+            if getattr(self, name)[OPERATORS.index("yield")] > 0:
+                raise TaticError(f"config: {where}.{name}: a Yield needs the arm near O_hw")
+        for near in (False, True):
+            for und in (False, True):
+                for late in (False, True):
+                    r = self.row(near, und, late)
+                    if sum(p >= 0.10 for p in r) < 3:
+                        raise TaticError(f"config: {where}: every context state must admit "
+                                         f"at least 3 operators with P >= 0.10 ({r})")
 
 
 @dataclass(frozen=True)
@@ -302,6 +359,10 @@ class DatasetConfig:
     id_trajectories: int = 100
     ood_trajectories: int = 50
     persons_trajectories: int = 50  # the new-persons split
+    train_trajectories: int = 2000  # the large training split (--split train), x episodes
+    train_persons: int = 120  # the cast of the large training split (disjoint from the others)
+    train_person_seed: int = 7777
+    train_compact: bool = True  # training split: float32 signals, no truth state, gzip 6
     episodes_per_trajectory: int = 5
     split: tuple[float, float, float] = (0.70, 0.15, 0.15)  # train/val/test, trajectory-level
     compression: int = 4  # gzip level
@@ -325,6 +386,7 @@ class GeneratorConfig:
     layout: LayoutConfig = field(default_factory=LayoutConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
+    context: ContextConfig = field(default_factory=ContextConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
 

@@ -13,7 +13,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +23,7 @@ from tatic import monitor
 from tatic.errors import TaticError
 from tatic.sim.config import OPERATORS, GeneratorConfig, config_to_dict
 from tatic.sim.episode import measure, simulate
-from tatic.sim.human import Human, HumanPlan, canonical_frames
+from tatic.sim.human import Context, Human, HumanPlan, canonical_frames
 from tatic.sim.layout import Layout, place_operation_space, sample_layout
 from tatic.sim.robot_files import ARM_LINKS
 from tatic.sim.scene import Scene, build_scene
@@ -31,7 +31,7 @@ from tatic.sim.trajectory import Reference, plan_reference
 from tatic.sim.writer import SCHEMA, DeterministicWriter
 
 MANIFEST_SCHEMA = "tatic.dataset/1"
-SPLIT_CODE = {"id": 1, "ood": 2, "persons": 3}
+SPLIT_CODE = {"id": 1, "ood": 2, "persons": 3, "train": 4}
 SPLITS = tuple(SPLIT_CODE)
 
 
@@ -46,6 +46,8 @@ class EpisodeSpec:
     episode: int
     operator: str
     target: int = -1  # Switch: the candidate the person will pick (balanced per split)
+    near: int = -1  # v3 context: 1 near O_hw, 0 far; -1: v2 (the operator's own near_hw)
+    late: int = -1  # v3 context: 1 late, 0 early in the onset range
 
     @property
     def name(self) -> str:
@@ -72,7 +74,7 @@ def parse_shard(text: str | None) -> tuple[int, int]:
 def n_trajectories(cfg: GeneratorConfig, split: str) -> int:
     d = cfg.dataset
     return {"id": d.id_trajectories, "ood": d.ood_trajectories,
-            "persons": d.persons_trajectories}[split]
+            "persons": d.persons_trajectories, "train": d.train_trajectories}[split]
 
 
 def _check_split(split: str) -> None:
@@ -130,6 +132,29 @@ def split_assignment(cfg: GeneratorConfig, split: str) -> list[list[tuple[str, i
     return slots
 
 
+def context_assignment(cfg: GeneratorConfig, split: str) -> list[list[tuple[str, int, int, int]]]:
+    """v3: (operator, Switch target, near, late) per episode. The context comes first, as it
+    would in a cell: the planner state is the trajectory's, whether the arm skirts O_hw and
+    whether it is early or late in the segment are drawn, and only then the operator, from
+    the documented P(operator | context) table ([context] in the config)."""
+    kinds = trajectory_kinds(cfg, split)
+    c = cfg.context
+    code = SPLIT_CODE[split]
+    out: list[list[tuple[str, int, int, int]]] = []
+    for t, kind in enumerate(kinds):
+        row = []
+        for e in range(cfg.dataset.episodes_per_trajectory):
+            rng = _rng(cfg.dataset.seed, code, t, e, 5)
+            near = bool(rng.uniform() < c.near)
+            late = bool(rng.uniform() < c.late)
+            p = np.asarray(c.row(near, kind == "ambiguous", late))
+            op = OPERATORS[int(rng.choice(len(OPERATORS), p=p))]
+            tgt = int(rng.integers(2)) if op == "switch" else -1
+            row.append((op, tgt, int(near), int(late)))
+        out.append(row)
+    return out
+
+
 def operators_for_trajectory(cfg: GeneratorConfig, split: str, traj: int) -> list[str]:
     return [op for op, _ in split_assignment(cfg, split)[traj]]
 
@@ -137,11 +162,20 @@ def operators_for_trajectory(cfg: GeneratorConfig, split: str, traj: int) -> lis
 def plan_split(cfg: GeneratorConfig, split: str) -> tuple[list[EpisodeSpec], dict[str, list[int]]]:
     _check_split(split)
     nt = n_trajectories(cfg, split)
-    assign = split_assignment(cfg, split)
-    specs = [EpisodeSpec(split, t, e, op, tgt) for t in range(nt)
-             for e, (op, tgt) in enumerate(assign[t])]
-    if split in ("ood", "persons"):
-        parts: dict[str, list[int]] = {"train": [], "val": [], "test": list(range(nt))}
+    if cfg.context.enabled:
+        specs = [EpisodeSpec(split, t, e, op, tgt, near, late)
+                 for t, row in enumerate(context_assignment(cfg, split))
+                 for e, (op, tgt, near, late) in enumerate(row)]
+    else:
+        assign = split_assignment(cfg, split)
+        specs = [EpisodeSpec(split, t, e, op, tgt) for t in range(nt)
+                 for e, (op, tgt) in enumerate(assign[t])]
+    if split == "train":
+        # The large training split is all training: its trajectories are its own draws from
+        # the ID layout distribution, never the ID split's val or test ones.
+        parts: dict[str, list[int]] = {"train": list(range(nt)), "val": [], "test": []}
+    elif split in ("ood", "persons"):
+        parts = {"train": [], "val": [], "test": list(range(nt))}
     else:
         perm = _rng(cfg.dataset.seed, SPLIT_CODE[split], 99).permutation(nt)
         n_tr = round(cfg.dataset.split[0] * nt)
@@ -161,13 +195,17 @@ def _worker_state(cfg: GeneratorConfig, split: str = "id") -> tuple[Scene, Human
     # Building the scene costs far more than an episode, so a process keeps it, but only for
     # the config (and cast) it was built from: a second generate() in the same process with
     # another config must not inherit the first one's robot or persons.
-    seed = cfg.human.new_person_seed if split == "persons" else cfg.human.person_seed
+    seed, count = cfg.human.person_seed, None
+    if split == "persons":
+        seed = cfg.human.new_person_seed
+    elif split == "train":
+        seed, count = cfg.dataset.train_person_seed, cfg.dataset.train_persons
     key = repr(cfg)
     if _WORKER.get("key") != key:
         _WORKER.clear()
         _WORKER.update(key=key, scene=build_scene(cfg))
     if seed not in _WORKER:
-        _WORKER[seed] = Human(_WORKER["scene"], cfg.human, cfg.robot.timestep, seed)
+        _WORKER[seed] = Human(_WORKER["scene"], cfg.human, cfg.robot.timestep, seed, count)
     return _WORKER["scene"], _WORKER[seed]
 
 
@@ -189,12 +227,18 @@ def make_trajectory(cfg: GeneratorConfig, scene: Scene, split: str,
 
 
 def run_episode(cfg: GeneratorConfig, scene: Scene, human: Human, spec: EpisodeSpec,
-                lay: Layout, ref: Reference) -> tuple[HumanPlan, Any, Any, Any]:
+                lay: Layout, ref: Reference, frames: Any = None
+                ) -> tuple[HumanPlan, Any, Any, Any]:
+    """One episode; `frames` are the nominal reference's canonical frames if the caller
+    already has them (they are shared by a trajectory's episodes)."""
     rng = _rng(cfg.dataset.seed, SPLIT_CODE[spec.split], spec.trajectory, spec.episode, 2)
     stride = cfg.dataset.semantic_stride
-    frames = canonical_frames(ref, stride)
+    if frames is None:
+        frames = canonical_frames(ref, stride)
+    ctx = None if spec.near < 0 else Context(bool(spec.near), bool(spec.late),
+                                             cfg.context.far_band)
     plan = human.plan(spec.operator, ref, lay, frames, stride, rng,
-                      target=spec.target if spec.target >= 0 else None)
+                      target=spec.target if spec.target >= 0 else None, context=ctx)
     if plan.reference is not None and plan.reference is not ref:
         frames = canonical_frames(plan.reference, stride)  # the held reference (Stop)
     rec = simulate(scene, ref, plan, lay)
@@ -214,7 +258,14 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
     n = ref.t.size
     dt = cfg.robot.timestep
     st = lay.state
-    w = DeterministicWriter(path, cfg.dataset.compression)
+    compact = spec.split == "train" and cfg.dataset.train_compact
+
+    def digits(d: int) -> int | None:
+        # The compact training split keeps a fixed number of decimals, far below the noise of
+        # each signal (encoder 6e-6 rad; torque noise >= 0.04 N m), not the raw float bits.
+        return d if compact else None
+    w = DeterministicWriter(path, max(cfg.dataset.compression, 6) if compact
+                            else cfg.dataset.compression, compact=compact)
     try:
         w.attrs("", {
             "schema": SCHEMA, "name": spec.name, "split": spec.split,
@@ -224,20 +275,22 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
             "operators": json.dumps(list(OPERATORS)),
         })
         w.array("", "t", ref.t)
-        w.array("signals", "q", meas.q, {"unit": "rad"})
-        w.array("signals", "qd", meas.qd, {"unit": "rad/s"})
-        w.array("signals", "tau_meas", meas.tau, {"unit": "N m"})
-        w.array("reference", "sigma", ref.sigma.astype(np.float32))
-        w.array("reference", "x_ref", ref.x_ref.astype(np.float32), {"unit": "m"})
+        w.array("signals", "q", meas.q, {"unit": "rad"}, digits(5))
+        w.array("signals", "qd", meas.qd, {"unit": "rad/s"}, digits(4))
+        w.array("signals", "tau_meas", meas.tau, {"unit": "N m"}, digits(2))
+        w.array("reference", "sigma", ref.sigma.astype(np.float32), digits=digits(5))
+        w.array("reference", "x_ref", ref.x_ref.astype(np.float32), {"unit": "m"}, digits(5))
         w.array("reference", "quat_ref", ref.quat_ref.astype(np.float32),
-                {"convention": "w x y z"})
-        w.array("reference", "v_ref", ref.v_ref.astype(np.float32), {"unit": "m/s"})
-        w.array("reference", "q_ref", ref.q_ref.astype(np.float32))
-        w.array("reference", "qd_ref", ref.qd_ref.astype(np.float32))
+                {"convention": "w x y z"}, digits(5))
+        w.array("reference", "v_ref", ref.v_ref.astype(np.float32), {"unit": "m/s"}, digits(5))
+        if not compact:  # the joint-space reference: the compact split keeps x_ref only
+            w.array("reference", "q_ref", ref.q_ref.astype(np.float32))
+            w.array("reference", "qd_ref", ref.qd_ref.astype(np.float32))
         w.attrs("reference", {"motion_start": ref.motion[0], "motion_end": ref.motion[1],
                               "path_length": ref.length})
-        w.array("ee", "pos", rec.ee_pos.astype(np.float32), {"unit": "m"})
-        w.array("ee", "quat", rec.ee_quat.astype(np.float32), {"convention": "w x y z"})
+        w.array("ee", "pos", rec.ee_pos.astype(np.float32), {"unit": "m"}, digits(5))
+        w.array("ee", "quat", rec.ee_quat.astype(np.float32), {"convention": "w x y z"},
+                digits(4))
 
         contact = np.zeros(n, np.uint8)
         contact[plan.k_on:plan.k_off] = 1
@@ -262,11 +315,12 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
         w.array("truth", "force_active", (fnorm > 0.5).astype(np.uint8))
         w.array("truth", "link", link)
         w.array("truth", "point", rec.point.astype(np.float32),
-                {"unit": "m", "frame": "world"})
+                {"unit": "m", "frame": "world"}, digits(5))
         w.array("truth", "force", rec.force.astype(np.float32),
-                {"unit": "N", "frame": "world"})
-        w.array("truth", "force_canonical", f_can.astype(np.float32),
-                {"unit": "N", "frame": "canonical E[t]"})
+                {"unit": "N", "frame": "world"}, digits(4))
+        if not compact:  # = E[t]^T force, from the two arrays beside it
+            w.array("truth", "force_canonical", f_can.astype(np.float32),
+                    {"unit": "N", "frame": "canonical E[t]"})
         w.array("truth", "point_local", plan.point_local, {"frame": "contact link"})
         w.array("truth", "direction", plan.direction, {"frame": "world"})
         w.array("truth", "direction_canonical", plan.direction_canonical)
@@ -287,13 +341,15 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
             "hold_start": plan.hold[0] if plan.hold else -1,
             "hold_end": plan.hold[1] if plan.hold else -1,
             "capsule_gap": plan.capsule_gap, "primitive": plan.primitive,
-            "near_hw": int(plan.near_hw),
+            "near_hw": int(plan.near_hw), "context_near": spec.near,
+            "context_late": spec.late,
         })
-        if cfg.dataset.store_truth_state:
+        if cfg.dataset.store_truth_state and not compact:
             w.array("truth", "q", rec.q.astype(np.float32))
             w.array("truth", "qd", rec.qd.astype(np.float32))
             w.array("truth", "tau_joint", rec.tau.astype(np.float32))
-        w.array("canonical", "E", frames)
+        w.array("canonical", "E", frames.astype(np.float32) if compact else frames,
+                digits=digits(5))
         w.array("canonical", "index", np.arange(frames.shape[0]) * cfg.dataset.semantic_stride)
 
         w.array("layout", "components", lay.components)
@@ -330,15 +386,31 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
             "samples": n, "bytes": path.stat().st_size, "query": st.query_raw}
 
 
-def generate_trajectory(cfg: GeneratorConfig, specs: list[EpisodeSpec], out: str
-                        ) -> list[dict[str, Any]]:
+def _resumed(spec: EpisodeSpec, out: Path) -> dict[str, Any]:
+    """The summary row of an episode an earlier, interrupted run already wrote."""
+    return {"name": spec.name, "operator": spec.operator, "person": -1, "link": -1,
+            "duration": float("nan"), "samples": 0, "bytes": (out / spec.file).stat().st_size,
+            "query": -1, "wall_s": 0.0, "resumed": True}
+
+
+def generate_trajectory(cfg: GeneratorConfig, specs: list[EpisodeSpec], out: str,
+                        resume: bool = True) -> list[dict[str, Any]]:
+    if resume and all((Path(out) / s.file).is_file() for s in specs):
+        return [_resumed(s, Path(out)) for s in specs]
     scene, human = _worker_state(cfg, specs[0].split)
     lay, ref = make_trajectory(cfg, scene, specs[0].split, specs[0].trajectory)
+    frames = canonical_frames(ref, cfg.dataset.semantic_stride)
     results = []
     for spec in specs:
         t0 = time.perf_counter()
-        plan, rec, meas, frames = run_episode(cfg, scene, human, spec, lay, ref)
-        info = write_episode(Path(out) / spec.file, cfg, spec, lay, plan, rec, meas, frames,
+        done = Path(out) / spec.file
+        if resume and done.is_file():
+            # Episodes are written atomically (.part, then renamed), so a file that exists is
+            # complete; and it is what this spec makes, since the manifest is unchanged.
+            results.append(_resumed(spec, Path(out)))
+            continue
+        plan, rec, meas, ep_frames = run_episode(cfg, scene, human, spec, lay, ref, frames)
+        info = write_episode(Path(out) / spec.file, cfg, spec, lay, plan, rec, meas, ep_frames,
                              scene)
         info["wall_s"] = time.perf_counter() - t0
         results.append(info)
@@ -430,6 +502,7 @@ def manifest(cfg: GeneratorConfig, split: str, specs: list[EpisodeSpec],
         "splits": parts,
         "episodes": [{"name": s.name, "file": s.file, "trajectory": s.trajectory,
                       "episode": s.episode, "operator": s.operator, "target": s.target,
+                      "near": s.near, "late": s.late,
                       "part": part_of.get(s.trajectory, "test")} for s in specs],
         "planner_kinds": trajectory_kinds(cfg, split),
         "generator_config": config_to_dict(cfg),
@@ -439,10 +512,15 @@ def manifest(cfg: GeneratorConfig, split: str, specs: list[EpisodeSpec],
 def generate(cfg: GeneratorConfig, split: str, out: Path, episodes: int | None = None,
              workers: int = 1, shard: tuple[int, int] = (0, 1),
              progress: bool = True, force: bool = False) -> dict[str, Any]:
+    if episodes is not None and episodes < 1:
+        raise TaticError("--episodes must be >= 1")
+    if split == "train" and episodes is not None:
+        # A training split of any size: as many trajectories as N episodes need.
+        ept = cfg.dataset.episodes_per_trajectory
+        cfg = replace(cfg, dataset=replace(cfg.dataset,
+                                           train_trajectories=-(-episodes // ept)))
     specs, parts = plan_split(cfg, split)
     if episodes is not None:
-        if episodes < 1:
-            raise TaticError("--episodes must be >= 1")
         specs = specs[:episodes]
     if workers < 1:
         raise TaticError("--workers must be >= 1")
@@ -476,7 +554,7 @@ def generate(cfg: GeneratorConfig, split: str, out: Path, episodes: int | None =
     sim_s = sum(r["samples"] for r in results) * cfg.robot.timestep
     summary = {
         "shard": f"{i}/{n}", "episodes": results, "wall_s": wall, "workers": workers,
-        "simulated_s": sim_s,
+        "simulated_s": sim_s, "resumed": sum(bool(r.get("resumed")) for r in results),
         "realtime_factor_per_core": (sim_s / wall / workers) if wall > 0 else None,
         "bytes": sum(r["bytes"] for r in results),
     }

@@ -46,13 +46,15 @@ class Person:
     link_weights: tuple[float, ...]  # over HumanConfig.links
 
 
-def make_persons(cfg: HumanConfig, seed: int | None = None) -> list[Person]:
+def make_persons(cfg: HumanConfig, seed: int | None = None,
+                 count: int | None = None) -> list[Person]:
     """A fixed cast drawn from the trait distributions (person_seed by default; the persons
-    split passes new_person_seed: same distributions, other people)."""
+    split passes new_person_seed, the training split its own seed and a larger count: same
+    distributions, other people)."""
     tr = cfg.traits
     rng = np.random.default_rng(cfg.person_seed if seed is None else seed)
     out = []
-    for pid in range(cfg.persons):
+    for pid in range(cfg.persons if count is None else count):
         w = rng.dirichlet(np.full(len(cfg.links), tr.link_concentration))
         out.append(Person(
             pid=pid, strength=float(rng.uniform(*tr.strength)),
@@ -66,6 +68,15 @@ def make_persons(cfg: HumanConfig, seed: int | None = None) -> list[Person]:
             link_weights=tuple(float(x) for x in 0.7 * w + 0.3 / len(cfg.links)),
         ))
     return out
+
+
+@dataclass(frozen=True)
+class Context:
+    """The task state a push happens in (v3 draws it before the operator)."""
+
+    near: bool  # where a link of the arm skirts O_hw
+    late: bool  # in the late half of the onset range
+    far_band: float = 0.12  # a far push keeps the contact point this far outside O_hw, m
 
 
 @dataclass
@@ -222,11 +233,11 @@ def project_on_segment(seg: Segment, p: Array) -> tuple[float, float]:
 
 class Human:
     def __init__(self, scene: Scene, cfg: HumanConfig, dt: float,
-                 person_seed: int | None = None) -> None:
+                 person_seed: int | None = None, persons: int | None = None) -> None:
         self.scene = scene
         self.cfg = cfg
         self.dt = dt
-        self.persons = make_persons(cfg, person_seed)
+        self.persons = make_persons(cfg, person_seed, persons)
         self.prims = link_primitives(scene)
         self.d = mujoco.MjData(scene.model)
 
@@ -260,7 +271,11 @@ class Human:
 
     # ------------------------------------------------------------------ the push
     def plan(self, operator: str, ref: Reference, lay: Layout, frames: Array, stride: int,
-             rng: np.random.Generator, target: int | None = None) -> HumanPlan:
+             rng: np.random.Generator, target: int | None = None,
+             context: Context | None = None) -> HumanPlan:
+        """The push of one person with this intent. `context` (v3) pins the task state the
+        push happens in (near O_hw or not, early or late); None draws it as v2 did, from the
+        operator's own `near_hw` probability over the whole onset range."""
         cfg = self.cfg
         prof = cfg.profile(operator)
         person = self.persons[int(rng.integers(len(self.persons)))]
@@ -298,9 +313,17 @@ class Human:
         hi_k = max(lo_k + 1, min(k0 + int(prof.onset[1] * span), k1 - n - int(0.03 * span)))
         if operator == "stop":
             hi_k = max(lo_k + 1, min(hi_k, k0 + int(cfg.hold.latest_release * span) - n))
-        near = bool(rng.uniform() < prof.near_hw)
+        if context is None:
+            near = bool(rng.uniform() < prof.near_hw)
+        else:
+            near = context.near
+            mid = (lo_k + hi_k) // 2
+            lo_k, hi_k = (mid, hi_k) if context.late else (lo_k, max(mid, lo_k + 1))
         if near:
             link, k_on = self._near_onset(ref, lay, allowed, lw, lo_k, hi_k, rng)
+        elif context is not None:
+            link, k_on = self._far_onset(ref, lay, allowed, lw, lo_k, hi_k, context.far_band,
+                                         rng)
         else:
             link = allowed[int(rng.choice(len(allowed), p=lw))]
             k_on = int(rng.integers(lo_k, hi_k))
@@ -312,7 +335,8 @@ class Human:
         if operator == "switch" and target is None:
             adm = [i for i in range(2) if lay.state.admissible[i]] or [0, 1]
             target = int(adm[int(rng.integers(len(adm)))])
-        d = self._intent_direction(prof, e_on, centre, lay, target, rng)
+        d = self._intent_direction(prof, e_on, centre, lay, target, rng, near=near,
+                                   undecided=lay.state.query_raw == 1)
 
         # The applied direction is the intent seen through a person: a fixed per-episode
         # aim error, a personal vertical habit, then slow wander during the contact.
@@ -353,10 +377,13 @@ class Human:
         return plan
 
     def _intent_direction(self, prof: OperatorProfile, e_on: Array, centre: Array,
-                          lay: Layout, target: int | None, rng: np.random.Generator) -> Array:
+                          lay: Layout, target: int | None, rng: np.random.Generator,
+                          near: bool = False, undecided: bool = False) -> Array:
         h1 = _unit(e_on[:, 0] - (e_on[:, 0] @ Z) * Z)
         h2 = np.cross(Z, h1)
         kind = prof.direction
+        if kind == "guide":
+            return self._guide_direction(prof, h1, h2, centre, lay, rng, near, undecided)
         if kind == "oppose":
             return _rotate_random(-e_on[:, 0], prof.cone_deg, rng)
         if kind == "goal" or (kind == "lateral" and rng.uniform() < prof.toward_goal):
@@ -388,6 +415,52 @@ class Human:
         az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
         d = np.cos(az) * h1 + np.sin(az) * h2
         return _rotate_random(d, prof.cone_deg, rng)
+
+    def _guide_direction(self, prof: OperatorProfile, h1: Array, h2: Array, centre: Array,
+                         lay: Layout, rng: np.random.Generator, near: bool,
+                         undecided: bool) -> Array:
+        """A path-shaping push that means neither of the other lateral operators: while the
+        planner is undecided it does not lead toward either candidate goal (that would be a
+        Switch), and where the arm skirts O_hw it does not lead away from it (a Yield)."""
+        esc = centre - lay.hw_centre
+        esc[2] = 0.0
+        esc = _unit(esc)
+        rays = []
+        for g in lay.goals():
+            r = g - centre
+            r[2] = 0.0
+            rays.append(_unit(r))
+        d = h2
+        for _ in range(60):
+            az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
+            el = np.deg2rad(rng.uniform(*prof.elevation_deg))
+            d = np.cos(el) * (np.cos(az) * h1 + np.sin(az) * h2) + np.sin(el) * Z
+            d = _rotate_random(d, prof.cone_deg, rng)
+            flat = _unit(np.array([d[0], d[1], 0.0]))
+            if near and flat @ esc > prof.max_escape_cos:
+                continue
+            if undecided and max(flat @ r for r in rays) > prof.max_goal_cos:
+                continue
+            return d
+        return d
+
+    def _far_onset(self, ref: Reference, lay: Layout, allowed: list[int], lw: Array,
+                   lo_k: int, hi_k: int, band: float, rng: np.random.Generator
+                   ) -> tuple[int, int]:
+        """A (link, time) where that link is well outside O_hw: the person is not being
+        intruded on. Drawn by the person's link preference among the pairs that qualify."""
+        ks = np.arange(lo_k, hi_k, 20)
+        if ks.size == 0:
+            ks = np.array([lo_k])
+        pts = self._link_points(ref, ks, allowed)
+        out = np.linalg.norm(pts - lay.hw_centre, axis=2) - lay.hw_radius  # (k, link)
+        ok = out >= band
+        if not ok.any():
+            ok = out >= out.max() - 1e-9
+        w = ok * lw[None, :]
+        flat = w.ravel() / w.sum()
+        i = int(rng.choice(flat.size, p=flat))
+        return allowed[i % len(allowed)], int(ks[i // len(allowed)])
 
     def _near_onset(self, ref: Reference, lay: Layout, allowed: list[int], lw: Array,
                     lo_k: int, hi_k: int, rng: np.random.Generator) -> tuple[int, int]:

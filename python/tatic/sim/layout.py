@@ -61,14 +61,14 @@ def _rot2(yaw: float) -> Array:
 def sample_transform(cfg: LayoutConfig, split: str, rng: np.random.Generator
                      ) -> tuple[Array, float]:
     ang = rng.uniform(-np.pi, np.pi)
-    if split in ("id", "persons"):
+    if split in ("id", "persons", "train"):
         r = cfg.id_translation * np.sqrt(rng.uniform())
         yaw = np.deg2rad(rng.uniform(-cfg.id_yaw_deg, cfg.id_yaw_deg))
     elif split == "ood":
         r = rng.uniform(*cfg.ood_translation)
         yaw = np.deg2rad(rng.uniform(*cfg.ood_yaw_deg))
     else:
-        raise TaticError(f"unknown split '{split}' (use id, ood or persons)")
+        raise TaticError(f"unknown split '{split}' (use id, ood, persons or train)")
     yaw = float((yaw + np.pi) % (2 * np.pi) - np.pi)
     return np.array([r * np.cos(ang), r * np.sin(ang)]), yaw
 

@@ -18,12 +18,16 @@ SCHEMA = "tatic.episode/1"
 
 
 class DeterministicWriter:
-    def __init__(self, path: Path, compression: int) -> None:
+    def __init__(self, path: Path, compression: int, compact: bool = False) -> None:
+        """`compact`: one chunk per array in the HDF5 1.10 format, whose single-chunk index
+        needs no B-tree (about 2 kB of file per array less; any HDF5 >= 1.10 reads it)."""
         self.path = path
         self.tmp = path.with_name(path.name + ".part")
         self.compression = compression
+        self.compact = compact
         fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
-        fapl.set_libver_bounds(h5py.h5f.LIBVER_V18, h5py.h5f.LIBVER_V18)
+        lib = h5py.h5f.LIBVER_V110 if compact else h5py.h5f.LIBVER_V18
+        fapl.set_libver_bounds(lib, lib)
         fcpl = h5py.h5p.create(h5py.h5p.FILE_CREATE)
         fcpl.set_obj_track_times(False)
         fid = h5py.h5f.create(str(self.tmp).encode(), h5py.h5f.ACC_TRUNC, fapl=fapl, fcpl=fcpl)
@@ -37,15 +41,25 @@ class DeterministicWriter:
         h5py.h5g.create(self.f.id, name.encode(), gcpl=gcpl)
         return self.f[name]
 
-    def array(self, group: str, name: str, data: Any, attrs: dict[str, Any] | None = None) -> None:
+    def array(self, group: str, name: str, data: Any, attrs: dict[str, Any] | None = None,
+              digits: int | None = None) -> None:
+        """`digits`: keep this many decimal digits (HDF5's built-in scale-offset filter, so
+        any HDF5 reader decodes it); None stores the values exactly."""
         g = self.group(group) if group else self.f
         arr = np.asarray(data)
         kw: dict[str, Any] = {"track_times": False}
         if arr.ndim >= 1 and arr.size >= 64:
             # Chunk by rows of at most 4096 samples: a fixed function of the shape.
-            chunks = (min(arr.shape[0], 4096),) + arr.shape[1:]
+            rows = arr.shape[0] if self.compact else min(arr.shape[0], 4096)
+            chunks = (rows,) + arr.shape[1:]
             kw.update(chunks=chunks, compression="gzip", compression_opts=self.compression,
-                      shuffle=True)
+                      shuffle=digits is None)
+            # HDF5's scale-offset filter cannot encode NaN (e.g. a contact point outside the
+            # contact): such arrays are stored exactly.
+            if digits is not None and arr.dtype.kind == "f" and np.isfinite(arr).all():
+                kw["scaleoffset"] = digits
+            else:
+                kw["shuffle"] = True
         ds = g.create_dataset(name, data=arr, **kw)
         for k, v in (attrs or {}).items():
             ds.attrs[k] = v
