@@ -169,14 +169,15 @@ class OperatorProfile:
     forward_drop: Range = (0.0, 0.0)  # "goal": share of the goal direction's forward part dropped
     escape_blend: Range = (0.0, 0.3)  # "escape": weight of u_esc vs. straight sideways-away
     azimuth_spread_deg: float = 25.0  # "escape": spread of the sideways-away direction
-    min_escape: float = 0.2  # "escape": least cosine of the push with u_esc (horizontal)
+    min_escape: float = 0.2  # "escape": least cosine of the push with u_esc
+    escape_3d: bool = False  # "escape": u_esc in 3-D (Eq. 16; v3), else its horizontal part (v2)
     link_bias: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)  # x person preference, per link
     # "guide" (v3): a path-shaping push that the context tells apart from the other lateral
     # operators: never toward a candidate goal while the planner is undecided, never away
     # from O_hw while the arm skirts it.
     elevation_deg: Range = (-20.0, 35.0)  # "guide": tilt of the push out of the horizontal
     max_goal_cos: float = 0.5  # "guide", undecided planner: most cosine with a goal ray
-    max_escape_cos: float = 0.1  # "guide", near O_hw: most cosine with u_esc (horizontal)
+    max_escape_cos: float = 0.1  # "guide", near O_hw: most cosine with u_esc (Eq. 16)
 
     def validate(self, where: str) -> None:
         if self.direction not in ("lateral", "guide", "escape", "goal", "oppose"):

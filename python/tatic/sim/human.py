@@ -1,11 +1,11 @@
-"""The simulated human: intent first, then the force a person with that intent would apply.
+"""The dataset's simulated human: the person of `tatic.sim.person`, placed along a planned
+reference (open loop, as recorded episodes are).
 
-An episode's correction is drawn in three layers (docs/simulated-human.md explains each choice):
-1. intent: the operator and its parameters (Guide d, m; Yield r_s; Slow alpha_v; Switch k);
-2. the person: strength, abruptness, pace, tremor, aim, preferred links, tapping;
-3. the physical act: where on the arm's own geometry the hand lands, the world direction, the
-   magnitude and its time profile, and for Stop the resume taps after the hold.
-How each operator pushes is one row of the per-operator table `[human.<op>]` in the config.
+The person, the intent, the push's timing, direction and noise all come from
+`tatic.sim.person` (the same functions `tatic sim` uses in the closed loop); this module adds
+where and when along the episode's reference the push happens (near or far from O_hw, early or
+late: the v3 context), where on the arm's own geometry the hand lands, and for Stop the hold
+and the resume taps. docs/simulated-human.md explains each choice.
 The same local push can mean different things: Guide, Yield and Switch share their azimuth
 range and force profile and differ only in how the push relates to the task context (O_hw, the
 candidate goals, the planner's ambiguity); Slow and Stop share the opposing direction and
@@ -14,60 +14,35 @@ overlap in force, ramp and duration.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from tatic import canonical
-from tatic.sim.config import OPERATORS, HumanConfig, OperatorProfile
+from tatic.sim.config import OPERATORS, HumanConfig
 from tatic.sim.layout import Layout
+from tatic.sim.person import (
+    Person,
+    Push,
+    applied,
+    draw_intent,
+    draw_noise,
+    draw_timing,
+    envelope,
+    intent_direction,
+    make_persons,
+    rotate_random,
+    unit,
+    wander_directions,
+)
 from tatic.sim.robot_files import ARM_LINKS, Segment
 from tatic.sim.scene import Scene
 from tatic.sim.trajectory import Reference, with_hold
 
 Array = NDArray[np.float64]
 Z = np.array([0.0, 0.0, 1.0])
-
-
-@dataclass(frozen=True)
-class Person:
-    pid: int
-    strength: float  # multiplies every force
-    abruptness: float  # multiplies rise and release times (< 1: abrupt)
-    pace: float  # multiplies durations
-    tremor_amp: float  # relative to the force, physiological tremor
-    tremor_hz: float
-    jitter_amp: float  # relative slow wander of the magnitude
-    dir_jitter_deg: float  # slow wander of the direction
-    aim_error_deg: float  # spread of the fixed per-episode direction error
-    vertical_bias: float  # tendency to push slightly down (<0) or up (>0)
-    link_weights: tuple[float, ...]  # over HumanConfig.links
-
-
-def make_persons(cfg: HumanConfig, seed: int | None = None,
-                 count: int | None = None) -> list[Person]:
-    """A fixed cast drawn from the trait distributions (person_seed by default; the persons
-    split passes new_person_seed, the training split its own seed and a larger count: same
-    distributions, other people)."""
-    tr = cfg.traits
-    rng = np.random.default_rng(cfg.person_seed if seed is None else seed)
-    out = []
-    for pid in range(cfg.persons if count is None else count):
-        w = rng.dirichlet(np.full(len(cfg.links), tr.link_concentration))
-        out.append(Person(
-            pid=pid, strength=float(rng.uniform(*tr.strength)),
-            abruptness=float(rng.uniform(*tr.abruptness)), pace=float(rng.uniform(*tr.pace)),
-            tremor_amp=float(rng.uniform(*tr.tremor_amp)),
-            tremor_hz=float(rng.uniform(*tr.tremor_hz)),
-            jitter_amp=float(rng.uniform(*tr.jitter_amp)),
-            dir_jitter_deg=float(rng.uniform(*tr.dir_jitter_deg)),
-            aim_error_deg=float(rng.uniform(*tr.aim_error_deg)),
-            vertical_bias=float(rng.normal(0.0, tr.vertical_bias_std)),
-            link_weights=tuple(float(x) for x in 0.7 * w + 0.3 / len(cfg.links)),
-        ))
-    return out
 
 
 @dataclass(frozen=True)
@@ -120,42 +95,6 @@ class HumanPlan:
     def touches(self) -> list[Touch]:
         push = Touch(self.link, self.point_local, self.k_on, self.k_off, self.force)
         return [push, *self.tap_events]
-
-
-def smooth_noise(n: int, rng: np.random.Generator, width: int, dim: int = 1) -> Array:
-    """Unit-variance low-pass noise (Hann-filtered white noise), (n, dim)."""
-    w = np.hanning(max(width, 3))
-    w /= np.sqrt((w**2).sum())
-    x = rng.standard_normal((n + w.size, dim))
-    return np.stack([np.convolve(x[:, i], w, mode="valid")[:n] for i in range(dim)], axis=1)
-
-
-def envelope(n: int, dt: float, rise: float, release: float) -> Array:
-    t = np.arange(n) * dt
-    dur = n * dt
-    e = np.ones(n)
-    up = t < rise
-    e[up] = 0.5 - 0.5 * np.cos(np.pi * t[up] / rise)
-    down = t > dur - release
-    e[down] = 0.5 - 0.5 * np.cos(np.pi * (dur - t[down]) / release)
-    return e
-
-
-def _unit(v: Array) -> Array:
-    return v / max(float(np.linalg.norm(v)), 1e-12)
-
-
-def _rotate_random(d: Array, deg: float, rng: np.random.Generator) -> Array:
-    """d turned by a random angle (~N(0, deg)) about a random perpendicular axis."""
-    axis = _unit(np.cross(d, _unit(rng.standard_normal(3))))
-    ang = np.deg2rad(deg) * rng.standard_normal()
-    return _unit(d * np.cos(ang) + np.cross(axis, d) * np.sin(ang))
-
-
-def _yaw_rotate(d: Array, deg: float) -> Array:
-    a = np.deg2rad(deg)
-    c, s = np.cos(a), np.sin(a)
-    return _unit(np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]]))
 
 
 @dataclass(frozen=True)
@@ -219,7 +158,7 @@ def surface_point(prim: Primitive, f_body: Array, spread_deg: float,
         p = rng.uniform(-0.8, 0.8, 3) * prim.size
         p[i] = -np.sign(fg[i]) * prim.size[i]
     else:
-        p = prim.size[0] * _unit(-_unit(fg) + 0.3 * rng.standard_normal(3))
+        p = prim.size[0] * unit(-unit(fg) + 0.3 * rng.standard_normal(3))
     return prim.pos + prim.rot @ p
 
 
@@ -283,29 +222,9 @@ class Human:
         lw = np.asarray(person.link_weights) * np.asarray(prof.link_bias)
         lw = lw / lw.sum()
 
-        m = alpha = r_s = None
-        u = float(rng.uniform())
-        if operator == "guide":
-            m = float(rng.uniform(0.1, 1.0))
-            level = m
-        elif operator == "yield":
-            r_s = float(rng.uniform(0.0, 1.0))
-            level = r_s
-        elif operator == "slow":
-            lo, hi = cfg.speed_scale
-            alpha = float(rng.uniform(lo, hi))
-            level = (hi - alpha) / max(hi - lo, 1e-9)  # a slower wish, a firmer push
-        else:
-            level = u
-        dur = rng.uniform(*prof.duration) * person.pace
-        dur = float(np.clip(dur, *cfg.contact_duration))
-        n = round(dur / self.dt)
-        mag = (prof.force[0] + (prof.force[1] - prof.force[0]) * level) * person.strength
-        mag *= rng.uniform(0.85, 1.15)
-        rise = rng.uniform(*prof.rise) * person.abruptness
-        release = rng.uniform(*prof.release) * person.abruptness
-        squeeze = min(1.0, 0.85 * dur / (rise + release))
-        rise, release = max(rise * squeeze, 0.03), max(release * squeeze, 0.03)
+        intent = draw_intent(operator, cfg, rng)
+        timing = draw_timing(prof, cfg, person, intent.level, rng, self.dt)
+        n = timing.n
 
         k0, k1 = ref.motion
         span = k1 - k0
@@ -335,114 +254,37 @@ class Human:
         if operator == "switch" and target is None:
             adm = [i for i in range(2) if lay.state.admissible[i]] or [0, 1]
             target = int(adm[int(rng.integers(len(adm)))])
-        d = self._intent_direction(prof, e_on, centre, lay, target, rng, near=near,
-                                   undecided=lay.state.query_raw == 1)
-
-        # The applied direction is the intent seen through a person: a fixed per-episode
-        # aim error, a personal vertical habit, then slow wander during the contact.
-        applied = _rotate_random(d, person.aim_error_deg, rng)
-        applied = _unit(applied + np.array([0.0, 0.0, person.vertical_bias]))
+        d = intent_direction(prof, e_on, centre, lay.goals(), lay.hw_centre, target, rng,
+                             near=near, undecided=lay.state.query_raw == 1)
+        # The applied direction is the intent seen through a person (aim, vertical habit),
+        # then slow wander during the contact.
+        hand = applied(d, person, rng)
         if prof.direction == "oppose":
             # Resisting the motion means following it: the push keeps its relation to the
             # moving reference direction, i.e. it is fixed in the canonical frame.
             idx = np.minimum((k_on + np.arange(n)) // stride, frames.shape[0] - 1)
-            base = np.einsum("nij,j->ni", frames[idx], e_on.T @ applied)
+            base = np.einsum("nij,j->ni", frames[idx], e_on.T @ hand)
         else:
-            base = np.tile(applied, (n, 1))
-        wander = smooth_noise(n, rng, int(0.25 / self.dt), 3) * np.deg2rad(person.dir_jitter_deg)
-        dirs = base + wander - np.sum(wander * base, axis=1, keepdims=True) * base
-        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+            base = np.tile(hand, (n, 1))
+        noise = draw_noise(n, person, rng, self.dt)
+        amp = Push(replace(timing, n=n), noise, self.dt).profile()
+        force = wander_directions(base, noise) * amp[:, None]
 
-        env = envelope(n, self.dt, rise, release)
-        t = np.arange(n) * self.dt
-        tremor = person.tremor_amp * np.sin(2 * np.pi * person.tremor_hz * t
-                                            + rng.uniform(0, 2 * np.pi))
-        wobble = person.jitter_amp * smooth_noise(n, rng, int(0.3 / self.dt))[:, 0]
-        amp = mag * env * np.clip(1.0 + wobble + tremor, 0.2, None)
-        force = dirs * amp[:, None]
-
-        p_local, _, prim = self._touch(link, ref.q_ref[k_on], applied, rng)
+        p_local, _, prim = self._touch(link, ref.q_ref[k_on], hand, rng)
         s, gap = project_on_segment(self.scene.files.segments[ARM_LINKS[link]], p_local)
 
         plan = HumanPlan(
             operator=operator, op_index=OPERATORS.index(operator), person=person.pid,
             link=link, s=s, point_local=p_local, k_on=k_on, k_off=k_off, force=force,
-            direction=d, direction_canonical=e_on.T @ d, frame_onset=e_on, magnitude=m,
-            safety_margin=r_s, speed_scale=alpha, target=target,
+            direction=d, direction_canonical=e_on.T @ d, frame_onset=e_on,
+            magnitude=intent.magnitude, safety_margin=intent.safety_margin,
+            speed_scale=intent.speed_scale, target=target,
             peak_force=float(np.max(amp)), taps=0, reference=ref, capsule_gap=gap,
             primitive=prim, near_hw=near,
         )
         if operator == "stop":
             self._hold_and_taps(plan, ref, person, allowed, lw, rng)
         return plan
-
-    def _intent_direction(self, prof: OperatorProfile, e_on: Array, centre: Array,
-                          lay: Layout, target: int | None, rng: np.random.Generator,
-                          near: bool = False, undecided: bool = False) -> Array:
-        h1 = _unit(e_on[:, 0] - (e_on[:, 0] @ Z) * Z)
-        h2 = np.cross(Z, h1)
-        kind = prof.direction
-        if kind == "guide":
-            return self._guide_direction(prof, h1, h2, centre, lay, rng, near, undecided)
-        if kind == "oppose":
-            return _rotate_random(-e_on[:, 0], prof.cone_deg, rng)
-        if kind == "goal" or (kind == "lateral" and rng.uniform() < prof.toward_goal):
-            k = target if (kind == "goal" and target is not None) else int(rng.integers(2))
-            to_goal = lay.goals()[k] - centre
-            to_goal[2] = 0.0
-            # The arm already moves forward: a redirecting push mostly carries the sideways
-            # part of the goal direction.
-            to_goal -= rng.uniform(*prof.forward_drop) * (to_goal @ h1) * h1
-            d = _unit(to_goal)
-            if kind == "lateral":
-                d = _yaw_rotate(d, prof.toward_goal_error_deg * rng.standard_normal())
-            return d if prof.cone_deg <= 0 else _rotate_random(d, prof.cone_deg, rng)
-        if kind == "escape":
-            # Away from O_hw: sideways off the path on the far side, partly along the escape
-            # direction itself.
-            esc = centre - lay.hw_centre
-            esc[2] = 0.0
-            esc = _unit(esc)
-            away = h2 if esc @ h2 >= 0 else -h2
-            away = _yaw_rotate(away, prof.azimuth_spread_deg * rng.standard_normal())
-            b = rng.uniform(*prof.escape_blend)
-            d = _rotate_random(_unit(b * esc + (1 - b) * away), prof.cone_deg, rng)
-            for _ in range(20):  # whatever the spread, the push does lead away from O_hw
-                if _unit(np.array([d[0], d[1], 0.0])) @ esc >= prof.min_escape:
-                    break
-                d = _unit(d + 0.25 * esc)
-            return d
-        az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
-        d = np.cos(az) * h1 + np.sin(az) * h2
-        return _rotate_random(d, prof.cone_deg, rng)
-
-    def _guide_direction(self, prof: OperatorProfile, h1: Array, h2: Array, centre: Array,
-                         lay: Layout, rng: np.random.Generator, near: bool,
-                         undecided: bool) -> Array:
-        """A path-shaping push that means neither of the other lateral operators: while the
-        planner is undecided it does not lead toward either candidate goal (that would be a
-        Switch), and where the arm skirts O_hw it does not lead away from it (a Yield)."""
-        esc = centre - lay.hw_centre
-        esc[2] = 0.0
-        esc = _unit(esc)
-        rays = []
-        for g in lay.goals():
-            r = g - centre
-            r[2] = 0.0
-            rays.append(_unit(r))
-        d = h2
-        for _ in range(60):
-            az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
-            el = np.deg2rad(rng.uniform(*prof.elevation_deg))
-            d = np.cos(el) * (np.cos(az) * h1 + np.sin(az) * h2) + np.sin(el) * Z
-            d = _rotate_random(d, prof.cone_deg, rng)
-            flat = _unit(np.array([d[0], d[1], 0.0]))
-            if near and flat @ esc > prof.max_escape_cos:
-                continue
-            if undecided and max(flat @ r for r in rays) > prof.max_goal_cos:
-                continue
-            return d
-        return d
 
     def _far_onset(self, ref: Reference, lay: Layout, allowed: list[int], lw: Array,
                    lo_k: int, hi_k: int, band: float, rng: np.random.Generator
@@ -504,7 +346,7 @@ class Human:
         # A tap presses into the surface, roughly toward the arm, at a rest pose.
         q_rest = held.q_ref[spans[0][0]]
         pos, _ = self._link_pose(q_rest, link)
-        inward = _rotate_random(_unit(np.array([-pos[0], -pos[1], -0.5])), 25.0, rng)
+        inward = rotate_random(unit(np.array([-pos[0], -pos[1], -0.5])), 25.0, rng)
         p_local, _, _ = self._touch(link, q_rest, inward, rng)
         peak = rng.uniform(*tr.tap_force) * person.strength
         events = []
@@ -535,12 +377,12 @@ def scripted_push(scene: Scene, ref: Reference, link: int, s: float, force: Arra
     pos, rot = d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
     seg = scene.files.segments[ARM_LINKS[link]]
     f = np.asarray(force, float)
-    fhat = _unit(f)
-    axis = _unit(rot @ (seg.b - seg.a))
+    fhat = unit(f)
+    axis = unit(rot @ (seg.b - seg.a))
     perp = fhat - (fhat @ axis) * axis
     if np.linalg.norm(perp) < 1e-6:
-        perp = _unit(np.cross(axis, np.array([0.0, 0.0, 1.0])))
-    point_w = pos + rot @ seg.point(s) - seg.radius * _unit(perp)
+        perp = unit(np.cross(axis, np.array([0.0, 0.0, 1.0])))
+    point_w = pos + rot @ seg.point(s) - seg.radius * unit(perp)
     n = round(duration_s / dt)
     env = envelope(n, dt, ramp_s, ramp_s)
     e = np.eye(3)
