@@ -84,7 +84,7 @@ def register(subparsers: Any) -> None:
                               "daemon` play a scenario, then a report")
     d.add_argument("--scenario", help="scenario TOML (default: the shipped one)")
     d.add_argument("--seed", type=int, default=None,
-                   help="randomize the scenario's corrections with this seed")
+                   help="the seed the scenario's person draws from (default 0)")
     d.add_argument("--out", default="tatic-out/demo", help="report directory")
     d.add_argument("--engine", choices=("auto", "model", "rule"), default="auto")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")

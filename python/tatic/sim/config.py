@@ -175,7 +175,7 @@ class OperatorProfile:
     # "guide" (v3): a path-shaping push that the context tells apart from the other lateral
     # operators: never toward a candidate goal while the planner is undecided, never away
     # from O_hw while the arm skirts it.
-    elevation_deg: Range = (-20.0, 35.0)  # "guide": tilt of the push out of the horizontal
+    elevation_deg: Range = (0.0, 0.0)  # "guide", "goal": tilt of the push out of the horizontal
     max_goal_cos: float = 0.5  # "guide", undecided planner: most cosine with a goal ray
     max_escape_cos: float = 0.1  # "guide", near O_hw: most cosine with u_esc (Eq. 16)
 

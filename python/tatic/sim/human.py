@@ -290,7 +290,9 @@ class Human:
                    lo_k: int, hi_k: int, band: float, rng: np.random.Generator
                    ) -> tuple[int, int]:
         """A (link, time) where that link is well outside O_hw: the person is not being
-        intruded on. Drawn by the person's link preference among the pairs that qualify."""
+        intruded on. The link is drawn by the person's preference among the links that are
+        far at some time (so the preference, not how often a link is far, sets the link, as in
+        the closed loop), then the time among that link's far times."""
         ks = np.arange(lo_k, hi_k, 20)
         if ks.size == 0:
             ks = np.array([lo_k])
@@ -299,10 +301,10 @@ class Human:
         ok = out >= band
         if not ok.any():
             ok = out >= out.max() - 1e-9
-        w = ok * lw[None, :]
-        flat = w.ravel() / w.sum()
-        i = int(rng.choice(flat.size, p=flat))
-        return allowed[i % len(allowed)], int(ks[i // len(allowed)])
+        w = np.where(ok.any(axis=0), lw, 0.0)
+        li = int(rng.choice(len(allowed), p=w / w.sum()))
+        times = np.flatnonzero(ok[:, li])
+        return allowed[li], int(ks[int(times[int(rng.integers(times.size))])])
 
     def _near_onset(self, ref: Reference, lay: Layout, allowed: list[int], lw: Array,
                     lo_k: int, hi_k: int, rng: np.random.Generator) -> tuple[int, int]:

@@ -182,6 +182,10 @@ def intent_direction(prof: OperatorProfile, e_on: Array, centre: Array, goals: A
         d = unit(to_goal)
         if kind == "lateral":
             d = yaw_rotate(d, prof.toward_goal_error_deg * rng.standard_normal())
+        elif prof.elevation_deg != (0.0, 0.0):
+            # People push "that way" with some lift or press of their own.
+            el = np.deg2rad(rng.uniform(*prof.elevation_deg))
+            d = unit(np.cos(el) * d + np.sin(el) * Z)
         return d if prof.cone_deg <= 0 else rotate_random(d, prof.cone_deg, rng)
     if kind == "escape":
         # Away from O_hw: sideways off the path on the far side, partly along the escape

@@ -29,7 +29,7 @@ def load_sim_config(path: str | None, overrides: dict[str, Any]) -> Any:
 
 def run_sim(args: argparse.Namespace) -> int:
     from tatic.sim.robot.process import RobotProcess
-    from tatic.sim.robot.scenario import load_scenario, randomize
+    from tatic.sim.robot.scenario import load_scenario
 
     ov: dict[str, Any] = {}
     if args.mode:
@@ -44,8 +44,6 @@ def run_sim(args: argparse.Namespace) -> int:
         ov["seed"] = args.seed
     cfg = load_sim_config(args.config, ov)
     sc = load_scenario(args.scenario)
-    if args.seed is not None:
-        sc = randomize(sc, args.seed)
     proc = RobotProcess(cfg, sc, args.out, progress=not args.quiet)
     summary = proc.run()
     j = summary["jitter_ms"]
@@ -67,7 +65,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--mode", choices=("lockstep", "realtime"))
     p.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT")
     p.add_argument("--robot")
-    p.add_argument("--seed", type=int, help="randomize the scenario's corrections")
+    p.add_argument("--seed", type=int, help="the seed the scenario's person draws from "
+                   "(which person of the cast, and every draw of each push)")
     p.add_argument("--out", help="write sim_log.npz and sim.json here")
     p.add_argument("--ignore-commands", action="store_true",
                    help="run the nominal segments only (a robot that ignores tatic)")

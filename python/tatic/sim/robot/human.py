@@ -1,12 +1,15 @@
-"""The closed-loop simulated person of a scenario: scripted intent, reactive timing.
+"""The closed-loop simulated person of a scenario: the benchmark's person, reacting to the arm.
 
-What is scripted is the intent (operator, where and roughly how hard); when the person lets
-go follows what the robot does, as a person watching the arm would:
-- a push rises, is held, and is released after its duration; a Guide push is released as soon
-  as the robot's path has moved `end_moved` away from where it was heading;
-- after a Stop push, once the arm has come to rest, the person taps the arm to resume it and
-  taps again if it does not start moving within 1.5 s (at most 3 tries).
-The force acts at a point fixed on the touched link, entering its contact surface.
+The scenario pins only what it wants (operator, when, and optionally where, which person of
+the cast, Slow's wish and Switch's target); everything else (force, timing, direction given
+the task context, aim, tremor, the contact point on the arm's own geometry, the resume taps)
+is drawn from the same tables and by the same functions as the dataset's person
+(`tatic.sim.person`). What follows the robot is when the person lets go:
+- Guide and Yield are released once the robot's path has moved `end_moved` away from where
+  it was heading; a Stop push once the arm holds; otherwise after the planned duration;
+- after a Stop, once the arm has come to rest, the person taps the arm to resume it and taps
+  again if it does not start moving within 1.5 s (at most 3 tries).
+The force acts at a point fixed on the touched link, entering its surface.
 """
 
 from __future__ import annotations
@@ -18,6 +21,24 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from tatic.features.canonical import CanonicalFrame
+from tatic.sim.config import HumanConfig
+from tatic.sim.config import load_config as load_generator_config
+from tatic.sim.human import link_primitives, surface_point
+from tatic.sim.person import (
+    Person,
+    Push,
+    Taps,
+    applied,
+    draw_intent,
+    draw_noise,
+    draw_taps,
+    draw_timing,
+    intent_direction,
+    make_persons,
+    rotate_random,
+    unit,
+)
 from tatic.sim.robot.executor import Executor
 from tatic.sim.robot.scenario import Correction, Scenario
 from tatic.sim.robot_files import ARM_LINKS
@@ -25,45 +46,61 @@ from tatic.sim.scene import Scene
 
 Array = NDArray[np.float64]
 Z = np.array([0.0, 0.0, 1.0])
-
-
-def _unit(v: Array) -> Array:
-    return v / max(float(np.linalg.norm(v)), 1e-12)
-
-
-def _cos_env(x: float) -> float:
-    x = min(max(x, 0.0), 1.0)
-    return 0.5 - 0.5 * np.cos(np.pi * x)
+FRAME_STRIDE = 20  # the canonical frame is tracked at the semantic rate, as in the dataset
 
 
 @dataclass
 class Act:
     idx: int
     corr: Correction
+    person: Person
+    rng: np.random.Generator
     t_on: float
     body: int
     point_local: Array
-    direction: Array
-    phase: str = "push"  # push -> release -> (stop: still -> taps -> check) -> done
-    t_release: float | None = None
+    direction: Array  # applied direction at onset (world)
+    local: Array  # the same in the canonical frame at onset (an opposing push follows it)
+    push: Push | None = None
+    oppose: bool = False
+    k: int = 0
+    phase: str = "push"  # push -> (stop: still -> taps -> check) -> done
     t_off: float | None = None
     t_still: float | None = None
+    gesture: Taps | None = None
+    tap_dir: Array = field(default_factory=lambda: np.zeros(3))
+    tap_body: int = -1
+    tap_point: Array = field(default_factory=lambda: np.zeros(3))
     taps: list[list[float]] = field(default_factory=list)
     tap_t0: float | None = None
+    tap_delay: float = 0.6
     attempts: int = 0
     log: dict[str, Any] = field(default_factory=dict)
 
 
 class ScenarioHuman:
-    def __init__(self, scene: Scene, scenario: Scenario, dt: float) -> None:
+    def __init__(self, scene: Scene, scenario: Scenario, dt: float, seed: int = 0,
+                 human: HumanConfig | None = None) -> None:
         self.scene = scene
         self.sc = scenario
         self.dt = dt
+        self.seed = seed
+        self.hcfg = human or load_generator_config().human
+        # The ID cast: the persons the shipped model's training data was made by.
+        self.cast = make_persons(self.hcfg)
+        self.prims = link_primitives(scene)
+        self.allowed = [k - 1 for k in self.hcfg.links]
+        pin = scenario.scenario.person
+        self.person = self.cast[pin % len(self.cast)] if pin >= 0 else self.cast[
+            int(np.random.default_rng([seed, 1]).integers(len(self.cast)))]
         self.pending = list(enumerate(scenario.correction))
         self.act: Act | None = None
         self.log: list[dict[str, Any]] = []
-        self.hw = np.asarray(scenario.task.get("hw", {}).get("centre", [0, 0, 0]), float)
-
+        hw = scenario.task.get("hw", {})
+        self.hw = np.asarray(hw.get("centre", [0, 0, 0]), float)
+        self.hw_radius = float(hw.get("radius", 0.2))
+        self.frame = CanonicalFrame()
+        self.E = np.eye(3)
+        self._tick = 0
         self.recoveries: list[dict[str, Any]] = []
         self._held_since: float | None = None
 
@@ -75,6 +112,9 @@ class ScenarioHuman:
     def _stuck(self) -> bool:
         return self._held_since is not None
 
+    def _rng(self, idx: int) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence([self.seed, 2, idx + 1]))
+
     def _recover(self, t: float, d: mujoco.MjData, ex: Executor) -> None:
         """The robot holds although this person never asked it to stop (a Stop misread):
         once it has stood still for 1 s they tap it to go on, as they would a stopped arm."""
@@ -84,71 +124,94 @@ class ScenarioHuman:
         self._held_since = self._held_since if self._held_since is not None else t
         if t - self._held_since < 1.0:
             return
-        last = self.sc.correction[-1] if self.sc.correction else Correction("stop")
-        tap = Correction("stop", link=last.tap_link, direction="oppose", force=0.0,
-                         taps=last.taps, tap_force=last.tap_force, tap_s=last.tap_s,
-                         tap_gap_s=last.tap_gap_s, tap_delay_s=0.0, tap_link=last.tap_link)
-        a = self._start(-1, tap, t, d, ex)
-        a.phase = "still"
-        a.log["recovery"] = True
+        idx = -1 - len(self.recoveries)
+        a = Act(idx=idx, corr=Correction("stop"), person=self.person, rng=self._rng(1000 - idx),
+                t_on=t, body=-1, point_local=np.zeros(3), direction=np.zeros(3),
+                local=np.zeros(3), phase="still", tap_delay=0.0)
+        a.log = {"index": idx, "operator": "stop", "t_on": t, "recovery": True}
         self.act = a
         self._held_since = None
 
-    def _start(self, idx: int, c: Correction, t: float, d: mujoco.MjData, ex: Executor) -> Act:
-        link = c.link - 1
+    def _link_pose(self, d: mujoco.MjData, link: int) -> tuple[int, Array, Array]:
         b = int(self.scene.link_body[link])
-        pos, rot = d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
-        seg = self.scene.files.segments[ARM_LINKS[link]]
-        centre = pos + rot @ seg.point(c.s)
-        v = ex.v_ref if np.linalg.norm(ex.v_ref) > 1e-3 else (ex.p[-1] - ex.p[0])
-        e1 = _unit(np.asarray(v, float))
-        e2 = _unit(np.cross(Z, e1))
-        dirn = c.direction
-        if dirn == "left":
-            f = e2
-        elif dirn == "right":
-            f = -e2
-        elif dirn == "up":
-            f = Z.copy()
-        elif dirn == "down":
-            f = -Z
-        elif dirn == "oppose":
-            f = -e1
-        elif dirn == "away_from_hw":
-            f = e2 if float(e2 @ (centre - self.hw)) >= 0 else -e2
+        return b, d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
+
+    def _surface(self, link: int, rot: Array, f: Array, rng: np.random.Generator,
+                 s: float) -> Array:
+        """Link-frame point where the hand lands for a push along f: on the estimator's
+        capsule at s when the scenario pins s, else on the link's own geometry, as in the
+        dataset."""
+        if s >= 0:
+            seg = self.scene.files.segments[ARM_LINKS[link]]
+            axis = unit(seg.b - seg.a)
+            fl = rot.T @ f
+            perp = fl - (fl @ axis) * axis
+            if np.linalg.norm(perp) < 1e-6:
+                perp = unit(np.cross(axis, rot.T @ Z))
+            return seg.point(s) - seg.radius * unit(perp)
+        prims = self.prims[link]
+        w = np.array([p.area for p in prims])
+        i = int(rng.choice(len(prims), p=w / w.sum()))
+        return surface_point(prims[i], rot.T @ f, self.hcfg.surface_spread_deg, rng)
+
+    def _start(self, idx: int, c: Correction, t: float, d: mujoco.MjData, ex: Executor) -> Act:
+        rng = self._rng(idx)
+        person = self.cast[c.person % len(self.cast)] if c.person >= 0 else self.person
+        h = self.hcfg
+        prof = h.profile(c.operator)
+        intent = draw_intent(c.operator, h, rng,
+                             speed_scale=c.speed_scale if c.speed_scale > 0 else None)
+        timing = draw_timing(prof, h, person, intent.level, rng, self.dt)
+        if c.link > 0:
+            link = c.link - 1
         else:
-            goal = self.sc.component_position(dirn.split(":", 1)[1])
-            g = goal - centre
-            g[2] = 0.0
-            f = _unit(g)
-        if c.elevation_deg:
-            el = np.deg2rad(c.elevation_deg)
-            f = _unit(np.cos(el) * f + np.sin(el) * Z)
-        intended = f.copy()
-        if c.aim_deg > 0:
-            r = np.random.default_rng(c.aim_seed)
-            axis = _unit(np.cross(f, _unit(r.standard_normal(3))))
-            ang = np.deg2rad(c.aim_deg)
-            f = _unit(f * np.cos(ang) + np.cross(axis, f) * np.sin(ang))
-        # The hand presses on the side of the capsule the force points into.
-        axis = _unit(rot @ (seg.b - seg.a))
-        perp = f - (f @ axis) * axis
-        if np.linalg.norm(perp) < 1e-6:
-            perp = _unit(np.cross(axis, Z))
-        point_w = centre - seg.radius * _unit(perp)
-        act = Act(idx=idx, corr=c, t_on=t, body=b, point_local=rot.T @ (point_w - pos),
-                  direction=f)
+            # By the person's preference; a Yield among the links that do skirt O_hw, as the
+            # dataset's person does.
+            w = person.link_probs(prof)
+            if c.operator == "yield":
+                near_w = w * np.array([self._near_link(d, j) for j in self.allowed], float)
+                w = near_w if near_w.sum() > 0 else w
+            link = self.allowed[int(rng.choice(len(self.allowed), p=w / w.sum()))]
+        b, pos, rot = self._link_pose(d, link)
+        centre = self._centre(d, link)
+        near = self._near_link(d, link)
+        goal = (self.sc.component_position(c.target) if c.target else centre)
+        goals = np.stack([goal, goal])
+        d_int = intent_direction(prof, self.E, centre, goals, self.hw, 0 if c.target else None,
+                                 rng, near=near, undecided=bool(c.target))
+        hand = applied(d_int, person, rng)
+        noise = draw_noise(timing.n, person, rng, self.dt)
+        p_local = self._surface(link, rot, hand, rng, c.s)
+        act = Act(idx=idx, corr=c, person=person, rng=rng, t_on=t, body=b,
+                  point_local=p_local, direction=hand, local=self.E.T @ hand,
+                  push=Push(timing, noise, self.dt), oppose=prof.direction == "oppose",
+                  tap_delay=float(rng.uniform(*h.hold.taps_after)))
         act.log = {"index": idx, "operator": c.operator, "t_on": t, "segment": ex.segment,
                    "arrivals": ex.arrivals, "sigma_on": ex.sigma, "link": link,
-                   "link_name": ARM_LINKS[link], "s": c.s, "direction": intended.tolist(),
-                   "applied_direction": f.tolist(),
-                   "peak_force": c.force, "point_on": point_w.tolist(),
-                   "speed_scale": c.speed_scale if c.operator == "slow" else None,
+                   "link_name": ARM_LINKS[link], "person": person.pid, "near_hw": near,
+                   "direction": d_int.tolist(), "applied_direction": hand.tolist(),
+                   "peak_force": timing.magnitude, "rise_s": timing.rise,
+                   "planned_s": timing.n * self.dt,
+                   "point_on": (pos + rot @ p_local).tolist(),
+                   "speed_scale": intent.speed_scale, "magnitude": intent.magnitude,
+                   "safety_margin": intent.safety_margin,
                    "target": c.target or None,
                    "target_position": (self.sc.component_position(c.target).tolist()
                                        if c.target else None),
-                   "end_moved": c.end_moved if c.operator == "guide" else None}
+                   "end_moved": c.end_moved if c.operator in ("guide", "yield") else None}
         return act
+
+    def _centre(self, d: mujoco.MjData, link: int) -> Array:
+        _, pos, rot = self._link_pose(d, link)
+        return pos + rot @ np.mean([p.pos for p in self.prims[link]], axis=0)
+
+    def _near_link(self, d: mujoco.MjData, link: int) -> bool:
+        gap = abs(float(np.linalg.norm(self._centre(d, link) - self.hw)) - self.hw_radius)
+        return gap <= 2.0 * self.hcfg.near_hw_band
+
+    def _near(self, d: mujoco.MjData, c: Correction) -> bool:
+        links = [c.link - 1] if c.link > 0 else self.allowed
+        return any(self._near_link(d, j) for j in links)
 
     def _moved(self, ex: Executor) -> float:
         first = ex.first_path.get(ex.segment)
@@ -158,9 +221,46 @@ class ScenarioHuman:
         nom = np.array([np.interp(ex.sigma, sig, first[:, i]) for i in range(3)])
         return float(np.linalg.norm(ex.x_des - nom))
 
+    def _push_force(self, a: Act, ex: Executor) -> Array | None:
+        push = a.push
+        assert push is not None
+        c = a.corr
+        if (c.operator in ("guide", "yield") and push.k * self.dt > push.timing.rise
+                and self._moved(ex) >= c.end_moved):
+            push.release()
+            a.log.setdefault("released_because", "moved")
+        elif c.operator == "stop" and ex.hold and push.k * self.dt > push.timing.rise:
+            push.release()
+            a.log.setdefault("released_because", "held")
+        k = min(push.k, push.timing.n - 1)
+        amp = push.step()
+        if push.done:
+            a.log.setdefault("released_because", "duration")
+            return None
+        base = unit(self.E @ a.local) if a.oppose else a.direction
+        w = push.noise.wander[k]
+        f = unit(base + w - (w @ base) * base)
+        return amp * f
+
+    def _start_taps(self, a: Act, t: float, d: mujoco.MjData) -> None:
+        h = self.hcfg
+        prof = h.profile("stop")
+        g = draw_taps(h, a.person, a.rng, self.dt, self.allowed, a.person.link_probs(prof))
+        b, pos, rot = self._link_pose(d, g.link)
+        # A tap presses into the surface, roughly toward the arm.
+        inward = rotate_random(unit(np.array([-pos[0], -pos[1], -0.5])), 25.0, a.rng)
+        a.gesture, a.tap_dir, a.tap_body = g, inward, b
+        a.tap_point = self._surface(g.link, rot, inward, a.rng, -1.0)
+        a.tap_t0 = t
+        a.attempts += 1
+        a.taps += [[t + s0 * self.dt, t + s1 * self.dt] for s0, s1 in g.spans]
+
     def step(self, t: float, d: mujoco.MjData, ex: Executor,
              hand_speed: float) -> tuple[int, Array, Array] | None:
         """The force this tick: (body, world point, world force) or None."""
+        if self._tick % FRAME_STRIDE == 0:
+            self.E = self.frame.update(ex.v_ref)
+        self._tick += 1
         if self.act is None:
             self._recover(t, d, ex)
         if self.act is None:
@@ -170,44 +270,36 @@ class ScenarioHuman:
             if not (ex.arrivals == c.after_arrivals and ex.segment >= 0 and ex.moving()
                     and ex.sigma >= c.at_sigma and not ex.hold):
                 return None
+            # A person asks for room as the arm intrudes: a Yield waits until the arm skirts
+            # O_hw (as in the benchmark), or the segment is nearly over.
+            if c.operator == "yield" and ex.sigma < 0.9 and not self._near(d, c):
+                return None
             self.pending.pop(0)
             self.act = self._start(idx, c, t, d, ex)
         a = self.act
-        c = a.corr
-        amp = 0.0
+        force: Array | None = None
         if a.phase == "push":
-            amp = c.force * _cos_env((t - a.t_on) / c.rise_s)
-            held = t - a.t_on - c.rise_s
-            moved = c.operator == "guide" and held > 0 and self._moved(ex) >= c.end_moved
-            if held >= c.duration_s or moved:
-                a.phase = "release"
-                a.t_release = t
-                a.log["released_because"] = "moved" if moved else "duration"
-        elif a.phase == "release":
-            amp = c.force * (1.0 - _cos_env((t - a.t_release) / c.release_s))
-            if t - a.t_release >= c.release_s:
+            force = self._push_force(a, ex)
+            if force is None:
                 a.t_off = t
-                a.log["t_release"] = a.t_release
                 a.log["t_off"] = t
-                a.phase = "still" if c.operator == "stop" else "done"
+                a.phase = "still" if a.corr.operator == "stop" else "done"
         elif a.phase == "still":
             if hand_speed < 0.005:
                 a.t_still = a.t_still or t
-                if t - a.t_still >= c.tap_delay_s:
+                if t - a.t_still >= a.tap_delay:
                     a.phase = "taps"
-                    a.tap_t0 = t
-                    a.attempts += 1
-                    period = c.tap_s + c.tap_gap_s
-                    a.taps += [[t + k * period, t + k * period + c.tap_s] for k in range(c.taps)]
+                    self._start_taps(a, t, d)
             else:
                 a.t_still = None
         elif a.phase == "taps":
-            assert a.tap_t0 is not None
-            period = c.tap_s + c.tap_gap_s
-            k, r = divmod(t - a.tap_t0, period)
-            if k < c.taps and r < c.tap_s:
-                amp = c.tap_force * np.sin(np.pi * r / c.tap_s)
-            if t - a.tap_t0 >= c.taps * period:
+            assert a.tap_t0 is not None and a.gesture is not None
+            k = round((t - a.tap_t0) / self.dt)
+            for s0, s1 in a.gesture.spans:
+                if s0 <= k < s1:
+                    x = (k - s0) / max(s1 - s0, 1)
+                    force = a.gesture.peak * float(np.sin(np.pi * x)) * a.tap_dir
+            if k >= a.gesture.spans[-1][1]:
                 a.phase = "check"
                 a.t_still = t
         elif a.phase == "check":
@@ -220,6 +312,7 @@ class ScenarioHuman:
                 else:
                     a.phase = "still"
                     a.t_still = None
+                    a.tap_delay = 0.3
         if a.phase == "done":
             a.log["taps"] = a.taps
             a.log["attempts"] = a.attempts
@@ -227,19 +320,10 @@ class ScenarioHuman:
             (self.recoveries if a.log.get("recovery") else self.log).append(a.log)
             self.act = None
             return None
-        if amp <= 0.0:
+        if force is None or float(np.linalg.norm(force)) <= 0.0:
             return None
-        if a.phase in ("taps",):
-            # Taps land on the wrist (tap_link), into its surface.
-            b = int(self.scene.link_body[c.tap_link - 1])
-            seg = self.scene.files.segments[ARM_LINKS[c.tap_link - 1]]
-            pos, rot = d.xpos[b], d.xmat[b].reshape(3, 3)
-            centre = pos + rot @ seg.point(0.5)
-            f = a.direction
-            axis = _unit(rot @ (seg.b - seg.a))
-            perp = f - (f @ axis) * axis
-            p = centre - seg.radius * _unit(perp if np.linalg.norm(perp) > 1e-6
-                                            else np.cross(axis, Z))
-            return b, p, amp * f
+        if a.phase == "taps":
+            p = d.xpos[a.tap_body] + d.xmat[a.tap_body].reshape(3, 3) @ a.tap_point
+            return a.tap_body, p, force
         p = d.xpos[a.body] + d.xmat[a.body].reshape(3, 3) @ a.point_local
-        return a.body, p, amp * a.direction
+        return a.body, p, force

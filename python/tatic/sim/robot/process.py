@@ -100,7 +100,8 @@ class RobotProcess:
         self.d.mocap_pos[self.scene.hw_mocap] = hw["centre"]
         m.geom_size[self.scene.hw_geom, 0] = hw["radius"]
         self.ex = Executor(self.scene, q0, self.dt, cfg.executor)
-        self.human = ScenarioHuman(self.scene, scenario, self.dt)
+        self.human = ScenarioHuman(self.scene, scenario, self.dt, seed=cfg.seed,
+                                   human=g.human)
         rng = np.random.default_rng(cfg.seed)
         self.sensors = StreamingSensors(g.sensors, self.dt, rng)
         self.cmds: deque[dict[str, Any]] = deque()
