@@ -54,3 +54,50 @@ def test_the_checker_sees_an_import() -> None:
     found = _imports(tree, "tatic.features.blocks")
     assert "tatic.sim.config" in found and "tatic.sim" in found
     assert any(n.startswith("tatic.features.sim") for n in found)
+
+
+# DESIGN.md's layers, lowest first; a module may import its own layer or lower ones only.
+# Tools that drive the whole stack (the CLI switchboard, benchmarks, studies, the simulator)
+# sit above all of them.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("tatic", "tatic.__version__", "tatic.taxonomy", "tatic.errors", "tatic.config",
+     "tatic.protocol", "tatic.models"),
+    ("tatic.estimation",),
+    ("tatic.features", "tatic.planner", "tatic.monitor"),
+    ("tatic.intent",),
+    ("tatic.pipeline",),
+    ("tatic.adapt",),
+    ("tatic.daemon", "tatic.drivers", "tatic.ros2", "tatic.record"),
+)
+
+
+def _layer(module: str) -> int:
+    best, depth = len(LAYERS), -1
+    for i, names in enumerate(LAYERS):
+        for n in names:
+            inside = module == n or (n != "tatic" and module.startswith(n + "."))
+            if inside and n.count(".") > depth:
+                best, depth = i, n.count(".")
+    return best
+
+
+def test_no_lower_layer_imports_a_higher_one() -> None:
+    offenders = []
+    for path in ROOT.rglob("*.py"):
+        rel = path.relative_to(ROOT.parent).with_suffix("")
+        module = ".".join(p for p in rel.parts if p != "__init__")
+        own = _layer(module)
+        if own >= len(LAYERS):
+            continue  # a tool above the stack
+        tree = ast.parse(path.read_text(), str(path))
+        for name in _imports(tree, module):
+            if name.startswith("tatic.") and _layer(name) > own:
+                offenders.append(f"{module} (layer {own}) imports {name} "
+                                 f"(layer {_layer(name)})")
+    assert not offenders, "layering (DESIGN.md):\n" + "\n".join(sorted(set(offenders)))
+
+
+def test_the_layer_checker_ranks_modules() -> None:
+    assert _layer("tatic.taxonomy") == 0 and _layer("tatic.features.blocks") == 2
+    assert _layer("tatic.intent.decision") == 3 and _layer("tatic.daemon.service") == 6
+    assert _layer("tatic.sim.human") == len(LAYERS) and _layer("tatic.cli") == len(LAYERS)

@@ -1,10 +1,10 @@
-"""The canonical frame of Eq. 11-14 (tatic.features.canonical, re-exported as tatic.canonical)."""
+"""The canonical frame of Eq. 11-14 (tatic.features.canonical)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from tatic import canonical
+from tatic.features import canonical
 
 
 def _rz(a: float) -> np.ndarray:

@@ -58,6 +58,7 @@ class RuleConfig:
     escape_cos: float = 0.3
     goal_cos: float = 0.6  # alignment with a candidate goal (at an ambiguous state): Switch
     goal_gap: float = 0.3
+    oppose_wait_steps: int = 12  # semantic steps an opposing push may rise before Slow vs Stop
 
 
 @dataclass(frozen=True)

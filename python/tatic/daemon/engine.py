@@ -81,6 +81,8 @@ class RuleEngine:
         self.peak = 0.0
         self.recent: list[float] = []
         self.dir_sum = np.zeros(3)
+        self.steps = 0  # semantic steps since the push became firm (>= min_force)
+        self.rising = 0  # consecutive steps in which the peak grew
 
     def step(self, fs: FeatureStep) -> Output:
         x, i, c = fs.x_all, self._i, self.cfg
@@ -89,8 +91,11 @@ class RuleEngine:
         # The median of the last three steps: a single-window fit at detection or at release,
         # on a not yet (or no longer) isolated link, can be far off.
         self.recent = (self.recent + [f])[-3:]
+        last = self.peak
         self.peak = max(self.peak, float(np.median(self.recent)) if len(self.recent) == 3
                         else 0.0)
+        self.rising = self.rising + 1 if self.peak > 1.02 * last else 0
+        self.steps += int(self.peak >= c.min_force)
         # The direction is read where the push is firm (>= 70 % of its peak so far): at low
         # force the fit's direction is mostly model error (the unknown payload reads as a
         # vertical force), which also rules out the fading end of a push.
@@ -106,7 +111,13 @@ class RuleEngine:
         if n <= 1e-9:
             probs[:] = 0.2
         elif -u[0] >= c.oppose_cos:
-            probs[STOP if self.peak >= c.stop_force else SLOW] = 0.8
+            if self.peak < c.stop_force and self.rising and self.steps < c.oppose_wait_steps:
+                # Against the motion and still rising below the Stop force: Slow or Stop is
+                # not yet known. Say so (below any commit threshold) until the push levels off
+                # or the wait runs out, so a firm push is not committed as Slow on its rise.
+                probs[SLOW] = probs[STOP] = 0.4
+            else:
+                probs[STOP if self.peak >= c.stop_force else SLOW] = 0.8
         elif (x[i["q"]] > 0.5 and max(a0, a1) >= c.goal_cos
               and abs(a0 - a1) >= c.goal_gap):
             probs[SWITCH] = 0.8

@@ -5,7 +5,7 @@ must integrate them over the push itself, while the gradient-boosted-trees basel
 summary statistics of the push and beats the TCN on benchmark v2. This block hands the
 network those statistics causally (on v2 it did not close the gap: docs/results.md). At each
 semantic step, over the steps since the contact episode's detected onset (the
-`ContactSegmenter`'s, so the same episodes the daemon and the evaluation use): the elapsed
+`tatic.features.segment`, so the same episodes the daemon and the evaluation use): the elapsed
 time, the running mean of the force direction and of the alignment / workspace cues, and the
 running mean, standard deviation and maximum of the force magnitude. Outside a contact
 episode it reads zeros.
@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from tatic.intent.decision import ONSET, RELEASE, ContactSegmenter
+from tatic.features.segment import ONSET, RELEASE, ContactSegmenter
 
 Array = NDArray[np.float64]
 

@@ -3,9 +3,7 @@
 Used by both the episode-level evaluation and the daemon, so the figures describe what the
 robot acts on.
 
-Contact episodes (`ContactSegmenter`): a detected contact episode starts at the first
-semantic step whose window the detector flags, and ends after `release_steps` steps without
-detection (so a Stop's preparatory taps, or a flicker of the detector, stay one episode).
+Contact episodes come from `tatic.features.segment` (below the features, which need them too).
 
 Commit rule (`CommitRule`), per contact episode, on the calibrated operator posterior:
     p_bar[n] = p[n]                                   n = 0 (the detection step)
@@ -21,6 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from tatic.features.segment import ONSET, RELEASE, ContactSegmenter, segments
+
+__all__ = ["COMMIT", "ONSET", "RELEASE", "UNCERTAIN", "CommitRule", "ContactSegmenter",
+           "Decision", "DecisionParams", "segments"]
 
 COMMIT = "commit"
 UNCERTAIN = "uncertain"
@@ -83,52 +86,3 @@ class CommitRule:
                                      float(self._bar.max()), self._n, self._bar.copy())
             return self.decision
         return None
-
-
-ONSET, ACTIVE, RELEASE, IDLE = "onset", "active", "release", "idle"
-
-
-class ContactSegmenter:
-    """Detected contact flag per semantic step -> onset / active / release / idle events."""
-
-    def __init__(self, release_steps: int = 10) -> None:
-        self.release_steps = release_steps
-        self.reset()
-
-    def reset(self) -> None:
-        self.active = False
-        self._quiet = 0
-
-    def step(self, contact: bool) -> str:
-        if not self.active:
-            if contact:
-                self.active, self._quiet = True, 0
-                return ONSET
-            return IDLE
-        self._quiet = 0 if contact else self._quiet + 1
-        if self._quiet >= self.release_steps:
-            self.active = False
-            return RELEASE
-        return ACTIVE
-
-
-def segments(contact: ArrayLike, release_steps: int) -> list[tuple[int, int]]:
-    """Contact episodes of a whole recording as [start, end) semantic-step ranges.
-
-    `end` is the step at which the segmenter reports the release (exclusive), or the
-    recording's length if it is still in contact at the end.
-    """
-    seg = ContactSegmenter(release_steps)
-    out: list[tuple[int, int]] = []
-    start = -1
-    c = np.asarray(contact, dtype=bool)
-    for t, flag in enumerate(c):
-        ev = seg.step(bool(flag))
-        if ev == ONSET:
-            start = t
-        elif ev == RELEASE:
-            out.append((start, t))
-            start = -1
-    if start >= 0:
-        out.append((start, c.size))
-    return out

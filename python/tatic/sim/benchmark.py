@@ -18,14 +18,12 @@ from typing import Any
 import h5py
 import numpy as np
 
+from tatic.estimation.config import load_estimator_config
 from tatic.sim.robot_files import ARM_LINKS, default_urdf, load_robot_files
 
 RELEASE_MARGIN_S = 0.3  # detections this long after release still belong to the contact
 FIT_WINDOW = 20  # samples, one semantic step
 
-
-# The config lives in the runtime (the daemon reads it too); re-exported for old callers.
-from tatic.estimation.config import ESTIMATOR_CONFIG, load_estimator_config  # noqa: E402,F401
 
 
 def _episode_files(data: Path, subset: str) -> list[Path]:

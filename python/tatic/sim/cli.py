@@ -120,9 +120,10 @@ def _audit(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     import json
 
+    from tatic.estimation import load_estimator_config
     from tatic.sim import benchmark
 
-    cfg = benchmark.load_estimator_config(args.config)
+    cfg = load_estimator_config(args.config)
     res = benchmark.evaluate(args.data, cfg, args.max, subset=args.subset, progress=True)
     print(benchmark.table(res))
     if args.out:

@@ -285,7 +285,6 @@ class HumanConfig:
         return getattr(self, "yield_" if op == "yield" else op)
 
 
-
 @dataclass(frozen=True)
 class ContextConfig:
     """v3: the task context is drawn first, then the operator from P(operator | context).
@@ -407,11 +406,23 @@ def _rename_yield(d: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def profile_path(name: str) -> Path:
+    return Path(__file__).resolve().parent / "configs" / "profiles" / f"{name}.toml"
+
+
+def profiles() -> list[str]:
+    return sorted(p.stem for p in profile_path("x").parent.glob("*.toml"))
+
+
 def load_config(path: str | Path | None = None) -> GeneratorConfig:
-    """Shipped defaults, then the user's file on top (a partial file is fine)."""
+    """Shipped defaults, then the user's file on top (a partial file is fine). A bare name
+    such as "v2" names a shipped profile (tatic/sim/configs/profiles/NAME.toml)."""
     data = tconfig.load_toml(default_config_path())
     if path is not None:
-        data = tconfig.merge(data, tconfig.load_toml(path))
+        p = Path(path)
+        if not p.exists() and p.suffix == "" and profile_path(str(path)).is_file():
+            p = profile_path(str(path))
+        data = tconfig.merge(data, tconfig.load_toml(p))
     return tconfig.from_dict(GeneratorConfig, _rename_yield(data))
 
 

@@ -341,9 +341,10 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
             "hold_start": plan.hold[0] if plan.hold else -1,
             "hold_end": plan.hold[1] if plan.hold else -1,
             "capsule_gap": plan.capsule_gap, "primitive": plan.primitive,
-            "near_hw": int(plan.near_hw), "context_near": spec.near,
-            "context_late": spec.late,
+            "near_hw": int(plan.near_hw),
         })
+        if spec.near >= 0:  # v3's drawn context (v2 episodes stay byte-identical without it)
+            w.attrs("truth", {"context_near": spec.near, "context_late": spec.late})
         if cfg.dataset.store_truth_state and not compact:
             w.array("truth", "q", rec.q.astype(np.float32))
             w.array("truth", "qd", rec.qd.astype(np.float32))

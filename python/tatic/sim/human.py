@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tatic import canonical
+from tatic.features import canonical
 from tatic.sim.config import OPERATORS, HumanConfig
 from tatic.sim.layout import Layout
 from tatic.sim.person import (

@@ -191,8 +191,9 @@ def intent_direction(prof: OperatorProfile, e_on: Array, centre: Array, goals: A
         # Away from O_hw: sideways off the path on the far side, partly along the escape
         # direction itself. v3 (escape_3d) measures "away" by Eq. 16's u_esc itself, out of
         # the hemisphere; v2 by its horizontal part.
-        esc = unit(centre - hw_centre)
-        flat = unit(np.array([esc[0], esc[1], 0.0]))
+        raw = centre - hw_centre
+        esc = unit(raw)
+        flat = unit(np.array([raw[0], raw[1], 0.0]))
         ref_dir = esc if prof.escape_3d else flat
         away = h2 if flat @ h2 >= 0 else -h2
         away = yaw_rotate(away, prof.azimuth_spread_deg * rng.standard_normal())
