@@ -112,3 +112,27 @@ def test_audit_end_to_end_writes_tables_and_the_card(tiny: tuple[Path, Path],
     assert "prose stays" in text and "after" in text and "STALE-TABLE" not in text
     assert "kinematic-only macro-F1" in text and "Simulated data" in text
     assert main(["dataset", "audit", str(data), "--ood", str(ood), str(ood)]) == 2
+    # v3's probes: context alone, a depth-3 tree, the refitted rule engine, the early window.
+    pr = res["probes"]
+    for k in ("context_only_f1", "tree3_f1", "rules_f1", "early_f1"):
+        assert 0.0 <= pr[k] <= 1.0, k
+    assert set(pr["rules_fit"]) == {"oppose_cos", "stop_force", "near_hw", "escape_cos",
+                                    "goal_cos", "goal_gap"}
+    assert "depth-3 decision tree" in text and "context alone" in text
+    assert len(res["config_hash"]) == 16
+
+
+def test_rules_export_loads_as_daemon_config_and_scaling_row(tiny: tuple[Path, Path],
+                                                           tmp_path: Path) -> None:
+    from tatic.daemon.config import load_config as load_daemon_config
+
+    data, ood = tiny
+    out = tmp_path / "a"
+    assert main(["dataset", "audit", str(data), "--out", str(out), "--folds", "2",
+                 "--scaling", str(data), str(ood)]) == 0
+    res = json.loads((out / "audit.json").read_text())[0]
+    rule = load_daemon_config(out / "rules.toml").rule
+    assert rule.stop_force == res["probes"]["rules_fit"]["stop_force"]
+    sc = json.loads((out / "scaling.json").read_text())
+    assert sc["test_episodes"] == 10 and sc["rows"][0]["episodes"] == 25
+    assert 0.0 <= sc["rows"][0]["f1"] <= 1.0

@@ -13,6 +13,7 @@ learner is scikit-learn's HistGradientBoostingClassifier (an optional extra, imp
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -138,20 +139,57 @@ def features_from_arrays(meta: dict[str, Any], *, force: Array, point: Array, dt
     return row
 
 
-def load_split(data: Path) -> list[dict[str, Any]]:
+def _manifest(data: Path) -> dict[str, Any]:
     man_path = data / "manifest.json"
     if not man_path.is_file():
         raise TaticError(f"{data}: no manifest.json (not a `tatic dataset generate` directory)")
-    man = json.loads(man_path.read_text())
-    rows = []
-    for ep in man["episodes"]:
+    return json.loads(man_path.read_text())
+
+
+def config_hash(data: Path) -> str:
+    """The generator config's fingerprint (sha256 of its canonical JSON, 16 hex digits)."""
+    cfg = dict(_manifest(Path(data))["generator_config"])
+    cfg.get("dataset", {}).pop("seed", None)  # the seed is chosen after the config is frozen
+    return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def load_split(data: Path, limit: int | None = None, workers: int = 1) -> list[dict[str, Any]]:
+    man = _manifest(data)
+    paths = []
+    for ep in man["episodes"][:limit]:
         p = data / ep["file"]
         if not p.is_file():
             raise TaticError(f"{data}: episode {ep['file']} listed in the manifest is missing")
-        rows.append(episode_features(p))
-    if not rows:
+        paths.append(p)
+    if not paths:
         raise TaticError(f"{data}: the manifest lists no episodes")
-    return rows
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as pool:
+            return list(pool.map(episode_features, paths, chunksize=32))
+    return [episode_features(p) for p in paths]
+
+
+def scaling(train: Path, test: Path, sizes: tuple[int, ...] = (500, 2000, 8000),
+            seed: int = 0, workers: int = 1) -> dict[str, Any]:
+    """The full-feature learner trained on the first N episodes of a training split, scored
+    on one fixed test split (a fresh seed): is the ceiling the data's, or the sample size's?"""
+    rows = load_split(Path(train), max(sizes), workers)
+    test_rows = load_split(Path(test), None, workers)
+    cols = block_columns(("kin", "ws", "alg", "ctx", "loc"), "canonical")
+    yt = np.array([OPERATORS.index(r["operator"]) for r in test_rows])
+    xt = _matrix(test_rows, cols)
+    out = []
+    fit = [n for n in sizes if n <= len(rows)] or [len(rows)]
+    for n in fit:
+        sub = rows[:n]
+        y = np.array([OPERATORS.index(r["operator"]) for r in sub])
+        model = _limited(lambda x, y: _learner(seed).fit(x, y), _matrix(sub, cols), y)
+        f1, per = _macro_f1(yt, model.predict(xt))
+        out.append({"episodes": n, "f1": f1, "per_class": per})
+    return {"train": str(train), "test": str(test), "test_episodes": len(test_rows),
+            "rows": out}
 
 
 def _matrix(rows: list[dict[str, Any]], cols: tuple[str, ...]) -> Array:
@@ -497,7 +535,8 @@ def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0,
     _learner(seed)  # fail early, with the install hint, if scikit-learn is missing
     gaps = np.array([r["capsule_gap"] for r in rows])
     res: dict[str, Any] = {
-        "data": str(data), "ood": str(ood) if ood else None, "episodes": len(rows),
+        "data": str(data), "config_hash": config_hash(Path(data)),
+        "ood": str(ood) if ood else None, "episodes": len(rows),
         "ood_episodes": len(orows) if orows else 0, "folds": folds,
         "note": "simulated data (tatic's MuJoCo benchmark), ground-truth features",
         "counts": {op: sum(r["operator"] == op for r in rows) for op in OPERATORS},
@@ -529,7 +568,9 @@ def markdown(res: dict[str, Any]) -> str:
     lines = [f"Audit of `{res['data']}`" + (f" (OOD: `{res['ood']}`)" if res["ood"] else "")
              + f": {res['episodes']} episodes" + (f", {res['ood_episodes']} OOD"
                                                   if res["ood"] else "")
-             + ". Simulated data; ground-truth features; one decision per contact episode.", ""]
+             + ". Simulated data; ground-truth features; one decision per contact episode."
+             + (f" Generator config `{res['config_hash']}`." if res.get("config_hash") else ""),
+             ""]
     lines += ["| target | value | met |", "|---|---|---|"]
     for t in res["targets"]:
         lines.append(f"| {t['target']} | {_f(t['value'])} | {'yes' if t['pass'] else 'NO'} |")
@@ -611,6 +652,17 @@ def report(results: list[dict[str, Any]]) -> str:
                      + f" | {'yes' if all(v['pass'] for v in vals) else 'NO'} |")
     for i, r in enumerate(results):
         lines += ["", f"### Set {i}", "", markdown(r)]
+    return "\n".join(lines)
+
+
+def scaling_markdown(sc: dict[str, Any]) -> str:
+    lines = [f"Scaling row: the full-feature learner trained on the first N episodes of "
+             f"`{sc['train']}`, scored on `{sc['test']}` ({sc['test_episodes']} episodes, a "
+             "fresh generator seed). Simulated data; ground-truth features.", "",
+             "| training episodes | macro-F1 | per class (" + " / ".join(OPERATORS) + ") |",
+             "|---|---|---|"]
+    for r in sc["rows"]:
+        lines.append(f"| {r['episodes']} | {r['f1']:.3f} | {_f(r['per_class'])} |")
     return "\n".join(lines)
 
 

@@ -74,6 +74,12 @@ def register(sub: Any) -> None:
     au.add_argument("--card", type=Path, default=None,
                     help="also put the tables into this markdown file, between the lines "
                     "'<!-- audit:begin -->' and '<!-- audit:end -->' (e.g. docs/benchmark-card.md)")
+    au.add_argument("--scaling", type=Path, nargs=2, default=None, metavar=("TRAIN", "TEST"),
+                    help="also the scaling row: the full-feature learner trained on the first "
+                    "500, 2,000 and 8,000 episodes of TRAIN (e.g. --split train), scored on "
+                    "TEST (a fresh seed)")
+    au.add_argument("--workers", type=_positive, default=1,
+                    help="processes reading episodes for --scaling")
     au.add_argument("--folds", type=_positive, default=5, help="trajectory-grouped CV folds")
     au.add_argument("--seed", type=int, default=0, help="the learner's seed")
     au.set_defaults(handler=_audit)
@@ -107,11 +113,25 @@ def _audit(args: argparse.Namespace) -> int:
     results = [audit.audit(d, o, folds=args.folds, seed=args.seed, persons=p)
                for d, o, p in zip(args.data, oods, persons, strict=True)]
     text = audit.report(results)
+    extra: dict[str, Any] = {}
+    if args.scaling:
+        extra["scaling"] = audit.scaling(args.scaling[0], args.scaling[1], seed=args.seed,
+                                         workers=args.workers)
+        text += "\n\n" + audit.scaling_markdown(extra["scaling"])
+    if results:
+        fit = results[0]["probes"]["rules_fit"]
+        extra["rules_toml"] = "[rule]\n" + "".join(f"{k} = {v}\n" for k, v in fit.items())
     print(text)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "audit.json").write_text(json.dumps(results, indent=1) + "\n")
+        if "scaling" in extra:
+            (args.out / "scaling.json").write_text(json.dumps(extra["scaling"], indent=1)
+                                                   + "\n")
         (args.out / "audit.md").write_text(text + "\n")
+        # The rule engine's thresholds fitted on this data, as a daemon config fragment.
+        if "rules_toml" in extra:
+            (args.out / "rules.toml").write_text(extra["rules_toml"])
     if args.card:
         audit.write_card(args.card, text)
     return 0
