@@ -1,0 +1,226 @@
+"""The robot side's trajectory executor: path commands -> a 1 kHz joint reference.
+
+This is what every robot process does with tatic's commands (`tatic sim` and the real-arm
+drivers alike): it follows the end-effector path with its own IK (closed-loop inverse
+kinematics on the reference, one damped least-squares step per tick, null space pulled to a
+rest posture), warps time by the speed scale, ramps to a standstill on hold, and runs a CBF
+velocity filter (tatic.adapt.cbf) that keeps the hand, wrist and forearm out of any keep-out
+ball the path carries. The robot's joint impedance controller then tracks (q_ref, qd_ref); a
+push moves the arm compliantly around that reference.
+
+The executor knows the arm only through a `Kinematics` (forward kinematics and Jacobians of the
+TCP and of a few control points): the simulator gives it MuJoCo's, a Franka driver the robot's
+own model. One tick is one `dt` of the robot's clock, so the time warp follows the robot's time,
+never the wall clock of whoever steps it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from tatic.adapt.cbf import barrier_rows, filter_step
+
+Array = NDArray[np.float64]
+_EYE6 = np.eye(6)
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    stop_ramp_s: float = 0.05  # hold: speed scale from 1 to 0 in this time
+    speed_ramp_s: float = 0.2  # other speed changes: 0 -> 1 in this time
+    cbf_gamma: float = 0.005  # per tick: a violated barrier recovers with a 0.2 s time constant
+    cbf_activate: float = 0.1  # m: rows only for points this close to a zone
+    cbf_margin: float = 0.005  # m added to each zone on the robot side
+    posture_gain: float = 0.02
+    max_joint_step: float = 0.002  # rad per tick (2 rad/s): the IK never jumps
+
+
+class Kinematics(Protocol):
+    """The arm as the executor sees it. `forward(q)` sets the pose that the other readers use.
+
+    lo, hi: joint limits the reference stays inside (with the robot's margin already applied);
+    rest: the posture the null space is pulled to; radii: one radius per control point (m).
+    """
+
+    lo: Array
+    hi: Array
+    rest: Array
+    radii: tuple[float, ...]
+
+    def fk(self, q: Array) -> tuple[Array, Array]:
+        """TCP position (3,) and rotation (3, 3) in the world at q."""
+        ...
+
+    def forward(self, q: Array) -> None:
+        """Set the pose q for tcp(), tcp_jacobian(), points() and point_jacobian()."""
+        ...
+
+    def tcp(self) -> tuple[Array, Array]:
+        ...
+
+    def tcp_jacobian(self) -> Array:
+        """(6, n): linear rows then angular rows, world frame."""
+        ...
+
+    def points(self) -> Array:
+        """(m, 3) world positions of the control points."""
+        ...
+
+    def point_jacobian(self, i: int) -> Array:
+        """(3, n) translational Jacobian of control point i."""
+        ...
+
+
+def quat_to_mat(q: Array) -> Array:
+    """Quaternion (w, x, y, z) -> rotation matrix (MuJoCo's conversion, as the simulator's)."""
+    m = np.empty(9)
+    mujoco.mju_quat2Mat(m, np.asarray(q, float))
+    return m.reshape(3, 3)
+
+
+def mat_to_quat(r: Array) -> Array:
+    """Rotation matrix -> unit quaternion (w, x, y, z)."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, float).reshape(-1))
+    return q
+
+
+class Executor:
+    def __init__(self, kin: Kinematics, q0: Array, dt: float, cfg: ExecutorConfig) -> None:
+        self.kin = kin
+        self.dt = dt
+        self.cfg = cfg
+        self.lo = np.asarray(kin.lo, float)
+        self.hi = np.asarray(kin.hi, float)
+        self.n = self.lo.size
+        self._eye_n = np.eye(self.n)
+        self.q_ref = np.asarray(q0, float).copy()
+        self.qd_ref = np.zeros(self.n)
+        x, r = self.fk(self.q_ref)
+        self.x_ref = x
+        self.x_des = x.copy()
+        self.r_des = r
+        self.v_ref = np.zeros(3)
+        self.segment = -1
+        self.goal = -1
+        self.sig = np.array([0.0, 1.0])
+        self.t = np.array([0.0, 1.0])
+        self.p = np.vstack([x, x])
+        self.tau = 1.0
+        self.sigma = 1.0
+        self.speed_cmd = 1.0
+        self.speed = 1.0
+        self.hold = False
+        self.watchdog = False
+        self.zones: list[tuple[Array, float]] = []
+        self.first_path: dict[int, Array] = {}  # the nominal of each segment, as first seen
+        self.first_sigma: dict[int, Array] = {}
+        self.arrivals = 0
+        self._arrived_seg = -1
+
+    def fk(self, q: Array) -> tuple[Array, Array]:
+        return self.kin.fk(q)
+
+    # ------------------------------------------------------------------ commands
+    def set_path(self, msg: dict[str, Any]) -> None:
+        """A parsed `path` command (tatic.daemon.wire.parse_command)."""
+        seg = int(msg["segment"])
+        sig, t, p = msg["sigma"], msg["t"], msg["p"]
+        if seg == self.segment:
+            # An update of the segment being executed: keep the progress along sigma.
+            self.sig, self.t, self.p = sig, t, p
+            self.tau = float(np.interp(self.sigma, sig, t))
+        else:
+            self.segment = seg
+            self.goal = int(msg.get("goal", -1))
+            self.sig, self.t, self.p = sig, t, p
+            self.tau = 0.0
+            self.sigma = 0.0
+            self.first_path[seg] = p.copy()
+            self.first_sigma[seg] = sig.copy()
+        self.r_des = quat_to_mat(msg["quat"])
+        self.zones = list(msg.get("keep_out") or [])
+
+    def apply(self, msg: dict[str, Any]) -> None:
+        """One parsed command of any kind (heartbeats change nothing here)."""
+        kind = msg["kind"]
+        if kind == "path":
+            self.set_path(msg)
+        elif kind == "speed":
+            self.speed_cmd = float(msg["scale"])
+        elif kind == "hold":
+            self.hold = True
+        elif kind == "resume":
+            self.hold = False
+
+    def moving(self) -> bool:
+        return self.sigma < 1.0 - 1e-9
+
+    def holding(self) -> bool:
+        """Held (by command or watchdog) and already at a standstill."""
+        return (self.hold or self.watchdog) and self.speed <= 0.0
+
+    # ------------------------------------------------------------------ per tick
+    def step(self) -> None:
+        c = self.cfg
+        target = 0.0 if (self.hold or self.watchdog) else self.speed_cmd
+        ramp = c.stop_ramp_s if target < self.speed else c.speed_ramp_s
+        dmax = self.dt / ramp
+        self.speed += float(np.clip(target - self.speed, -dmax, dmax))
+        self.tau = min(self.tau + self.dt * self.speed, float(self.t[-1]))
+        self.sigma = float(np.interp(self.tau, self.t, self.sig))
+        if self.sigma >= 1.0 - 1e-9 and self._arrived_seg != self.segment and self.segment >= 0:
+            self._arrived_seg = self.segment
+            self.arrivals += 1
+        x_des = np.array([np.interp(self.sigma, self.sig, self.p[:, i]) for i in range(3)])
+        self._ik(x_des)
+        x_new, _ = self.fk(self.q_ref)
+        self.v_ref = (x_new - self.x_ref) / self.dt
+        self.x_ref = x_new
+        self.x_des = x_des
+
+    def _ik(self, x_des: Array) -> None:
+        kin = self.kin
+        q = self.q_ref
+        kin.forward(q)
+        pc, rc = kin.tcp()
+        e_rot = 0.5 * (np.cross(rc[:, 0], self.r_des[:, 0]) + np.cross(rc[:, 1], self.r_des[:, 1])
+                       + np.cross(rc[:, 2], self.r_des[:, 2]))
+        e = np.concatenate([x_des - pc, e_rot])
+        j = kin.tcp_jacobian()
+        pinv = j.T @ np.linalg.inv(j @ j.T + 1e-4 * _EYE6)
+        dq = pinv @ e + (self._eye_n - pinv @ j) @ (self.cfg.posture_gain * (kin.rest - q))
+        if self.zones:
+            dq = self._cbf(dq)
+        dq = np.clip(dq, -self.cfg.max_joint_step, self.cfg.max_joint_step)
+        q_new = np.clip(q + dq, self.lo, self.hi)
+        self.qd_ref = (q_new - q) / self.dt
+        self.q_ref = q_new
+
+    def control_points(self) -> Array:
+        """World positions of the control points at the pose of the last forward() (m, 3)."""
+        return self.kin.points()
+
+    def _cbf(self, dq: Array) -> Array:
+        kin = self.kin
+        pts = kin.points()
+        rows_a, rows_b = [], []
+        for centre, radius in self.zones:
+            for i, r in enumerate(kin.radii):
+                h = float(np.linalg.norm(pts[i] - centre)) - (radius + r + self.cfg.cbf_margin)
+                if h >= self.cfg.cbf_activate:
+                    continue
+                jac = kin.point_jacobian(i)
+                a, bb = barrier_rows(pts[i:i + 1], jac[None, :, :], centre,
+                                     radius + r + self.cfg.cbf_margin, self.cfg.cbf_gamma,
+                                     self.cfg.cbf_activate)
+                rows_a.append(a)
+                rows_b.append(bb)
+        if not rows_a:
+            return dq
+        return filter_step(dq, np.vstack(rows_a), np.concatenate(rows_b))
