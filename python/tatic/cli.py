@@ -17,6 +17,7 @@ _SUBCOMMAND_MODULES = (
     "tatic.intent.cli",  # train / evaluate / reproduce
     "tatic.daemon.cli",  # daemon / demo
     "tatic.sim.robot.cli",  # sim (the MuJoCo robot process)
+    "tatic.drivers.cli",  # driver franka (a real arm)
 )
 
 

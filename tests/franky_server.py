@@ -1,0 +1,27 @@
+"""A franky-sim server (the FR3 in MuJoCo behind the libfranka protocol) as a test process.
+
+Run as `python tests/franky_server.py`: it binds the first free loopback address
+(127.0.0.1, 127.0.0.2, ...; libfranka's port is fixed), prints `READY <ip>` and serves at
+1 kHz (paced to the wall clock, slower when the machine is busy) until killed.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import franky_sim
+from franky_sim.mujoco_simulator import MujocoSimulator
+from franky_sim.simulation_server import LocalHostnames
+
+
+def main() -> None:
+    with MujocoSimulator() as sim:
+        sim.add_robot()
+        with franky_sim.SimulationServer(sim, hostname_candidates=LocalHostnames()) as server:
+            host = server.robot_servers[0].hostname
+            print(f"READY {host}", flush=True)
+            server.run_forever()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
