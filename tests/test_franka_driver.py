@@ -1,0 +1,274 @@
+"""`tatic driver franka` end to end: the driver connects to franky-sim (the FR3 in MuJoCo behind
+the real libfranka network protocol, on a loopback address) with the real client library, and
+this test talks to it over real Zenoh on 127.0.0.1 exactly as the daemon does (tatic.command/1
+out, tatic.state/1 in, the daemon's liveliness token, heartbeats at 20 Hz).
+
+Every check is on the robot's own clock or on the measured TCP pose, so a slow machine makes
+the test slower, never wrong. Skipped only when the `franka` extra is not installed.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tatic.daemon import wire
+from tatic.daemon.net import endpoint, free_port, open_session
+
+pytest.importorskip("franky", reason="the franka extra is not installed (pip install "
+                    "'tatic[franka]')")
+pytest.importorskip("franky_sim", reason="franky-sim is not installed (pip install "
+                    "'tatic[franka]')")
+
+PREFIX = "tatic/arm0"
+HERE = Path(__file__).resolve().parent
+
+
+class Daemonside:
+    """The daemon's side of the wire: commands + heartbeats out, state records in."""
+
+    def __init__(self, ep: str) -> None:
+        self.z = open_session(listen=[ep])
+        self.pub = self.z.declare_publisher(f"{PREFIX}/command")
+        self.token = self.z.liveliness().declare_token(f"{PREFIX}/alive/daemon")
+        self.lock = threading.Lock()
+        self.recs: list[np.ndarray] = []
+        self.arrival: list[float] = []
+        self.seq = 0
+        self.last_sent = 0.0
+        self.beating = threading.Event()
+        self.closed = threading.Event()
+        self.sub = self.z.declare_subscriber(f"{PREFIX}/state", self._on_state)
+        self.hb = threading.Thread(target=self._heartbeats, daemon=True)
+        self.hb.start()
+
+    def _on_state(self, sample) -> None:
+        rec = wire.decode_state(sample.payload.to_bytes()).copy()
+        with self.lock:
+            self.recs.append(rec)
+            self.arrival.append(time.monotonic())
+
+    def send(self, kind: str, **body) -> None:
+        msg = wire.command(kind, self.seq, time.monotonic(), "arm0", **body)
+        self.seq += 1
+        self.pub.put(wire.dumps(msg))
+        self.last_sent = time.monotonic()
+
+    def _heartbeats(self) -> None:
+        while not self.closed.is_set():
+            if self.beating.is_set():
+                self.send("heartbeat")
+            time.sleep(0.05)
+
+    def records(self) -> np.ndarray:
+        with self.lock:
+            return np.concatenate(self.recs) if self.recs else wire.empty_states(0)
+
+    def latest(self) -> np.ndarray:
+        with self.lock:
+            return self.recs[-1][-1].copy()
+
+    def wait(self, pred, timeout: float, what: str) -> np.ndarray:
+        """The first new record that satisfies pred (wall-clock timeout: the sim may be slow)."""
+        with self.lock:
+            start = len(self.recs)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                new = self.recs[start:]
+                start = len(self.recs)
+            for chunk in new:
+                hit = np.flatnonzero([pred(r) for r in chunk])
+                if hit.size:
+                    return chunk[hit[0]].copy()
+            time.sleep(0.01)
+        raise AssertionError(f"timed out waiting for {what}")
+
+    def wait_robot_time(self, dt: float, timeout: float = 60.0) -> np.ndarray:
+        t_end = float(self.latest()["stamp"]) + dt
+        return self.wait(lambda r: r["stamp"] >= t_end, timeout, f"{dt} s of robot time")
+
+    def close(self) -> None:
+        self.closed.set()
+        self.hb.join(1.0)
+        self.z.close()
+
+
+def line_path(p0: np.ndarray, p1: np.ndarray, quat: np.ndarray, duration: float,
+              segment: int) -> dict:
+    sig = np.linspace(0.0, 1.0, 21)
+    return {"segment": segment, "goal": segment, "sigma": sig, "t": sig * duration,
+            "p": p0[None, :] + sig[:, None] * (p1 - p0)[None, :], "quat": quat}
+
+
+def tcp_speed(recs: np.ndarray) -> np.ndarray:
+    """Measured TCP speed from p_ee over the robot's clock, over 10 ms steps."""
+    p, t = recs["p_ee"], recs["stamp"]
+    k = 10
+    return np.linalg.norm(p[k:] - p[:-k], axis=1) / np.maximum(t[k:] - t[:-k], 1e-6)
+
+
+def assert_held_since(side: Daemonside, t_h: float) -> np.ndarray:
+    """After a hold at robot time t_h: the reference is at rest once the 50 ms ramp is over,
+    and the measured arm comes to rest with it (the impedance loop settles in ~0.5 s)."""
+    recs = side.records()
+    after = recs[recs["stamp"] >= t_h]
+    ref_rest = after[after["stamp"] >= t_h + 0.1]
+    assert np.all(ref_rest["speed"] == 0.0)
+    assert np.ptp(ref_rest["sigma"]) == 0.0
+    assert np.linalg.norm(ref_rest["v_ref"], axis=1).max() < 1e-6
+    arm_rest = after[after["stamp"] >= t_h + 0.5]
+    assert arm_rest.size > 100 and tcp_speed(arm_rest).max() < 0.005
+    # Travel after the hold: the ramp at 0.056 m/s and the loop's tracking lag.
+    assert np.linalg.norm(after["p_ee"][-1] - after["p_ee"][0]) < 0.015
+    assert np.all(after["flags"] & wire.FLAG_MOVING)  # stopped mid-segment, not arrived
+    return after
+
+
+@pytest.fixture(scope="module")
+def rig():
+    server = subprocess.Popen([sys.executable, str(HERE / "franky_server.py")],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    driver = side = None
+    try:
+        first = server.stdout.readline()
+        assert first.startswith("READY "), first + server.stderr.read()
+        ip = first.split()[1]
+        assert ip.startswith("127."), ip  # loopback only
+        ep = endpoint(free_port())
+        side = Daemonside(ep)
+        driver = subprocess.Popen([sys.executable, "-m", "tatic", "driver", "franka",
+                                   "--robot-ip", ip, "--realtime", "ignore", "--connect", ep,
+                                   "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True)
+        side.wait(lambda r: True, 60.0, "the first state record")
+        yield {"side": side, "driver": driver, "server": server, "ip": ip}
+    finally:
+        for p in (driver, server):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(10)
+        if side is not None:
+            side.close()
+
+
+def test_state_flows_on_the_robots_clock(rig):
+    side = rig["side"]
+    side.wait_robot_time(1.0)
+    recs = side.records()
+    assert np.all(wire.valid_mask(recs))
+    seq, stamp = recs["seq"].astype(np.int64), recs["stamp"]
+    assert np.all(np.diff(seq) > 0) and np.all(np.diff(stamp) > 0)
+    np.testing.assert_allclose(stamp, seq * 1e-3)  # the robot's 1 ms tick is seq
+    # Nearly every robot tick arrives: ~1 kHz on the robot's clock.
+    covered = seq.size / (seq[-1] - seq[0] + 1)
+    assert covered > 0.9, covered
+    last = recs[-1]
+    # At rest the measured joint torques hold the arm against gravity (FR3: joints 2 and 4).
+    assert abs(last["tau"][1]) > 5.0 and abs(last["tau"][3]) > 5.0
+    assert np.linalg.norm(last["qd"]) < 0.05
+    assert 0.3 < last["p_ee"][0] < 0.8 and 0.2 < last["p_ee"][2] < 0.8
+    np.testing.assert_allclose(np.linalg.norm(last["quat_ee"]), 1.0, atol=1e-9)
+    assert int(last["flags"]) & wire.FLAG_MOVING == 0 and last["segment"] == -1
+
+
+def test_a_path_moves_the_arm(rig):
+    side = rig["side"]
+    side.beating.set()
+    r0 = side.latest()
+    p0, quat = r0["p_ee"].copy(), r0["quat_ee"].copy()
+    p1 = p0 + np.array([0.0, 0.10, -0.05])
+    side.send("path", **line_path(p0, p1, quat, 2.0, 0))
+    done = side.wait(lambda r: r["segment"] == 0 and r["sigma"] >= 1.0, 60.0, "arrival")
+    side.wait_robot_time(0.5)  # settle
+    end = side.latest()
+    assert done["segment"] == 0
+    assert np.linalg.norm(end["p_ee"] - p1) < 0.01, end["p_ee"] - p1  # measured, 1 cm
+    assert np.linalg.norm(end["x_ref"] - p1) < 0.002
+    rig["p0"], rig["p1"], rig["quat"] = p0, p1, quat
+
+
+def test_hold_stops_the_arm_and_resume_continues(rig):
+    side = rig["side"]
+    side.send("path", **line_path(rig["p1"], rig["p0"], rig["quat"], 2.0, 1))
+    side.wait(lambda r: r["segment"] == 1 and r["sigma"] >= 0.3, 60.0, "segment 1 at 0.3")
+    side.send("hold")
+    held = side.wait(lambda r: int(r["flags"]) & wire.FLAG_HOLD, 10.0, "the hold flag")
+    side.wait_robot_time(1.0)
+    assert_held_since(side, float(held["stamp"]))
+    side.send("resume")
+    side.wait(lambda r: r["segment"] == 1 and r["sigma"] >= 1.0, 60.0, "arrival after resume")
+
+
+def test_watchdog_holds_and_only_resume_releases_it(rig):
+    side = rig["side"]
+    side.send("path", **line_path(rig["p0"], rig["p1"], rig["quat"], 2.0, 2))
+    side.wait(lambda r: r["segment"] == 2 and r["sigma"] >= 0.3, 60.0, "segment 2 at 0.3")
+    side.beating.clear()  # the daemon goes silent
+    time.sleep(0.06)  # a heartbeat already on its way
+    silent_since = side.last_sent
+    hit = side.wait(lambda r: int(r["flags"]) & wire.FLAG_WATCHDOG, 10.0, "the watchdog")
+    with side.lock:
+        latency = side.arrival[-1] - silent_since
+    print(f"watchdog: hold flag seen {1e3 * latency:.0f} ms after the last command (wall)")
+    assert latency < 1.0  # configured 150 ms; generous for a loaded CI machine
+    assert int(hit["flags"]) & wire.FLAG_HOLD  # latched as a hold
+    side.beating.set()  # commands are fresh again: still held until an explicit resume
+    side.wait_robot_time(1.0)
+    after = assert_held_since(side, float(hit["stamp"]))
+    assert np.all(after["flags"] & wire.FLAG_WATCHDOG)
+    side.send("resume")
+    side.wait(lambda r: r["segment"] == 2 and r["sigma"] >= 1.0, 60.0, "arrival after resume")
+
+
+def test_losing_the_daemons_token_holds(rig):
+    side = rig["side"]
+    side.send("path", **line_path(rig["p1"], rig["p0"], rig["quat"], 2.0, 3))
+    side.wait(lambda r: r["segment"] == 3 and r["sigma"] >= 0.3, 60.0, "segment 3 at 0.3")
+    side.token.undeclare()  # the daemon died; heartbeats from a stale peer would not help
+    side.wait(lambda r: int(r["flags"]) & wire.FLAG_WATCHDOG, 10.0, "the watchdog")
+    side.token = side.z.liveliness().declare_token(f"{PREFIX}/alive/daemon")
+    time.sleep(0.3)
+    side.send("resume")
+    side.wait(lambda r: r["segment"] == 3 and r["sigma"] >= 1.0, 60.0, "arrival after resume")
+
+
+def test_a_lost_connection_stops_the_driver_with_one_clear_error(rig):
+    side, driver, server = rig["side"], rig["driver"], rig["server"]
+    server.kill()
+    rc = driver.wait(timeout=30)
+    err = driver.stderr.read().strip().splitlines()
+    assert rc == 4, err
+    assert len(err) == 1 and err[0].startswith("tatic driver franka: error: lost the arm"), err
+    time.sleep(0.2)
+    last = side.latest()
+    assert int(last["flags"]) & (wire.FLAG_HOLD | wire.FLAG_WATCHDOG) == 3
+    assert int(last["flags"]) & wire.FLAG_MOVING == 0
+
+
+def test_no_robot_is_one_clear_error_within_seconds():
+    ep = endpoint(free_port())
+    t0 = time.monotonic()
+    # 127.0.0.254: loopback, nothing listens on libfranka's port there.
+    out = subprocess.run([sys.executable, "-m", "tatic", "driver", "franka", "--robot-ip",
+                          "127.0.0.254", "--realtime", "ignore", "--connect", ep, "--quiet"],
+                         capture_output=True, text=True, timeout=60)
+    wall = time.monotonic() - t0
+    err = out.stderr.strip().splitlines()
+    assert out.returncode == 4, out.stderr
+    assert len(err) == 1 and "no Franka robot" in err[0], err
+    assert wall < 30  # connect_timeout_s = 5 plus the interpreter's start
+
+
+def test_shipped_config_holds_within_200_ms():
+    from tatic.drivers.cli import load_franka_config
+
+    cfg = load_franka_config(None, {"robot_ip": "127.0.0.1"})
+    assert cfg.watchdog_ms + 1e3 * cfg.executor.stop_ramp_s <= 200.0
+    assert len(cfg.collision.upper_torque) == 7
