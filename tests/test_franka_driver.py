@@ -23,8 +23,6 @@ from tatic.daemon.net import endpoint, free_port, open_session
 
 pytest.importorskip("franky", reason="the franka extra is not installed (pip install "
                     "'tatic[franka]')")
-pytest.importorskip("franky_sim", reason="franky-sim is not installed (pip install "
-                    "'tatic[franka]')")
 
 PREFIX = "tatic/arm0"
 HERE = Path(__file__).resolve().parent
@@ -133,6 +131,8 @@ def assert_held_since(side: Daemonside, t_h: float) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def rig():
+    pytest.importorskip("franky_sim", reason="franky-sim is not installed (pip install "
+                        "'tatic[franka-sim]')")
     server = subprocess.Popen([sys.executable, str(HERE / "franky_server.py")],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     driver = side = None
