@@ -272,3 +272,60 @@ def test_shipped_config_holds_within_200_ms():
     cfg = load_franka_config(None, {"robot_ip": "127.0.0.1"})
     assert cfg.watchdog_ms + 1e3 * cfg.executor.stop_ramp_s <= 200.0
     assert len(cfg.collision.upper_torque) == 7
+
+
+def _push_loads(poses: list[np.ndarray], force: float, seed: int = 0):
+    """Worst joint torques, and worst EE wrench as libfranka estimates it (pinv(J_EE^T) tau),
+    of a push of `force` N at points on the FR3's surface (links 1-7 and the hand, 7 cm off
+    the line between joint origins), in every direction, over the given poses (Pinocchio on
+    franky-sim's FR3 description)."""
+    pin = pytest.importorskip("pinocchio")
+    franky_sim = pytest.importorskip("franky_sim", reason="franky-sim is not installed")
+    urdf = Path(franky_sim.__file__).parent / "assets" / "fr3_clean.urdf"
+    m = pin.buildModelFromUrdf(str(urdf))
+    l8 = m.getFrameId("link8")
+    fr = m.frames[l8]
+    tcp = m.addFrame(pin.Frame("tcp", fr.parentJoint, l8,
+                               fr.placement * pin.SE3(np.eye(3), np.array([0, 0, 0.1034])),
+                               pin.FrameType.OP_FRAME))
+    d = m.createData()
+    rng = np.random.default_rng(seed)
+    worst_tau, worst_w = np.zeros(7), np.zeros(6)
+    for q in poses:
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        jee_pinv = np.linalg.pinv(pin.getFrameJacobian(m, d, tcp, pin.LOCAL_WORLD_ALIGNED).T)
+        for jid in range(1, 8):
+            jj = pin.getJointJacobian(m, d, jid, pin.LOCAL_WORLD_ALIGNED)
+            o = d.oMi[jid].translation
+            nxt = d.oMi[jid + 1].translation if jid < 7 else d.oMf[tcp].translation
+            for s in np.linspace(0.0, 1.0, 5):
+                off = rng.normal(size=(4, 3))
+                pts = o + s * (nxt - o) + 0.07 * off / np.linalg.norm(off, axis=1)[:, None]
+                for p in pts:
+                    jp = jj[:3] - pin.skew(p - o) @ jj[3:]  # the point's linear Jacobian
+                    worst_tau = np.maximum(worst_tau, force * np.linalg.norm(jp, axis=0))
+                    f = rng.normal(size=(4, 3))
+                    f *= force / np.linalg.norm(f, axis=1)[:, None]
+                    worst_w = np.maximum(worst_w, np.abs(jee_pinv @ (jp.T @ f.T)).max(axis=1))
+    return worst_tau, worst_w
+
+
+def test_a_30_newton_push_stays_under_the_reflex_thresholds():
+    from tatic.drivers.cli import load_franka_config
+    from tatic.drivers.fr3 import FR3_Q_MAX, FR3_Q_MIN, FR3_READY_Q
+
+    col = load_franka_config(None, {"robot_ip": "127.0.0.1"}).collision
+    rng = np.random.default_rng(1)
+    anywhere = [FR3_READY_Q] + [rng.uniform(FR3_Q_MIN, FR3_Q_MAX) for _ in range(60)]
+    tau, _ = _push_loads(anywhere, 30.0)
+    # Joint torques: over the whole joint range, with a margin for model error in motion.
+    assert np.all(1.3 * tau <= np.asarray(col.upper_torque)), (tau, col.upper_torque)
+    # The EE wrench estimate blows up near singular poses; bound it over the working poses
+    # around the ready pose (+-0.6 rad), where the cell's paths run.
+    work = [np.clip(FR3_READY_Q + rng.uniform(-0.6, 0.6, 7), FR3_Q_MIN, FR3_Q_MAX)
+            for _ in range(60)]
+    _, w = _push_loads([FR3_READY_Q] + work, 30.0)
+    assert np.all(1.3 * w <= np.asarray(col.upper_force)), (w, col.upper_force)
+    print(f"30 N push: worst joint torques {np.round(tau, 1)} N m; worst EE wrench estimate "
+          f"in working poses {np.round(w, 1)}")

@@ -69,12 +69,12 @@ class CollisionConfig:
     """The arm's own reflex thresholds (libfranka setCollisionBehavior), same in the
     acceleration and nominal phases. Upper: the reflex stops the arm; lower: contact flags only.
     Chosen so that an intended push of up to 30 N anywhere on the arm stays below the upper
-    thresholds with a 1.5x margin (docs/franka.md gives the arithmetic)."""
+    thresholds (margin >= 1.3, docs/franka.md gives the arithmetic; a test checks it)."""
 
-    lower_torque: tuple[float, ...] = (20.0, 20.0, 20.0, 20.0, 6.0, 6.0, 6.0)  # N m
-    upper_torque: tuple[float, ...] = (40.0, 40.0, 40.0, 40.0, 12.0, 12.0, 12.0)  # N m
-    lower_force: tuple[float, ...] = (25.0, 25.0, 25.0, 10.0, 10.0, 10.0)  # N, N m at the EE
-    upper_force: tuple[float, ...] = (45.0, 45.0, 45.0, 20.0, 20.0, 20.0)
+    lower_torque: tuple[float, ...] = (22.0, 22.0, 20.0, 20.0, 6.0, 6.0, 5.0)  # N m
+    upper_torque: tuple[float, ...] = (45.0, 45.0, 40.0, 40.0, 12.0, 12.0, 10.0)  # N m
+    lower_force: tuple[float, ...] = (45.0, 45.0, 45.0, 12.0, 12.0, 12.0)  # N, N m at the EE
+    upper_force: tuple[float, ...] = (90.0, 90.0, 90.0, 25.0, 25.0, 25.0)
 
 
 @dataclass(frozen=True)
