@@ -129,6 +129,12 @@ def assert_held_since(side: Daemonside, t_h: float) -> np.ndarray:
     return after
 
 
+def start_driver(ip: str, ep: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "tatic", "driver", "franka", "--robot-ip", ip,
+                             "--realtime", "ignore", "--connect", ep, "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
 @pytest.fixture(scope="module")
 def rig():
     pytest.importorskip("franky_sim", reason="franky-sim is not installed (pip install "
@@ -143,12 +149,11 @@ def rig():
         assert ip.startswith("127."), ip  # loopback only
         ep = endpoint(free_port())
         side = Daemonside(ep)
-        driver = subprocess.Popen([sys.executable, "-m", "tatic", "driver", "franka",
-                                   "--robot-ip", ip, "--realtime", "ignore", "--connect", ep,
-                                   "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True)
+        driver = start_driver(ip, ep)
         side.wait(lambda r: True, 60.0, "the first state record")
-        yield {"side": side, "driver": driver, "server": server, "ip": ip}
+        box = {"side": side, "driver": driver, "server": server, "ip": ip, "ep": ep}
+        yield box
+        driver = box["driver"]
     finally:
         for p in (driver, server):
             if p is not None and p.poll() is None:
@@ -168,6 +173,7 @@ def test_state_flows_on_the_robots_clock(rig):
     np.testing.assert_allclose(stamp, seq * 1e-3)  # the robot's 1 ms tick is seq
     # Nearly every robot tick arrives: ~1 kHz on the robot's clock.
     covered = seq.size / (seq[-1] - seq[0] + 1)
+    print(f"state: {seq.size} records over {seq[-1] - seq[0] + 1} robot ticks ({covered:.1%})")
     assert covered > 0.9, covered
     last = recs[-1]
     # At rest the measured joint torques hold the arm against gravity (FR3: joints 2 and 4).
@@ -237,6 +243,18 @@ def test_losing_the_daemons_token_holds(rig):
     time.sleep(0.3)
     side.send("resume")
     side.wait(lambda r: r["segment"] == 3 and r["sigma"] >= 1.0, 60.0, "arrival after resume")
+
+
+def test_sigterm_brings_the_arm_to_rest_and_exits_cleanly(rig):
+    side = rig["side"]
+    rig["driver"].terminate()
+    assert rig["driver"].wait(timeout=30) == 0, rig["driver"].stderr.read()
+    time.sleep(0.2)
+    last = side.latest()
+    assert int(last["flags"]) & (wire.FLAG_HOLD | wire.FLAG_WATCHDOG) == 3
+    # A new driver takes the same arm over (franky-sim accepts the next client).
+    rig["driver"] = start_driver(rig["ip"], rig["ep"])
+    side.wait(lambda r: r["stamp"] > 0 and int(r["flags"]) == 0, 60.0, "the new driver's state")
 
 
 def test_a_lost_connection_stops_the_driver_with_one_clear_error(rig):
