@@ -24,6 +24,7 @@ def test_shipped_files_are_inside_the_package() -> None:
         pkg / "models" / "intent" / "tcn.json",
         pkg / "sim" / "scenarios" / "default.toml",
         pkg / "daemon" / "configs" / "daemon.toml",
+        pkg / "drivers" / "franka.toml",
         pkg / "daemon" / "schemas" / "intent.schema.json",
     ):
         assert path.is_file(), path
