@@ -182,6 +182,9 @@ def test_state_flows_on_the_robots_clock(rig):
     assert 0.3 < last["p_ee"][0] < 0.8 and 0.2 < last["p_ee"][2] < 0.8
     np.testing.assert_allclose(np.linalg.norm(last["quat_ee"]), 1.0, atol=1e-9)
     assert int(last["flags"]) & wire.FLAG_MOVING == 0 and last["segment"] == -1
+    # The executor's kinematics (the robot's own model) put the TCP where the robot's
+    # measured O_T_EE does: x_ref = fk(q_ref = q at start) against p_ee now.
+    assert np.linalg.norm(last["x_ref"] - last["p_ee"]) < 1e-3
 
 
 def test_a_path_moves_the_arm(rig):
