@@ -172,6 +172,7 @@ class FrankaDriver:
         self.motion: Any = None
         self.ex: Executor | None = None
         self.stop = threading.Event()  # set by SIGINT/SIGTERM: a clean stop
+        self.last_meas: tuple[int, Array, Array, Array, Array] | None = None
 
     # ------------------------------------------------------------------ robot side
     def _on_state(self, state: Any, *_: Any) -> None:
@@ -286,6 +287,7 @@ class FrankaDriver:
             for _ in range(tick - self.tick):
                 ex.step()
             self.tick = tick
+            self.last_meas = batch[i]
             keep[i] = True
             r = recs[i]
             r["seq"] = tick
@@ -305,20 +307,20 @@ class FrankaDriver:
     def _final_record(self) -> bytes | None:
         """A last record that says: held, by the watchdog, not moving (the daemon must never
         believe the arm moves once the driver is gone)."""
-        if self.tick is None or self.ex is None:
+        if self.tick is None or self.ex is None or self.last_meas is None:
             return None
+        _, q, dq, tau, t_ee = self.last_meas  # the arm as last measured, nothing made up
         rec = wire.empty_states(1)
         r = rec[0]
+        # One tick after the last sample, so that the daemon accepts it (seq increases).
         r["seq"] = self.tick + 1
         r["stamp"] = (self.tick + 1) * 1e-3
         r["flags"] = wire.FLAG_HOLD | wire.FLAG_WATCHDOG
         r["segment"] = self.ex.segment
-        r["x_ref"] = r["p_ee"] = self.ex.x_ref
+        r["x_ref"] = self.ex.x_ref
         r["sigma"], r["speed"] = self.ex.sigma, 0.0
-        if self.states:
-            _, q, dq, tau, t_ee = self.states[-1]
-            r["q"], r["qd"], r["tau"] = q, dq, tau
-            r["p_ee"], r["quat_ee"] = t_ee[:3, 3], mat_to_quat(t_ee[:3, :3])
+        r["q"], r["qd"], r["tau"] = q, dq, tau
+        r["p_ee"], r["quat_ee"] = t_ee[:3, 3], mat_to_quat(t_ee[:3, :3])
         return wire.encode_state(rec)
 
     def run(self, duration_s: float | None = None) -> dict[str, Any]:
