@@ -248,6 +248,22 @@ def test_losing_the_daemons_token_holds(rig):
     side.wait(lambda r: r["segment"] == 3 and r["sigma"] >= 1.0, 60.0, "arrival after resume")
 
 
+def test_speed_scales_progress_on_the_robots_clock(rig):
+    side = rig["side"]
+    side.send("path", **line_path(rig["p0"], rig["p1"], rig["quat"], 4.0, 4))
+    side.wait(lambda r: r["segment"] == 4 and r["sigma"] >= 0.1, 60.0, "segment 4 at 0.1")
+    side.send("speed", scale=0.5)
+    slow = side.wait(lambda r: r["segment"] == 4 and r["speed"] == 0.5, 10.0, "speed 0.5")
+    side.wait_robot_time(0.5)
+    recs = side.records()
+    win = recs[(recs["stamp"] >= float(slow["stamp"])) & (recs["segment"] == 4)]
+    rate = np.polyfit(win["stamp"], win["sigma"], 1)[0]
+    assert abs(rate - 0.5 / 4.0) < 0.01, rate  # half of the nominal 1/4 per second
+    assert np.all(win["speed"] == 0.5)
+    side.send("speed", scale=1.0)
+    side.wait(lambda r: r["segment"] == 4 and r["sigma"] >= 1.0, 60.0, "arrival")
+
+
 def test_sigterm_brings_the_arm_to_rest_and_exits_cleanly(rig):
     side = rig["side"]
     rig["driver"].terminate()
