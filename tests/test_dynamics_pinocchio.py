@@ -1,5 +1,5 @@
 """tatic_core's dynamics equal Pinocchio's (an independent implementation) to 1e-9 relative,
-on the Panda and on two URDFs of different structure written by the tests."""
+on the Panda, the FR3 and on two URDFs of different structure written by the tests."""
 
 from __future__ import annotations
 
@@ -61,12 +61,12 @@ def _pair(urdf: Path, lock: list[str] | None = None, gravity: np.ndarray | None 
     return Pair(ours, model, model.createData(), index)
 
 
-@pytest.fixture(scope="module", params=["panda", "arm6", "gantry4"])
+@pytest.fixture(scope="module", params=["panda", "fr3", "arm6", "gantry4"])
 def pair(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Pair:
     import tatic.models
 
-    if request.param == "panda":
-        return _pair(tatic.models.urdf_path("panda"))
+    if request.param in ("panda", "fr3"):
+        return _pair(tatic.models.urdf_path(request.param))
     d = tmp_path_factory.mktemp(request.param)
     path = d / f"{request.param}.urdf"
     if request.param == "arm6":
