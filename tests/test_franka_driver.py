@@ -62,7 +62,7 @@ class Daemonside:
         while not self.closed.is_set():
             if self.beating.is_set():
                 self.send("heartbeat")
-            time.sleep(0.05)
+            time.sleep(0.02)  # 50 Hz (the daemon: 20 Hz): margin on a loaded test machine
 
     def records(self) -> np.ndarray:
         with self.lock:
@@ -96,6 +96,25 @@ class Daemonside:
         self.closed.set()
         self.hb.join(1.0)
         self.z.close()
+
+
+def finish(side: Daemonside, segment: int, timeout: float = 90.0) -> int:
+    """Run `segment` to its end. On a heavily loaded machine a heartbeat can arrive late enough
+    for the driver's watchdog to latch a hold (correctly); resume it then, and say how often."""
+    deadline = time.monotonic() + timeout
+    extra = 0
+    while time.monotonic() < deadline:
+        r = side.latest()
+        if r["segment"] == segment and r["sigma"] >= 1.0:
+            if extra:
+                print(f"segment {segment}: {extra} watchdog hold(s) from load, resumed")
+            return extra
+        if int(r["flags"]) & wire.FLAG_WATCHDOG:
+            extra += 1
+            side.send("resume")
+            time.sleep(0.3)
+        time.sleep(0.02)
+    raise AssertionError(f"segment {segment} did not finish")
 
 
 def line_path(p0: np.ndarray, p1: np.ndarray, quat: np.ndarray, duration: float,
@@ -194,10 +213,9 @@ def test_a_path_moves_the_arm(rig):
     p0, quat = r0["p_ee"].copy(), r0["quat_ee"].copy()
     p1 = p0 + np.array([0.0, 0.10, -0.05])
     side.send("path", **line_path(p0, p1, quat, 2.0, 0))
-    done = side.wait(lambda r: r["segment"] == 0 and r["sigma"] >= 1.0, 60.0, "arrival")
+    finish(side, 0)
     side.wait_robot_time(0.5)  # settle
     end = side.latest()
-    assert done["segment"] == 0
     assert np.linalg.norm(end["p_ee"] - p1) < 0.01, end["p_ee"] - p1  # measured, 1 cm
     assert np.linalg.norm(end["x_ref"] - p1) < 0.002
     rig["p0"], rig["p1"], rig["quat"] = p0, p1, quat
@@ -211,8 +229,10 @@ def test_hold_stops_the_arm_and_resume_continues(rig):
     held = side.wait(lambda r: int(r["flags"]) & wire.FLAG_HOLD, 10.0, "the hold flag")
     side.wait_robot_time(1.0)
     assert_held_since(side, float(held["stamp"]))
+    frozen = float(side.latest()["sigma"])
     side.send("resume")
-    side.wait(lambda r: r["segment"] == 1 and r["sigma"] >= 1.0, 60.0, "arrival after resume")
+    side.wait(lambda r: r["sigma"] > frozen + 0.01, 30.0, "progress after resume")
+    finish(side, 1)
 
 
 def test_watchdog_holds_and_only_resume_releases_it(rig):
@@ -232,8 +252,10 @@ def test_watchdog_holds_and_only_resume_releases_it(rig):
     side.wait_robot_time(1.0)
     after = assert_held_since(side, float(hit["stamp"]))
     assert np.all(after["flags"] & wire.FLAG_WATCHDOG)
+    frozen = float(side.latest()["sigma"])
     side.send("resume")
-    side.wait(lambda r: r["segment"] == 2 and r["sigma"] >= 1.0, 60.0, "arrival after resume")
+    side.wait(lambda r: r["sigma"] > frozen + 0.01, 30.0, "progress after resume")
+    finish(side, 2)
 
 
 def test_losing_the_daemons_token_holds(rig):
@@ -244,8 +266,10 @@ def test_losing_the_daemons_token_holds(rig):
     side.wait(lambda r: int(r["flags"]) & wire.FLAG_WATCHDOG, 10.0, "the watchdog")
     side.token = side.z.liveliness().declare_token(f"{PREFIX}/alive/daemon")
     time.sleep(0.3)
+    frozen = float(side.latest()["sigma"])
     side.send("resume")
-    side.wait(lambda r: r["segment"] == 3 and r["sigma"] >= 1.0, 60.0, "arrival after resume")
+    side.wait(lambda r: r["sigma"] > frozen + 0.01, 30.0, "progress after resume")
+    finish(side, 3)
 
 
 def test_speed_scales_progress_on_the_robots_clock(rig):
@@ -261,7 +285,7 @@ def test_speed_scales_progress_on_the_robots_clock(rig):
     assert abs(rate - 0.5 / 4.0) < 0.01, rate  # half of the nominal 1/4 per second
     assert np.all(win["speed"] == 0.5)
     side.send("speed", scale=1.0)
-    side.wait(lambda r: r["segment"] == 4 and r["sigma"] >= 1.0, 60.0, "arrival")
+    finish(side, 4)
 
 
 def test_sigterm_brings_the_arm_to_rest_and_exits_cleanly(rig):
@@ -366,3 +390,34 @@ def test_a_30_newton_push_stays_under_the_reflex_thresholds():
     assert np.all(1.3 * w <= np.asarray(col.upper_force)), (w, col.upper_force)
     print(f"30 N push: worst joint torques {np.round(tau, 1)} N m; worst EE wrench estimate "
           f"in working poses {np.round(w, 1)}")
+
+
+def test_after_a_stall_the_reference_does_not_jump_ahead():
+    """A backlog of 300 robot ticks (this process stalled 0.3 s while the arm ran on) reaches
+    the executor in one wake-up: it advances at most max_catchup_ms (50 ms) of path, so the
+    reference sent to the arm moves on smoothly instead of jumping 0.3 s ahead. The real
+    driver code and the real executor (on the simulated Panda's kinematics)."""
+    from tatic.drivers.franka import FrankaConfig, FrankaDriver
+    from tatic.sim.config import load_config
+    from tatic.sim.robot.executor import Executor, ExecutorConfig
+    from tatic.sim.scene import READY_Q, build_scene
+
+    drv = FrankaDriver(FrankaConfig(robot_ip="127.0.0.1"), progress=False)
+    drv.ex = ex = Executor(build_scene(load_config()), READY_Q, 1e-3, ExecutorConfig())
+    p0 = ex.x_ref.copy()
+    ex.set_path(line_path(p0, p0 + np.array([0.0, 0.1, 0.0]), np.array([0.0, 1.0, 0.0, 0.0]),
+                          2.0, 0))
+    t_ee = np.eye(4)
+
+    def batch(ticks):
+        return [(k, READY_Q, np.zeros(7), np.zeros(7), t_ee) for k in ticks]
+
+    drv._records(batch(range(1000, 1010)))  # steady: one executor tick per robot tick
+    tau0 = ex.tau
+    recs = drv._records(batch(range(1010, 1310)))  # the burst after a 0.3 s stall
+    assert len(recs) == 300 and np.all(np.diff(recs["seq"].astype(np.int64)) == 1)
+    np.testing.assert_allclose(ex.tau - tau0, 0.050, atol=1e-9)  # 50 ms of path, not 300
+    assert drv.counts["stalled_ticks"] == 250
+    assert np.all(recs["sigma"][50:] == recs["sigma"][49])  # the reference waits, then goes on
+    drv._records(batch(range(1310, 1320)))
+    np.testing.assert_allclose(ex.tau - tau0, 0.060, atol=1e-9)

@@ -19,7 +19,9 @@ with the controller active.
 
 Watchdog: no valid command (heartbeats included) for `watchdog_ms`, or the daemon's liveliness
 token gone, latches a hold (the executor ramps to a standstill in `executor.stop_ramp_s`). Only
-an explicit `resume`, once commands are fresh again, releases it.
+an explicit `resume`, once commands are fresh again, releases it. After a stall of this
+process, the executor advances at most `max_catchup_ms` of robot time per wake-up, so the
+reference never jumps ahead to catch up: the path takes that much longer instead.
 
 Faults: a reflex of the arm, a lost connection, or the motion ending on its own stops the
 driver: one clear line on stderr, a last state record flagged hold + watchdog (not moving), the
@@ -85,6 +87,7 @@ class FrankaConfig:
     realtime: str = "enforce"  # "ignore" only for a simulator or a kernel without PREEMPT_RT
     connect_timeout_s: float = 5.0
     watchdog_ms: float = 150.0  # + stop_ramp_s (50 ms): at a standstill within 200 ms
+    max_catchup_ms: float = 50.0  # robot time the executor may advance per wake-up
     period_ms: float = 2.0  # the executor thread wakes this often (it catches up tick by tick)
     stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0)  # N m/rad
     max_delta_tau: float = 1.0  # N m per 1 ms cycle: franky's torque-rate limit
@@ -105,7 +108,9 @@ class FrankaConfig:
                 len(c.upper_force)) != (7, 7, 6, 6):
             raise TaticError("config: collision torque thresholds need 7 values, forces 6")
         if not 0 < self.watchdog_ms <= 1000:
-            raise TaticError("config: watchdog_ms must be in (0, 1000]")
+            raise TaticError(f"config: {where}.watchdog_ms must be in (0, 1000]")
+        if not self.max_catchup_ms >= 1:
+            raise TaticError(f"config: {where}.max_catchup_ms must be >= 1")
 
     @property
     def key_prefix(self) -> str:
@@ -166,7 +171,7 @@ class FrankaDriver:
         self.last_cmd_wall: float | None = None  # None: no valid command yet
         self.daemon_alive = False
         self.counts = {"commands": 0, "rejected": 0, "watchdog_holds": 0, "states": 0,
-                       "robot_gaps": 0, "resume_refused": 0}
+                       "robot_gaps": 0, "stalled_ticks": 0, "resume_refused": 0}
         self.tick: int | None = None  # last robot tick the executor has reached
         self.robot: Any = None
         self.motion: Any = None
@@ -276,6 +281,10 @@ class FrankaDriver:
         assert ex is not None
         recs = wire.empty_states(len(batch))
         keep = np.zeros(len(batch), bool)
+        # After a stall of this process the backlog is long: advancing the executor through
+        # all of it would jump the reference ahead by the stall's worth of path. It advances
+        # at most max_catchup_ms per wake-up instead; the path then just takes that much longer.
+        budget = int(self.cfg.max_catchup_ms)
         for i, (tick, q, dq, tau, t_ee) in enumerate(batch):
             if self.tick is None:
                 self.tick = tick - 1
@@ -284,7 +293,10 @@ class FrankaDriver:
             if tick - self.tick > 1:
                 self.counts["robot_gaps"] += 1
             # One executor tick per robot tick: the time warp runs on the robot's clock.
-            for _ in range(tick - self.tick):
+            steps = min(tick - self.tick, budget)
+            budget -= steps
+            self.counts["stalled_ticks"] += tick - self.tick - steps
+            for _ in range(steps):
                 ex.step()
             self.tick = tick
             self.last_meas = batch[i]
