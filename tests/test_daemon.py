@@ -6,77 +6,15 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 import pytest
+from wire_robot import PREFIX, Q0, Robot
 
 from tatic.daemon import wire
 from tatic.daemon.net import endpoint, free_port, open_session
-from tatic.daemon.service import FLAG_LOCKSTEP
 from tatic.sim.robot.scenario import load_scenario
-
-PREFIX = "tatic/arm0"
-Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
-
-
-class Robot:
-    """A minimal robot on the wire: publishes state records, collects commands."""
-
-    def __init__(self, ep: str) -> None:
-        self.z = open_session(connect=[ep])
-        self.pub = self.z.declare_publisher(f"{PREFIX}/state")
-        self.cmds: list[dict] = []
-        self.cv = threading.Condition()
-        self.sub = self.z.declare_subscriber(f"{PREFIX}/command", self._on)
-        import tatic_core as tc
-        from tatic import models
-
-        self.tau0 = tc.Robot.from_urdf(models.urdf_path("panda")).gravity_torque(Q0)
-        self.seq = 0
-        self.t = 0.0
-
-    def _on(self, sample) -> None:
-        with self.cv:
-            self.cmds.append(json.loads(sample.payload.to_bytes()))
-            self.cv.notify_all()
-
-    def records(self, n: int, flags: int = FLAG_LOCKSTEP) -> np.ndarray:
-        rec = wire.empty_states(n)
-        rec["seq"] = self.seq + np.arange(n)
-        rec["stamp"] = self.t + 1e-3 * np.arange(n)
-        rec["flags"] = flags
-        rec["q"] = Q0
-        rec["tau"] = self.tau0
-        rec["x_ref"] = [0.3, -0.4, 0.15]
-        rec["p_ee"] = [0.3, -0.4, 0.15]
-        rec["quat_ee"] = [0.0, 1.0, 0.0, 0.0]
-        self.seq += n
-        self.t += 1e-3 * n
-        return rec
-
-    def wait(self, pred, timeout: float = 20.0):
-        deadline = time.monotonic() + timeout
-        with self.cv:
-            while True:
-                hit = next((c for c in self.cmds if pred(c)), None)
-                if hit is not None or time.monotonic() > deadline:
-                    return hit
-                self.cv.wait(0.05)
-
-    def send(self, rec: np.ndarray, ack: bool = True) -> None:
-        self.pub.put(wire.encode_state(rec))
-        if ack:
-            last = int(rec["seq"][-1])
-            got = self.wait(lambda c: c["kind"] == "heartbeat" and c.get("ack", -1) >= last)
-            assert got is not None, "no acknowledgement from the daemon"
-
-    def status(self) -> dict:
-        for r in self.z.get(f"{PREFIX}/status", timeout=5.0):
-            if r.ok is not None:
-                return json.loads(r.ok.payload.to_bytes())
-        raise AssertionError("no status reply")
 
 
 @pytest.fixture(scope="module")

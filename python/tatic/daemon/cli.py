@@ -60,12 +60,14 @@ def run_daemon(args: argparse.Namespace) -> int:
     print(f"tatic daemon: {d.prefix} on {', '.join(cfg.network.listen + cfg.network.connect)}"
           f", engine {st['model_id']}" + (f" (degraded: {'; '.join(st['degraded'])})"
                                           if st["degraded"] else ""), flush=True)
-    done.wait()
-    d.stop()
+    # The main thread supervises the worker and timer threads: a failure holds the robot
+    # and exits EXIT_FAILED, so that a supervisor restarts the service.
+    code = d.supervise(done)
     c = d.c
     print(f"tatic daemon: stopped after {c.processed} samples, {c.semantic_steps} semantic "
-          f"steps, {c.commits} commits, drops {c.queue_drops}", flush=True)
-    return 0
+          f"steps, {c.commits} commits, drops {c.queue_drops}"
+          + (f"; FAILED: {d.failure}" if d.failure else ""), flush=True)
+    return code
 
 
 def run_demo(args: argparse.Namespace) -> int:

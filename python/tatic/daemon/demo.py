@@ -53,6 +53,17 @@ def _stop(proc: subprocess.Popen[str]) -> int:
     return int(proc.returncode)
 
 
+def _daemon_error(log: Path, code: int) -> str:
+    """The daemon's own error line (a model that does not load, a bad config) if it wrote one."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()
+    except OSError:
+        lines = []
+    err = next((ln.split("error: ", 1)[1] for ln in reversed(lines) if "error: " in ln), None)
+    return (f"the daemon exited (code {code}): {err}" if err else
+            f"the daemon exited (code {code}); see {log}")
+
+
 def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
          ignore_commands: bool = False, engine: str = "auto", model: str | None = None,
          sim_timeout_s: float = 400.0) -> int:
@@ -86,8 +97,8 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
         deadline = time.monotonic() + 120.0
         while not list(z.liveliness().get(f"{prefix}/alive/daemon")):
             if daemon.poll() is not None:
-                raise TaticError(f"the daemon exited (code {daemon.returncode}); see "
-                                 f"{out_dir / 'daemon.log'}")
+                pumps[0].join(timeout=2.0)  # its last lines are in the log now
+                raise TaticError(_daemon_error(out_dir / "daemon.log", daemon.returncode))
             if time.monotonic() > deadline:
                 raise TaticError("the daemon did not come up within 120 s")
             time.sleep(0.2)
@@ -133,6 +144,9 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
     say(f"tatic demo: success_rate {summary['success_rate']:.2f} over "
         f"{len(summary['corrections'])} corrections (engine {summary['model_id']}); "
         f"{summary['wall_s']:.0f} s wall; open {out_dir / 'index.html'}")
+    degraded = (summary.get("daemon") or {}).get("degraded") or []
+    if degraded:
+        say(f"tatic demo: the daemon ran DEGRADED: {'; '.join(degraded)}")
     for r in summary["corrections"]:
         say(f"  {r['intended']:>6} -> {r['committed'] or '-':>6}  adapted={r['adapted']}  "
             + ", ".join(f"{k}={v}" for k, v in r["detail"].items()))

@@ -52,7 +52,14 @@ class ModelEngine:
     def __init__(self, path: str | None, est_config: dict[str, Any] | None) -> None:
         from tatic.intent import load
 
-        self.model = load(path or None, estimator_config=est_config)
+        try:
+            self.model = load(path or None, estimator_config=est_config)
+        except TaticError:
+            raise
+        except Exception as exc:  # a card or weights file that is damaged in a way load()
+            # did not foresee: still one clear line, never a traceback
+            raise TaticError(f"cannot load the intent model {path or '(shipped)'}: "
+                             f"{type(exc).__name__}: {exc}") from None
         self.model_id = self.model.model_id
         self.spec = self.model.spec
         self.decision = self.model.decision
@@ -131,13 +138,18 @@ def model_estimator_config(engine: Any) -> dict[str, Any] | None:
 
 def make_engine(cfg: DaemonConfig, est_config: dict[str, Any] | None
                 ) -> tuple[Any, list[str]]:
-    """The configured engine and the degraded reasons it implies (empty when nominal)."""
+    """The configured engine and the degraded reasons it implies (empty when nominal).
+
+    No silent fallback on an explicit choice: a model the user named (`model`), or
+    `engine = "model"`, that cannot load is an error. Only `engine = "auto"` with the shipped
+    model falls back to the rule baseline, and that is reported as degraded.
+    """
     s = cfg.service
     if s.engine == "rule":
         return RuleEngine(cfg.rule), []
     try:
         return ModelEngine(s.model or None, est_config), []
     except TaticError as exc:
-        if s.engine == "model":
+        if s.engine == "model" or s.model:
             raise
         return RuleEngine(cfg.rule), [f"intent model unavailable ({exc}); rule baseline in use"]

@@ -5,14 +5,23 @@ dropped and counted); one worker runs everything else in order: the 1 kHz estima
 sample, and per semantic step the features and query monitor, the intent engine, the commit
 rule and the adaptation layer; a timer thread publishes heartbeats and watches for stale
 state. Nothing here imports the simulator.
+
+Bad input on any key is dropped, counted per kind (`drops` in the status) and logged with a
+rate limit (tatic.daemon.guard); it never raises in a thread. `supervise` watches the threads:
+a worker that dies or stalls is a failure, never a live-looking daemon that does not process:
+the robot is told to hold, the status says `failed`, and the process exits non-zero so that
+its supervisor (systemd, the launcher) restarts it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import queue
+import sys
 import threading
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,6 +32,7 @@ from tatic.adapt import MotionAdapter, sanitize
 from tatic.daemon import wire
 from tatic.daemon.config import DaemonConfig
 from tatic.daemon.engine import make_engine, model_estimator_config
+from tatic.daemon.guard import DropLog
 from tatic.daemon.mission import Mission
 from tatic.daemon.net import open_session
 from tatic.errors import TaticError
@@ -33,6 +43,9 @@ from tatic.planner import Task
 from tatic.taxonomy import OPERATORS, SWITCH
 
 FLAG_LOCKSTEP = 8  # state flag: the robot runs on a virtual clock (no wall-clock watchdog)
+MAX_TASK_BYTES = 1 << 20  # a task of a dozen components is ~3 kB
+TASK_QUEUE = 16  # task messages buffered for the worker (each one is parsed and counted)
+EXIT_FAILED = 3  # `tatic daemon` exit code when its own threads failed (a supervisor restarts)
 
 
 @dataclass
@@ -104,7 +117,7 @@ class Daemon:
                                      float(self.est_cfg.get("threshold", 1.5)))
         self.mission: Mission | None = None
         self.task: Task | None = None
-        self._task_payload: bytes | None = None
+        self._tasks: deque[bytes] = deque()  # task messages not yet read by the worker
         if s.task_file:
             from pathlib import Path
 
@@ -132,6 +145,10 @@ class Daemon:
         self.cpu0 = time.process_time()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
+        self.drops = DropLog("tatic daemon", s.drop_log_interval_s)
+        self.failure: str | None = None  # set once: the daemon no longer processes
+        self._worker_beat = time.monotonic()
+        self._status_cache: tuple[float, bytes] | None = None
         self.session: Any = None
         self.events_log = open(s.log_events, "a") if s.log_events else None  # noqa: SIM115
         self.last_out: Any = None
@@ -154,18 +171,88 @@ class Daemon:
             t.start()
             self._threads.append(t)
 
+    # Zenoh's callback threads: never block, never compute, never raise.
     def _on_state(self, sample: Any) -> None:
-        # Zenoh thread: copy the bytes and enqueue; never block, never compute.
         try:
             self.q.put_nowait((time.monotonic(), sample.payload.to_bytes()))
         except queue.Full:
             self.c.queue_drops += 1
+        except Exception as exc:  # a sample without a readable payload
+            self.drops.drop("state", f"unreadable sample ({type(exc).__name__})")
 
     def _on_task(self, sample: Any) -> None:
-        self._task_payload = sample.payload.to_bytes()
+        try:
+            payload = sample.payload.to_bytes()
+        except Exception as exc:
+            self.drops.drop("task", f"unreadable sample ({type(exc).__name__})")
+            return
+        if len(payload) > MAX_TASK_BYTES:
+            self.drops.drop("task", f"{len(payload)} bytes (at most {MAX_TASK_BYTES})")
+            return
+        if len(self._tasks) >= TASK_QUEUE:
+            with contextlib.suppress(IndexError):  # the worker may have emptied it just now
+                self._tasks.popleft()  # the newest task wins; the oldest unread one is lost
+            self.drops.drop("task", f"more than {TASK_QUEUE} task messages unread")
+        self._tasks.append(payload)  # parsed by the worker, in order with the state
 
     def _on_status(self, query: Any) -> None:
-        query.reply(f"{self.prefix}/status", json.dumps(self.status()))
+        # Whatever the query carries (parameters, a payload) it gets the status. A flood of
+        # queries is answered from a cache (dropped by every processed message and task, and
+        # at most 50 ms old), so queries faster than the state cannot contend for the lock.
+        try:
+            now = time.monotonic()
+            cached = self._status_cache
+            if cached is None or now - cached[0] > 0.05 or self.failure is not None:
+                cached = (now, json.dumps(self.status()).encode())
+                self._status_cache = cached
+            query.reply(f"{self.prefix}/status", cached[1])
+        except Exception as exc:
+            self.drops.drop("status", f"cannot answer the query ({type(exc).__name__}: {exc})")
+
+    # ------------------------------------------------------------------ supervision
+    def thread_failure(self) -> str | None:
+        """Why the daemon no longer processes (None: it does): a recorded failure, a thread
+        that has died, or a worker that has not come round its loop for `worker_stall_s`."""
+        if self.failure is not None:
+            return self.failure
+        if self._stop.is_set():
+            return None
+        for t in self._threads:
+            if not t.is_alive():
+                return f"thread {t.name} has stopped"
+        stall = time.monotonic() - self._worker_beat
+        if self._threads and stall > self.cfg.service.worker_stall_s:
+            return f"worker thread stalled for {stall:.1f} s"
+        return None
+
+    def fail(self, why: str) -> None:
+        """Hold the robot and mark the daemon failed (idempotent, from any thread, lock-free:
+        the failed thread may hold the lock)."""
+        if self.failure is not None:
+            return
+        self.failure = why
+        self.degraded["failed"] = why
+        print(f"tatic daemon: error: {why}; robot told to hold; exiting", file=sys.stderr,
+              flush=True)
+        try:
+            self.send({"kind": "hold", "reason": "daemon failure"})
+        except Exception:  # a closed session: the robot's own watchdog holds it then
+            pass
+
+    def supervise(self, done: threading.Event, poll_s: float = 0.05,
+                  grace_s: float = 0.5) -> int:
+        """Run until `done` (0) or a thread failure (EXIT_FAILED, after `grace_s` during
+        which the status still answers `failed`); the daemon is stopped either way."""
+        code = 0
+        while not done.wait(poll_s):
+            why = self.thread_failure()
+            if why is not None:
+                self.fail(why)
+                time.sleep(grace_s)
+                code = EXIT_FAILED
+                break
+        self.stop()
+        return code
 
     def stop(self) -> None:
         self._stop.set()
@@ -196,6 +283,11 @@ class Daemon:
                 "commit_latency_ms": {"p50": _pct(self.commit_ms, 50),
                                       "p95": _pct(self.commit_ms, 95)},
                 "degraded": sorted(self.degraded.values()),
+                # ok | degraded (running, with the reasons above) | failed (not processing:
+                # the process is about to exit non-zero).
+                "health": ("failed" if self.failure is not None else
+                           "degraded" if self.degraded else "ok"),
+                "drops": self.drops.counts(),  # bad messages per key kind, dropped
                 "hold": bool(self.adapter.hold.active or self.stale_hold),
                 "task": self.task is not None,
                 "mission": None if self.mission is None else {
@@ -247,7 +339,8 @@ class Daemon:
                                       f"{self.cfg.service.stale_ms:.0f} ms")
                 if now >= nxt:
                     self.send({"kind": "heartbeat", "ack": int(self.last_seq or 0),
-                               "hold": bool(self.adapter.hold.active or self.stale_hold)})
+                               "hold": bool(self.adapter.hold.active or self.stale_hold
+                                            or self.failure is not None)})
                     nxt = now + period
 
     def _enter_stale(self, why: str) -> None:
@@ -259,11 +352,19 @@ class Daemon:
 
     # ------------------------------------------------------------------ worker
     def _worker(self) -> None:
+        try:
+            self._work()
+        except BaseException as exc:  # a bug, not bad input: the daemon must not go on
+            why = f"worker thread failed: {type(exc).__name__}: {exc}"
+            traceback.print_exc(file=sys.stderr)
+            self.fail(why)
+
+    def _work(self) -> None:
         while not self._stop.is_set():
-            if self._task_payload is not None:
-                payload, self._task_payload = self._task_payload, None
+            self._worker_beat = time.monotonic()
+            if self._tasks:
                 with self.lock:
-                    self._load_task(payload)
+                    self._take_tasks()
             # A lockstep robot waits for every answer: never nap then.
             poll = 0.0 if self.lockstep else self.cfg.service.poll_ms / 1000.0
             try:
@@ -276,19 +377,27 @@ class Daemon:
             # Drain what has arrived under one lock: at 1 kHz this halves the thread wake-ups
             # (the worker naps `poll_ms` when idle instead of waking per message).
             with self.lock:
-                self._message(t_in, payload)
                 while True:
+                    if self._tasks:  # a task sent before this state applies before it
+                        self._take_tasks()
+                    self._message(t_in, payload)
                     try:
                         t_in, payload = self.q.get_nowait()
                     except queue.Empty:
                         break
-                    self._message(t_in, payload)
+
+    def _take_tasks(self) -> None:
+        while self._tasks:
+            self._load_task(self._tasks.popleft())
 
     def _load_task(self, payload: bytes) -> None:
+        self._status_cache = None
         try:
             task = Task.from_json(payload)
-        except TaticError as exc:
-            self.degraded["task"] = f"bad task message: {exc}"
+        except Exception as exc:  # TaticError, and anything the parser did not foresee
+            why = str(exc) if isinstance(exc, TaticError) else f"{type(exc).__name__}: {exc}"
+            self.drops.drop("task", why)
+            self.degraded["task"] = f"bad task message: {why}"
             return
         self.degraded.pop("task", None)
         if self.mission is None or self.mission.phase in ("idle", "done"):
@@ -298,6 +407,17 @@ class Daemon:
                 self._start_mission(self.last_rec)
 
     def _start_mission(self, rec: Any) -> None:
+        try:
+            self._plan_mission(rec)
+        except (TaticError, ValueError, ArithmeticError, IndexError, KeyError) as exc:
+            # A task that parsed but cannot be planned (degenerate geometry): dropped like a
+            # malformed one; the robot gets no path and stays where it is.
+            self.drops.drop("task", f"cannot plan it ({type(exc).__name__}: {exc})")
+            self.degraded["task"] = f"task rejected by the planner: {exc}"
+            self.task = None
+            self.mission = None
+
+    def _plan_mission(self, rec: Any) -> None:
         assert self.task is not None
         m = Mission(self.task, self.cfg.planner, self.cfg.adapt, self.cfg.service.dwell_s)
         m.quat = np.asarray(rec["quat_ee"], float)
@@ -308,16 +428,22 @@ class Daemon:
                 self.send(cmd)
 
     def _message(self, t_in: float, payload: bytes) -> None:
+        self._worker_beat = time.monotonic()  # a long drain is progress, not a stall
+        self._status_cache = None
         try:
             recs = wire.decode_state(payload)
-        except wire.DecodeError:
+        except wire.DecodeError as exc:
             self.c.malformed += 1
+            self.drops.drop("state", str(exc))
             return
         self.c.received += len(recs)
         header_ok, ok = wire.check(recs)
         if not ok.all():
-            self.c.malformed += int((~header_ok).sum())
-            self.c.nonfinite += int((header_ok & ~ok).sum())
+            bad_header, nonfinite = int((~header_ok).sum()), int((header_ok & ~ok).sum())
+            self.c.malformed += bad_header
+            self.c.nonfinite += nonfinite
+            self.drops.drop("state", f"{bad_header} record(s) with a bad header, {nonfinite} "
+                                     f"with NaN/Inf, of {len(recs)}")
         processed_any = False
         for i in np.flatnonzero(ok):
             rec = recs[i]
@@ -402,7 +528,7 @@ class Daemon:
             self._start_mission(rec)
         m = self.mission
         if m is None:
-            self.degraded["task"] = "no task yet (tatic.task/1 on {prefix}/task)"
+            self.degraded.setdefault("task", "no task yet (tatic.task/1 on {prefix}/task)")
             return
         seg, sigma = int(rec["segment"]), float(rec["sigma"])
         nxt = m.on_state(seg, sigma, np.asarray(rec["x_ref"], float), float(rec["stamp"]))

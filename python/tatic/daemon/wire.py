@@ -145,46 +145,106 @@ def command(kind: str, seq: int, stamp: float, robot: str, **body: Any) -> dict[
             "kind": kind, **body}
 
 
+MAX_COMMAND_BYTES = 1 << 20  # a path of a few hundred waypoints is ~20 kB
+MAX_WAYPOINTS = 10_000
+MAX_ABS_POSITION = 10.0  # m: no waypoint or zone of a real cell is this far from the base
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_num(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _floats(x: Any, shape: tuple[int, ...]) -> NDArray[np.float64] | None:
+    """A finite float array of exactly `shape` (-1: any length), or None."""
+    if not isinstance(x, list):
+        return None
+    try:
+        raw = np.asarray(x)  # ragged nesting raises; strings, bools, huge ints: other kinds
+    except (TypeError, ValueError, OverflowError, RecursionError):
+        return None
+    if raw.dtype.kind not in "iuf":
+        return None
+    a = raw.astype(np.float64)
+    if a.ndim != len(shape) or any(s >= 0 and s != n for s, n in zip(shape, a.shape,
+                                                                      strict=True)):
+        return None
+    return a if bool(np.all(np.isfinite(a))) else None
+
+
 def parse_command(payload: bytes | str) -> dict[str, Any] | None:
-    """A robot-side parser: None for anything that is not a well-formed tatic.command/1."""
+    """A robot-side parser: None for anything that is not a well-formed tatic.command/1.
+
+    Total: any bytes give a dict or None, never an exception. A dict that comes back holds
+    exactly what the robot acts on, checked: finite numbers, arrays of the right shapes,
+    positions within MAX_ABS_POSITION, sigma strictly increasing in [0, 1], times
+    non-decreasing from 0, a unit-normalisable quaternion, zones of radius in (0, 2) m.
+    """
+    if len(payload) > MAX_COMMAND_BYTES:
+        return None
     try:
         msg = json.loads(payload)
-    except (ValueError, UnicodeDecodeError):
+    except (ValueError, UnicodeDecodeError, RecursionError):
         return None
     if not isinstance(msg, dict) or msg.get("schema") != COMMAND_SCHEMA:
         return None
-    if msg.get("kind") not in COMMAND_KINDS or not isinstance(msg.get("seq"), int):
+    kind = msg.get("kind")
+    if not isinstance(kind, str) or kind not in COMMAND_KINDS:
         return None
-    if msg["kind"] == "path":
-        try:
-            sig = np.asarray(msg["sigma"], float)
-            t = np.asarray(msg["t"], float)
-            p = np.asarray(msg["p"], float)
-            quat = np.asarray(msg["quat"], float)
-        except (KeyError, TypeError, ValueError):
+    seq = msg.get("seq")
+    if not _is_int(seq) or seq < 0 or not _is_num(msg.get("stamp")):
+        return None
+    if kind == "heartbeat":
+        ack = msg.get("ack")
+        if not _is_int(ack) or "hold" in msg and not isinstance(msg["hold"], bool):
             return None
-        n = sig.size
-        if (n < 2 or t.shape != (n,) or p.shape != (n, 3) or quat.shape != (4,)
-                or not (np.all(np.isfinite(p)) and np.all(np.isfinite(t)))
-                or np.any(np.diff(sig) <= 0) or np.any(np.diff(t) < 0)):
-            return None
-        msg["sigma"], msg["t"], msg["p"], msg["quat"] = sig, t, p, quat
-        zones = []
-        for z in msg.get("keep_out") or []:
-            try:
-                c = np.asarray(z["centre"], float)
-                r = float(z["radius"])
-            except (KeyError, TypeError, ValueError):
-                return None
-            if c.shape != (3,) or not np.all(np.isfinite(c)) or not (r > 0 and r < 2.0):
-                return None
-            zones.append((c, r))
-        msg["keep_out"] = zones
-    if msg["kind"] == "speed":
+    elif kind == "speed":
         s = msg.get("scale")
-        if not isinstance(s, (int, float)) or not (0.0 <= float(s) <= 1.0):
+        if not _is_num(s) or not 0.0 <= float(s) <= 1.0:
             return None
+    elif kind == "path":
+        return _parse_path(msg)
     return msg
+
+
+def _parse_path(msg: dict[str, Any]) -> dict[str, Any] | None:
+    if not _is_int(msg.get("segment")) or not _is_int(msg.get("goal", -1)):
+        return None
+    sig = _floats(msg.get("sigma"), (-1,))
+    if sig is None or not 2 <= sig.size <= MAX_WAYPOINTS:
+        return None
+    n = sig.size
+    t = _floats(msg.get("t"), (n,))
+    p = _floats(msg.get("p"), (n, 3))
+    quat = _floats(msg.get("quat"), (4,))
+    if t is None or p is None or quat is None:
+        return None
+    if (np.any(np.diff(sig) <= 0) or sig[0] < 0.0 or sig[-1] > 1.0 or t[0] < 0.0
+            or np.any(np.diff(t) < 0) or np.abs(p).max() > MAX_ABS_POSITION
+            or not 1e-6 < float(np.linalg.norm(quat)) < 1e6):
+        return None
+    raw_zones = msg.get("keep_out", [])
+    if raw_zones is None:
+        raw_zones = []
+    if not isinstance(raw_zones, list) or len(raw_zones) > 64:
+        return None
+    zones = []
+    for z in raw_zones:
+        if not isinstance(z, dict):
+            return None
+        c = _floats(z.get("centre"), (3,))
+        r = z.get("radius")
+        if c is None or np.abs(c).max() > MAX_ABS_POSITION or not _is_num(r) \
+                or not 0.0 < float(r) < 2.0:
+            return None
+        zones.append((c, float(r)))
+    out = dict(msg)
+    out["sigma"], out["t"], out["p"], out["quat"] = sig, t, p, quat / np.linalg.norm(quat)
+    out["keep_out"] = zones
+    return out
 
 
 def intent_event(*, robot: str, seq: int, stamp: float, phase: str, operator: str,

@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from tatic.daemon import wire
+from tatic.daemon.guard import DropLog
 from tatic.daemon.net import open_session
 from tatic.errors import TaticError
 from tatic.sim.config import load_config as load_generator_config
@@ -112,6 +113,7 @@ class RobotProcess:
         self.seq = 0
         self.k = 0
         self.counts = {"commands": 0, "rejected": 0, "ignored": 0, "watchdog_holds": 0}
+        self.drops = DropLog("tatic sim")
         self.jitter: list[float] = []
         self.rows: list[np.ndarray] = []
         self.cmd_log: list[dict[str, Any]] = []
@@ -120,9 +122,17 @@ class RobotProcess:
 
     # ------------------------------------------------------------------ Zenoh side
     def _on_command(self, sample: Any) -> None:
-        msg = wire.parse_command(sample.payload.to_bytes())
+        # Zenoh's thread: any bytes are parsed totally (wire.parse_command), and nothing
+        # raised here may stop the command stream.
+        try:
+            msg = wire.parse_command(sample.payload.to_bytes())
+        except Exception as exc:
+            msg, why = None, f"{type(exc).__name__}: {exc}"
+        else:
+            why = "not a well-formed tatic.command/1"
         if msg is None:
             self.counts["rejected"] += 1
+            self.drops.drop("command", why)
             return
         self.last_cmd_wall = time.monotonic()
         if msg["kind"] == "heartbeat":
