@@ -240,7 +240,7 @@ class Daemon:
             pass
 
     def supervise(self, done: threading.Event, poll_s: float = 0.05,
-                  grace_s: float = 0.5) -> int:
+                  grace_s: float = 1.0) -> int:
         """Run until `done` (0) or a thread failure (EXIT_FAILED, after `grace_s` during
         which the status still answers `failed`); the daemon is stopped either way."""
         code = 0
@@ -267,34 +267,50 @@ class Daemon:
 
     # ------------------------------------------------------------------ status
     def status(self) -> dict[str, Any]:
-        with self.lock:
-            c = dict(self.c.__dict__)
-            up = time.monotonic() - self.t_start
-            st = {
-                "schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
-                "model_id": self.engine.model_id, "uptime_s": round(up, 3),
-                # Whole-process CPU time over uptime: the share of one core the daemon uses.
-                "cpu_fraction": round((time.process_time() - self.cpu0) / max(up, 1e-9), 4),
-                "counters": c,
-                "rates_hz": {"state": round(c["processed"] / max(up, 1e-9), 2),
-                             "semantic": round(c["semantic_steps"] / max(up, 1e-9), 2)},
-                "step_ms": {"p50": _pct(self.step_ms, 50), "p95": _pct(self.step_ms, 95),
-                            "p99": _pct(self.step_ms, 99), "max": max(self.step_ms, default=None)},
-                "commit_latency_ms": {"p50": _pct(self.commit_ms, 50),
-                                      "p95": _pct(self.commit_ms, 95)},
-                "degraded": sorted(self.degraded.values()),
-                # ok | degraded (running, with the reasons above) | failed (not processing:
-                # the process is about to exit non-zero).
-                "health": ("failed" if self.failure is not None else
-                           "degraded" if self.degraded else "ok"),
-                "drops": self.drops.counts(),  # bad messages per key kind, dropped
-                "hold": bool(self.adapter.hold.active or self.stale_hold),
-                "task": self.task is not None,
-                "mission": None if self.mission is None else {
-                    "phase": self.mission.phase, "segment": self.mission.segment,
-                    "history": list(self.mission.task.history)},
-                "lockstep": self.lockstep,
-            }
+        if not self.lock.acquire(timeout=0.25):
+            # The worker has held its lock for 250 ms: answer what is known without it (a
+            # stalled daemon must still say so) rather than block Zenoh's query thread.
+            why = self.failure or "the worker has held its lock for more than 250 ms"
+            return {"schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
+                    "model_id": self.engine.model_id,
+                    "health": "failed" if self.failure is not None else "degraded",
+                    "degraded": sorted({*self.degraded.values(), why}),
+                    "drops": self.drops.counts(), "counters": dict(self.c.__dict__),
+                    "hold": True if self.failure is not None else None}
+        try:
+            return self._status_locked()
+        finally:
+            self.lock.release()
+
+    def _status_locked(self) -> dict[str, Any]:
+        c = dict(self.c.__dict__)
+        up = time.monotonic() - self.t_start
+        st = {
+            "schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
+            "model_id": self.engine.model_id, "uptime_s": round(up, 3),
+            # Whole-process CPU time over uptime: the share of one core the daemon uses.
+            "cpu_fraction": round((time.process_time() - self.cpu0) / max(up, 1e-9), 4),
+            "counters": c,
+            "rates_hz": {"state": round(c["processed"] / max(up, 1e-9), 2),
+                         "semantic": round(c["semantic_steps"] / max(up, 1e-9), 2)},
+            "step_ms": {"p50": _pct(self.step_ms, 50), "p95": _pct(self.step_ms, 95),
+                        "p99": _pct(self.step_ms, 99), "max": max(self.step_ms, default=None)},
+            "commit_latency_ms": {"p50": _pct(self.commit_ms, 50),
+                                  "p95": _pct(self.commit_ms, 95)},
+            "degraded": sorted(self.degraded.values()),
+            # ok | degraded (running, with the reasons above) | failed (not processing:
+            # the process is about to exit non-zero).
+            "health": ("failed" if self.failure is not None else
+                       "degraded" if self.degraded else "ok"),
+            "drops": self.drops.counts(),  # bad messages per key kind, dropped
+            "hold": bool(self.adapter.hold.active or self.stale_hold
+                         or self.failure is not None),
+            "task": self.task is not None,
+            "mission": None if self.mission is None else {
+                "phase": self.mission.phase, "segment": self.mission.segment,
+                "history": list(self.mission.task.history)},
+            "lockstep": self.lockstep,
+        }
         return st
 
     # ------------------------------------------------------------------ publishing
