@@ -28,6 +28,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise TaticError(f"config file not found: {p}") from None
     except tomllib.TOMLDecodeError as exc:
         raise TaticError(f"config file {p} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise TaticError(f"config file {p} is not valid TOML: not UTF-8 text") from None
+    except IsADirectoryError:
+        raise TaticError(f"config file {p} is a directory") from None
     except OSError as exc:
         raise TaticError(f"cannot read config file {p}: {exc.strerror}") from None
 

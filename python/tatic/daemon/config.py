@@ -9,14 +9,31 @@ from typing import Any
 from tatic import config as tconfig
 from tatic.adapt.config import AdaptConfig
 from tatic.adapt.stop import TapConfig
+from tatic.daemon.net import Security, TlsConfig, check_endpoint
 from tatic.errors import TaticError
 from tatic.planner import PlannerParams
 
 
 @dataclass(frozen=True)
 class NetworkConfig:
+    """Endpoints, and what may leave loopback (tatic.daemon.net; docs/reliability.md)."""
+
     listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     connect: tuple[str, ...] = ()
+    allow_remote: bool = False  # endpoints off this machine: only with this, and tls/ ones
+    tls: TlsConfig = field(default_factory=TlsConfig)
+    access_control: str = ""  # a JSON5 file holding Zenoh's `access_control` section
+
+    @property
+    def security(self) -> Security:
+        return Security(self.allow_remote, self.tls, self.access_control)
+
+    def validate(self, where: str) -> None:
+        # At start-up, before anything opens: one clear line for a refused endpoint.
+        for ep in self.listen:
+            check_endpoint(ep, self.security, listen=True)
+        for ep in self.connect:
+            check_endpoint(ep, self.security)
 
 
 @dataclass(frozen=True)

@@ -122,10 +122,14 @@ class Daemon:
             from pathlib import Path
 
             try:
-                self.task = Task.from_json(Path(s.task_file).read_text())
+                self.task = Task.from_json(Path(s.task_file).read_bytes())
             except OSError as exc:
                 raise TaticError(f"cannot read task file {s.task_file}: {exc.strerror}") \
                     from None
+            except (ValueError, RecursionError):  # not UTF-8, or absurdly nested JSON
+                raise TaticError(f"task file {s.task_file} is not a JSON text") from None
+            except TaticError as exc:
+                raise TaticError(f"task file {s.task_file}: {exc}") from None
         self.q: queue.Queue[tuple[float, bytes]] = queue.Queue(maxsize=s.queue_size)
         self.c = Counters()
         self.lock = threading.Lock()
@@ -156,7 +160,7 @@ class Daemon:
     # ------------------------------------------------------------------ Zenoh side
     def start(self) -> None:
         n = self.cfg.network
-        self.session = open_session(n.listen, n.connect)
+        self.session = open_session(n.listen, n.connect, n.security)
         p = self.prefix
         z = self.session
         self.pub_cmd = z.declare_publisher(f"{p}/command")
