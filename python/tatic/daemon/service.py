@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import queue
 import sys
 import threading
@@ -64,6 +65,7 @@ class Counters:
     uncertain: int = 0
     resumes: int = 0
     stale_holds: int = 0
+    robot_watchdog_holds: int = 0  # the robot reported its watchdog hold; held until taps
     commands: int = 0
 
 
@@ -140,6 +142,7 @@ class Daemon:
         self.lockstep = False
         self.stale_hold = False
         self.fresh_after_stale = 0
+        self._resumed_at = -math.inf  # robot stamp of our last resume (taps)
         self.episode: Episode | None = None
         self.intent_seq = 0
         self.cmd_seq = 0
@@ -484,15 +487,32 @@ class Daemon:
                     if not self.stale_hold:
                         gap_ms = 1e3 * (stamp - float(self.last_stamp or 0.0))
                         self._enter_stale(f"state stream gap of {gap_ms:.0f} ms")
-            self.lockstep = bool(int(rec["flags"]) & FLAG_LOCKSTEP)
+            flags = int(rec["flags"])
+            self.lockstep = bool(flags & FLAG_LOCKSTEP)
             self.last_seq, self.last_stamp, self.last_rec = seq, stamp, rec
             self.last_valid_wall = time.monotonic()
+            if flags & wire.FLAG_WATCHDOG:
+                # (A robot that has not yet applied our resume still reports it: 0.5 s.)
+                if not self.adapter.hold.active and stamp - self._resumed_at > 0.5:
+                    self._robot_watchdog(stamp)
+            elif "robot_watchdog" in self.degraded:
+                del self.degraded["robot_watchdog"]
             self._sample(rec, t_in)
             processed_any = True
         if processed_any and self.lockstep:
             # The lockstep robot advances when it sees its last sample acknowledged.
             self.send({"kind": "heartbeat", "ack": int(self.last_seq),
                        "hold": bool(self.adapter.hold.active or self.stale_hold)})
+
+    def _robot_watchdog(self, stamp: float) -> None:
+        """The robot reports its own watchdog hold (it lost this daemon, or a previous one):
+        hold as after a Stop, so that only the explicit gesture (two taps) or a resume ends
+        it; never resume on our own because state flows again."""
+        self.adapter.hold.engage(stamp)
+        self.c.robot_watchdog_holds += 1
+        self.degraded["robot_watchdog"] = ("the robot is in its watchdog hold: tap twice to "
+                                           "resume")
+        self.send({"kind": "hold", "reason": "robot watchdog"})
 
     def _est_step(self, q: Any, qd: Any, tau: Any, stamp: float) -> Any:
         if self._stamped:
@@ -518,6 +538,7 @@ class Daemon:
         # itself across a gap (tatic_core's streaming API).
         r = self._est_step(rec["q"], rec["qd"], rec["tau"], stamp)
         for cmd in self.adapter.sample(stamp, float(r.eta_bar)):
+            self._resumed_at = stamp
             self.send(cmd)
             self.c.resumes += 1
             self.emit("resume", "stop", np.eye(len(OPERATORS))[3], {}, None, 0,

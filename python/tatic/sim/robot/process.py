@@ -4,7 +4,9 @@ It publishes `{prefix}/state` (tatic.state/1, tatic.daemon.wire) and the cell's 
 `{prefix}/command`, and plays a scenario's simulated person. Two clocks:
 - realtime: 1 kHz paced to the wall clock, one state record per message; the tick jitter is
   measured and reported. A watchdog holds the arm when commands (heartbeats included) stop
-  for `watchdog_ms` or the daemon's liveliness token disappears.
+  for `watchdog_ms` or the daemon's liveliness token disappears. The watchdog hold latches:
+  it ends only on an explicit `resume` command, never because commands came back (a daemon
+  killed during a person's Stop must not let the arm drive on when it, or another, returns).
 - lockstep: a virtual clock. The sim sends one semantic step of samples (`stride`) in one
   message and advances only once the daemon has acknowledged the last of them (heartbeat
   `ack`), applying the commands that came before that acknowledgement. Same inputs, same run:
@@ -177,6 +179,7 @@ class RobotProcess:
                 ex.hold = True
             elif kind == "resume":
                 ex.hold = False
+                ex.watchdog = False  # the one way out of a watchdog hold
 
     # ------------------------------------------------------------------ physics
     def _tick(self) -> np.ndarray:
@@ -336,9 +339,11 @@ class RobotProcess:
             self._apply_commands()
             now = time.monotonic()
             bad = (now - self.last_cmd_wall > wd) or not self.daemon_alive
-            if bad and not self.ex.watchdog:
+            # Armed once a daemon has spoken (before that there is no path to follow);
+            # latched until a `resume` (_apply_commands).
+            if bad and self.counts["commands"] > 0 and not self.ex.watchdog:
                 self.counts["watchdog_holds"] += 1
-            self.ex.watchdog = bad and self.k > 1000  # grace while the daemon starts
+                self.ex.watchdog = True
             due = t0 + self.k * self.dt
             while True:
                 now = time.monotonic()
