@@ -157,6 +157,8 @@ def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None
     sigma = rows[:, cols.index("sigma")]
     t_hold = t[(t > t_kill) & (wd == 1.0)][0]
     # Watchdog 200 ms (+ one 1 kHz tick and the sampling of the kill by this test).
+    print(f"robot clock: daemon killed at {t_kill:.3f} s, watchdog hold at {t_hold:.3f} s "
+          f"({1e3 * (t_hold - t_kill):.0f} ms)")
     assert t_hold - t_kill < 0.30, (t_kill, t_hold)
     # Latched through the restart until the explicit resume: the simulated person sees the
     # arm held and gives the tap gesture (its recovery), which the new daemon turns into the

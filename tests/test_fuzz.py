@@ -295,6 +295,17 @@ def test_estimator_config_is_accepted_or_one_value_error(panda, cfg: dict[str, A
         assert np.all(np.isfinite(np.asarray(r.tau_ext)))
 
 
+def test_estimator_config_corpus(panda) -> None:
+    """Configs that once panicked (or would allocate without bound) are a ValueError now."""
+    import tatic_core as tc
+
+    lines = (CORPUS / "estimator_config.jsonl").read_text().splitlines()
+    for line in lines:
+        cfg = json.loads(line)["config"]
+        with pytest.raises(ValueError):
+            tc.ContactEstimator(panda, cfg)
+
+
 @FUZZ
 @given(st.dictionaries(st.sampled_from(EST_KEYS), EST_VALUES, max_size=4))
 def test_daemon_estimator_table_is_one_clear_error(cfg: dict[str, Any]) -> None:

@@ -126,3 +126,23 @@ def test_daemon_config_refuses_remote_at_load(pki: TlsConfig, tmp_path: Path) ->
     cfg = load_config(None, {"network": {"listen": ["tls/0.0.0.0:7447"], "allow_remote": True,
                                          "tls": tls}})
     assert cfg.network.security.allow_remote and cfg.network.tls == pki
+
+
+def test_shipped_acl_example_is_a_valid_zenoh_section_and_matches_the_docs() -> None:
+    import re
+
+    from tatic.daemon.config import default_config_path
+
+    acl = default_config_path().with_name("acl.example.json5")
+    cfg = session_config(["tcp/127.0.0.1:7447"], (), Security(access_control=str(acl)))
+    got = json.loads(cfg.get_json("access_control"))
+    assert got["default_permission"] == "deny" and got["enabled"] is True
+    who = {p["rules"][0]: p["subjects"] for p in got["policies"]}
+    keys = {r["id"]: r["key_exprs"] for r in got["rules"]}
+    assert who["robot-pub"] == ["robot"] and keys["robot-pub"][0].endswith("/state")
+    assert who["perception-pub"] == ["perception"] and keys["perception-pub"][0].endswith("/task")
+    assert who["daemon-pub"] == ["daemon"] and any(k.endswith("/command")
+                                                   for k in keys["daemon-pub"])
+    doc = (Path(__file__).parents[1] / "docs" / "reliability.md").read_text()
+    block = re.search(r"```json5\n(.*?)```", doc, re.S).group(1)
+    assert block.strip() in acl.read_text()
