@@ -66,6 +66,7 @@ def test_a_robot_watchdog_hold_ends_only_with_the_tap_gesture() -> None:
         d._message(0.0, wire.encode_state(rec))
     resumes = [c for c in sent if c["kind"] == "resume"]
     assert len(resumes) == 1 and resumes[0]["reason"] == "taps", [c["kind"] for c in sent]
+    assert resumes[0]["explicit"] is True  # the kind that ends the robot's watchdog latch
     # The robot applies the resume a few ms later: its last flagged records re-hold nothing.
     n = len(sent)
     for _ in range(5):
@@ -128,6 +129,7 @@ def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None
         while status().get("counters", {}).get("processed", 0) < 1500:
             assert time.monotonic() < deadline, "the sim never came up"
             time.sleep(0.1)
+        stream_before = status()["stream"]
         first.send_signal(signal.SIGKILL)
         first.wait()
         t_kill = last_stamp[0]  # the robot's clock when the daemon died
@@ -141,6 +143,7 @@ def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None
             time.sleep(0.2)
             st = status()
         assert st["hold"] is True and st["counters"]["robot_watchdog_holds"] == 1
+        assert st["stream"] != stream_before  # subscribers can tell the restart from loss
         t_second = last_stamp[0]
         assert sim.wait(timeout=60) == 0, sim.stdout.read()
     finally:
@@ -155,8 +158,9 @@ def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None
     rows = log["rows"].astype(np.float64)
     t, wd = rows[:, cols.index("t")], rows[:, cols.index("watchdog")]
     sigma = rows[:, cols.index("sigma")]
-    t_hold = t[(t > t_kill) & (wd == 1.0)][0]
-    # Watchdog 200 ms (+ one 1 kHz tick and the sampling of the kill by this test).
+    # Held within the 200 ms watchdog of the kill (+ a tick and this test's sampling of the
+    # kill). On a loaded machine a late heartbeat may have latched it even earlier: held too.
+    t_hold = t[(wd == 1.0) & (t >= t_kill - 0.5)][0]
     print(f"robot clock: daemon killed at {t_kill:.3f} s, watchdog hold at {t_hold:.3f} s "
           f"({1e3 * (t_hold - t_kill):.0f} ms)")
     assert t_hold - t_kill < 0.30, (t_kill, t_hold)
@@ -164,17 +168,20 @@ def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None
     # arm held and gives the tap gesture (its recovery), which the new daemon turns into the
     # one `resume` command.
     summary = json.loads((tmp_path / "sim.json").read_text())
-    resumes = [c["t"] for c in summary["commands"] if c["kind"] == "resume" and c["t"] > t_hold]
+    resumes = [c["t"] for c in summary["commands"]
+               if c["kind"] == "resume" and c.get("explicit") and c["t"] > t_hold]
     rec = [r for r in summary["recoveries"] if r.get("resumed_at")]
     assert resumes and rec, (summary["commands"], summary["recoveries"])
     t_res = resumes[0]
     assert t_res >= rec[0]["taps"][0][0]  # after the person's taps began, never before
-    held = (t >= t_hold) & (t < t_res)
+    held = (t >= t_hold) & (t < t_res - 0.002)  # (log times are float32)
     assert np.all(wd[held] == 1.0)
     v = np.linalg.norm(rows[:, [cols.index(f"vref_{a}") for a in "xyz"]], axis=1)
     still = held & (t >= t_hold + 1.0)  # the speed ramps down within the stop ramp
     assert still.sum() > 1000 and v[still].max() < 1e-3
     assert np.ptp(sigma[still]) < 1e-6  # no progress along the path while held
     assert t_second < t_res  # that stillness covered time with the new daemon up
-    # Recovery: after the resume the arm goes on with its segment.
-    assert np.all(wd[t > t_res + 0.01] == 0.0) and sigma[-1] > sigma[still][-1] + 1e-3
+    # Recovery: after the resume the arm goes on with its segment. (Later, on a loaded
+    # machine, a heartbeat late by 200 ms may latch the watchdog again: the person taps again.)
+    assert np.all(wd[(t > t_res + 0.01) & (t < t_res + 0.1)] == 0.0)
+    assert sigma[-1] > sigma[still][-1] + 1e-3

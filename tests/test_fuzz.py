@@ -68,7 +68,7 @@ def _valid_commands() -> list[dict[str, Any]]:
         wire.command("path", 0, 1.0, "arm0", **body),
         wire.command("speed", 1, 1.0, "arm0", scale=0.5),
         wire.command("hold", 2, 1.0, "arm0", reason="stop"),
-        wire.command("resume", 3, 1.0, "arm0"),
+        wire.command("resume", 3, 1.0, "arm0", reason="taps", explicit=True),
         wire.command("heartbeat", 4, 1.0, "arm0", ack=17, hold=False))]
 
 

@@ -127,6 +127,7 @@ def test_after_garbage_a_real_push_is_decided(live):
         robot.z.put(f"{PREFIX}/task", g)
     ev = _push_and_commit(robot)
     assert ev["contact"]["link_index"] >= 0 and ev["schema"] == wire.INTENT_SCHEMA
+    assert ev["stream"] == _status(robot)["stream"]  # the additive restart marker
     assert proc.poll() is None
 
 

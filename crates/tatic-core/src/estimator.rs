@@ -16,6 +16,11 @@ use crate::surface::{SurfaceEvidence, SurfaceOptions};
 
 /// Samples between stored snapshots of the bias estimate.
 const BIAS_STRIDE: usize = 10;
+/// The smallest sample period accepted (100 kHz): with bias_delay <= 10 s the bias history
+/// stays below 10^5 slots.
+const MIN_DT: f64 = 1e-5;
+/// The largest window or grid count accepted (100 s of samples at 1 kHz).
+const MAX_COUNT: usize = 100_000;
 
 /// How tau_ext is estimated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -189,6 +194,12 @@ impl EstimatorConfig {
             }
         };
         pos("dt", self.dt)?;
+        // Buffers are sized by durations over dt (bias_delay / dt) and by window and grid
+        // counts: bounded here, so no config can overflow an allocation (found by fuzzing:
+        // dt = 5e-324 panicked with "capacity overflow").
+        if !(MIN_DT..=1.0).contains(&self.dt) {
+            return Err(Error::Config(format!("dt must be in [{MIN_DT:e}, 1] s, got {:e}", self.dt)));
+        }
         pos("qdd_cutoff_hz", self.qdd_cutoff_hz)?;
         pos("threshold", self.threshold)?;
         if !(self.ewma_alpha > 0.0 && self.ewma_alpha <= 1.0) {
@@ -207,8 +218,8 @@ impl EstimatorConfig {
         if self.n_on == 0 || self.n_off == 0 {
             return Err(Error::Config("N_on and N_off must be >= 1".into()));
         }
-        if self.window == 0 {
-            return Err(Error::Config("window must be >= 1".into()));
+        if self.window == 0 || self.window > MAX_COUNT {
+            return Err(Error::Config(format!("window must be in [1, {MAX_COUNT}], got {}", self.window)));
         }
         self.criterion.validate()?;
         if !(self.max_gap.is_finite() && self.max_gap >= self.dt) {
@@ -254,9 +265,9 @@ impl EstimatorConfig {
         if so.temperature <= 0.0 {
             return Err(Error::Config("posterior_temperature must be > 0".into()));
         }
-        if so.n_s < 2 || so.n_phi < 3 {
+        if so.n_s < 2 || so.n_phi < 3 || so.n_s > 1000 || so.n_phi > 1000 {
             return Err(Error::Config(format!(
-                "surface_grid needs >= 2 points along and >= 3 around, got [{}, {}]",
+                "surface_grid needs 2..=1000 points along and 3..=1000 around, got [{}, {}]",
                 so.n_s, so.n_phi
             )));
         }

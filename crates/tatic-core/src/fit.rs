@@ -42,8 +42,8 @@ impl FitOptions {
         if !(self.reg.is_finite() && self.reg >= 0.0) {
             return Err(Error::Config("reg must be >= 0".into()));
         }
-        if self.grid < 2 {
-            return Err(Error::Config("grid must have at least 2 points".into()));
+        if self.grid < 2 || self.grid > 100_000 {
+            return Err(Error::Config(format!("grid must have 2..=100000 points, got {}", self.grid)));
         }
         if !(self.s_tol.is_finite() && self.s_tol > 0.0) {
             return Err(Error::Config("s_tol must be > 0".into()));

@@ -196,3 +196,32 @@ fn timestamps_gaps_and_order() {
     assert!(est.step_at(&q[..n], &qd[..n], &tau, None, SampleTime::At(1.5)).is_err());
     assert!(est.step_at(&q[..n], &qd[..n], &tau, None, SampleTime::Dt(-1.0)).is_err());
 }
+
+/// Buffers are sized from the config (bias history by bias_delay / dt, rings by window, the
+/// fit grid, the surface grid): out-of-range values are a config error, never an unbounded
+/// or overflowing allocation. `dt = 5e-324` once panicked with "capacity overflow" (found by
+/// tests/test_fuzz.py; corpus in tests/data/fuzz_corpus/estimator_config.jsonl).
+#[test]
+fn config_bounds_keep_every_buffer_finite() {
+    let n = 7;
+    let cases: Vec<(&str, Box<dyn Fn(&mut EstimatorConfig)>)> = vec![
+        ("dt", Box::new(|c| c.dt = 5e-324)),
+        ("dt", Box::new(|c| c.dt = 1e-9)),
+        ("dt", Box::new(|c| c.dt = 2.0)),
+        ("window", Box::new(|c| c.window = usize::MAX)),
+        ("window", Box::new(|c| c.window = 100_001)),
+        ("grid", Box::new(|c| c.fit.grid = usize::MAX)),
+        ("surface_grid", Box::new(|c| c.surface.n_s = 1_000_000)),
+        ("surface_grid", Box::new(|c| c.surface.n_phi = usize::MAX)),
+    ];
+    for (what, set) in cases {
+        let mut c = EstimatorConfig::defaults(n);
+        set(&mut c);
+        let err = c.validate(n).expect_err(what).to_string();
+        assert!(err.contains(what), "{what}: {err}");
+    }
+    let mut c = EstimatorConfig::defaults(n);
+    c.dt = 1e-5;
+    c.window = 100_000;
+    assert!(c.validate(n).is_ok());
+}

@@ -19,6 +19,7 @@ import contextlib
 import json
 import math
 import queue
+import secrets
 import sys
 import threading
 import time
@@ -145,6 +146,9 @@ class Daemon:
         self._resumed_at = -math.inf  # robot stamp of our last resume (taps)
         self.episode: Episode | None = None
         self.intent_seq = 0
+        # Additive `stream` field of intent/contact events and the status: new at every start,
+        # so a subscriber tells a restart (new stream, seq from 0) from loss (a seq gap).
+        self.stream_id = secrets.token_hex(8)
         self.cmd_seq = 0
         self.step_ms: deque[float] = deque(maxlen=5000)
         self.commit_ms: deque[float] = deque(maxlen=1000)
@@ -295,6 +299,7 @@ class Daemon:
         st = {
             "schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
             "model_id": self.engine.model_id, "uptime_s": round(up, 3),
+            "stream": self.stream_id,
             # Whole-process CPU time over uptime: the share of one core the daemon uses.
             "cpu_fraction": round((time.process_time() - self.cpu0) / max(up, 1e-9), 4),
             "counters": c,
@@ -338,7 +343,8 @@ class Daemon:
         ev = wire.intent_event(robot=self.cfg.service.robot, seq=self.intent_seq,
                                stamp=self._stamp(), phase=phase, operator=operator,
                                probs=probs, params=params, contact=contact, query=query,
-                               latency_ms=latency_ms, model_id=self.engine.model_id, **extra)
+                               latency_ms=latency_ms, model_id=self.engine.model_id,
+                               stream=self.stream_id, **extra)
         self.intent_seq += 1
         data = wire.dumps(ev)
         if self.session is not None:
@@ -539,7 +545,9 @@ class Daemon:
         r = self._est_step(rec["q"], rec["qd"], rec["tau"], stamp)
         for cmd in self.adapter.sample(stamp, float(r.eta_bar)):
             self._resumed_at = stamp
-            self.send(cmd)
+            # The person's gesture: an explicit resume, the one kind that also ends the
+            # robot's latched watchdog hold (an automatic "fresh state" resume does not).
+            self.send({**cmd, "explicit": True})
             self.c.resumes += 1
             self.emit("resume", "stop", np.eye(len(OPERATORS))[3], {}, None, 0,
                       1e3 * (time.monotonic() - t_in))
@@ -600,6 +608,7 @@ class Daemon:
                 self.pub_contact.put(wire.dumps({
                     "schema": wire.CONTACT_SCHEMA, "robot": self.cfg.service.robot,
                     "stamp": float(rec["stamp"]), "episode_onset": ep.onset_stamp,
+                    "stream": self.stream_id,
                     **live, "q": int(fs.q), "valid": out.valid,
                     "probs": {n: round(float(v), 4) for n, v in zip(OPERATORS, out.probs,
                                                                    strict=True)}}))

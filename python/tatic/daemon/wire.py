@@ -201,6 +201,10 @@ def parse_command(payload: bytes | str) -> dict[str, Any] | None:
         ack = msg.get("ack")
         if not _is_int(ack) or "hold" in msg and not isinstance(msg["hold"], bool):
             return None
+    elif kind in ("hold", "resume"):
+        if not isinstance(msg.get("explicit", False), bool) or \
+                not isinstance(msg.get("reason", ""), str):
+            return None
     elif kind == "speed":
         s = msg.get("scale")
         if not _is_num(s) or not 0.0 <= float(s) <= 1.0:

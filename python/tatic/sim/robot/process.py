@@ -161,7 +161,9 @@ class RobotProcess:
             self.cmd_log.append({"t": self.k * self.dt, "kind": kind, "seq": msg["seq"],
                                  **({"segment": msg["segment"], "goal": msg.get("goal")}
                                     if kind == "path" else {}),
-                                 **({"scale": msg["scale"]} if kind == "speed" else {})})
+                                 **({"scale": msg["scale"]} if kind == "speed" else {}),
+                                 **({"explicit": msg.get("explicit") is True}
+                                    if kind == "resume" else {})})
             if self.cfg.ignore_commands:
                 # A robot that ignores tatic: it runs each planned segment as first sent and
                 # nothing else (no deformation, detour, speed, hold, or mid-motion goal change).
@@ -179,7 +181,8 @@ class RobotProcess:
                 ex.hold = True
             elif kind == "resume":
                 ex.hold = False
-                ex.watchdog = False  # the one way out of a watchdog hold
+                if msg.get("explicit") is True:  # a person's gesture or an operator's command
+                    ex.watchdog = False  # the one way out of a watchdog hold
 
     # ------------------------------------------------------------------ physics
     def _tick(self) -> np.ndarray:
