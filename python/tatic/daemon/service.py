@@ -67,6 +67,7 @@ class Counters:
     resumes: int = 0
     stale_holds: int = 0
     robot_watchdog_holds: int = 0  # the robot reported its watchdog hold; held until taps
+    stream_restarts: int = 0  # the robot's seq/clock went back and a new stream was adopted
     commands: int = 0
 
 
@@ -144,6 +145,7 @@ class Daemon:
         self.stale_hold = False
         self.fresh_after_stale = 0
         self._resumed_at = -math.inf  # robot stamp of our last resume (taps)
+        self._candidate: tuple[int, float, int] | None = None  # a new stream being confirmed
         self.episode: Episode | None = None
         self.intent_seq = 0
         # Additive `stream` field of intent/contact events and the status: new at every start,
@@ -482,16 +484,18 @@ class Daemon:
                     self.c.duplicate += 1
                     continue
                 if seq < self.last_seq or stamp <= float(self.last_stamp or 0.0):
-                    self.c.out_of_order += 1
-                    continue
-                if stamp - float(self.last_stamp or 0.0) > self.cfg.service.stale_ms / 1000.0:
+                    if not self._new_stream(seq, stamp):
+                        self.c.out_of_order += 1
+                        continue
+                if self.last_stamp is not None and \
+                        stamp - self.last_stamp > self.cfg.service.stale_ms / 1000.0:
                     # A hole in the stream: the observer's integration and the window are no
                     # longer valid, so start them afresh, and hold until data is fresh again.
                     self.c.gaps += 1
                     self.est.reset()
                     self.sampler.reset()
                     if not self.stale_hold:
-                        gap_ms = 1e3 * (stamp - float(self.last_stamp or 0.0))
+                        gap_ms = 1e3 * (stamp - self.last_stamp)
                         self._enter_stale(f"state stream gap of {gap_ms:.0f} ms")
             flags = int(rec["flags"])
             self.lockstep = bool(flags & FLAG_LOCKSTEP)
@@ -509,6 +513,30 @@ class Daemon:
             # The lockstep robot advances when it sees its last sample acknowledged.
             self.send({"kind": "heartbeat", "ack": int(self.last_seq),
                        "hold": bool(self.adapter.hold.active or self.stale_hold)})
+
+    def _new_stream(self, seq: int, stamp: float) -> bool:
+        """A record behind the stream: out of order, or the first of a new stream (a restarted
+        robot counts seq and its clock from 0 again; a clock stepped back). It is adopted
+        only after one semantic step of records that continue each other (seq +1, stamp up),
+        so a stray or replayed old record can never reset the daemon; until then they count
+        as out of order. Adopting restarts the estimator and holds until data is fresh."""
+        cand = self._candidate
+        if cand is not None and seq == cand[0] + 1 and stamp > cand[1]:
+            self._candidate = (seq, stamp, cand[2] + 1)
+        else:
+            self._candidate = (seq, stamp, 1)
+        if self._candidate[2] < self.stride:
+            return False
+        self._candidate = None
+        self.c.stream_restarts += 1
+        self.est.reset()
+        self.sampler.reset()
+        self.episode = None
+        self._resumed_at = -math.inf
+        self.last_seq = self.last_stamp = None
+        if not self.stale_hold:
+            self._enter_stale("the robot's state stream restarted (seq or clock went back)")
+        return True
 
     def _robot_watchdog(self, stamp: float) -> None:
         """The robot reports its own watchdog hold (it lost this daemon, or a previous one):
