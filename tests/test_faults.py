@@ -185,3 +185,71 @@ def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None
     # machine, a heartbeat late by 200 ms may latch the watchdog again: the person taps again.)
     assert np.all(wd[(t > t_res + 0.01) & (t < t_res + 0.1)] == 0.0)
     assert sigma[-1] > sigma[still][-1] + 1e-3
+
+
+def test_sim_killed_the_daemon_holds_then_adopts_the_restarted_robot(tmp_path: Path) -> None:
+    """Realtime mode. Kill -9 the robot process mid-segment: the daemon sends `hold` within
+    its stale_ms (50 ms, wall clock); a restarted robot (seq and clock from 0) is adopted as a
+    new stream without restarting the daemon."""
+    scen = _scenario(tmp_path, 6.0)
+    ep = endpoint(free_port())
+    daemon = _daemon(ep)
+    z = open_session(connect=[ep])
+    holds: list[tuple[float, dict]] = []
+
+    def on_cmd(sample) -> None:
+        msg = wire.parse_command(sample.payload.to_bytes())
+        if msg is not None and msg["kind"] == "hold":
+            holds.append((time.monotonic(), msg))
+
+    sub = z.declare_subscriber(f"{PREFIX}/command", on_cmd)
+
+    def status() -> dict:
+        for r in z.get(f"{PREFIX}/status", timeout=3.0):
+            if r.ok is not None:
+                return json.loads(r.ok.payload.to_bytes())
+        return {}
+
+    def sim(out: Path) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "tatic", "sim", "--mode", "realtime",
+                                 "--connect", ep, "--scenario", str(scen), "--out", str(out),
+                                 "--quiet"], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+
+    first = sim(tmp_path / "a")
+    second = None
+    try:
+        deadline = time.monotonic() + 60
+        while status().get("counters", {}).get("processed", 0) < 1500:
+            assert time.monotonic() < deadline, "the sim never came up"
+            time.sleep(0.1)
+        holds.clear()
+        first.send_signal(signal.SIGKILL)
+        t_kill = time.monotonic()
+        first.wait()
+        deadline = time.monotonic() + 5
+        while not holds:
+            assert time.monotonic() < deadline, "the daemon never held"
+            time.sleep(0.005)
+        t_hold, msg = holds[0]
+        print(f"wall clock: sim killed, daemon hold {1e3 * (t_hold - t_kill):.0f} ms later")
+        assert msg["reason"] == "stale" and t_hold - t_kill < 0.5
+        st = status()
+        assert st["hold"] is True and any("no valid state" in x for x in st["degraded"])
+        processed = st["counters"]["processed"]
+        second = sim(tmp_path / "b")
+        deadline = time.monotonic() + 60
+        while st["counters"]["processed"] < processed + 1000:
+            assert time.monotonic() < deadline, f"the restarted robot was never adopted: {st}"
+            time.sleep(0.2)
+            st = status()
+        assert st["counters"]["stream_restarts"] == 1 and daemon.poll() is None
+        assert not any("no valid state" in x for x in st["degraded"])
+        assert second.wait(timeout=60) == 0
+    finally:
+        sub.undeclare()
+        z.close()
+        for p in (first, second, daemon):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
