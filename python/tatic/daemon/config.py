@@ -9,14 +9,31 @@ from typing import Any
 from tatic import config as tconfig
 from tatic.adapt.config import AdaptConfig
 from tatic.adapt.stop import TapConfig
+from tatic.daemon.net import Security, TlsConfig, check_endpoint
 from tatic.errors import TaticError
 from tatic.planner import PlannerParams
 
 
 @dataclass(frozen=True)
 class NetworkConfig:
+    """Endpoints, and what may leave loopback (tatic.daemon.net; docs/reliability.md)."""
+
     listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     connect: tuple[str, ...] = ()
+    allow_remote: bool = False  # endpoints off this machine: only with this, and tls/ ones
+    tls: TlsConfig = field(default_factory=TlsConfig)
+    access_control: str = ""  # a JSON5 file holding Zenoh's `access_control` section
+
+    @property
+    def security(self) -> Security:
+        return Security(self.allow_remote, self.tls, self.access_control)
+
+    def validate(self, where: str) -> None:
+        # At start-up, before anything opens: one clear line for a refused endpoint.
+        for ep in self.listen:
+            check_endpoint(ep, self.security, listen=True)
+        for ep in self.connect:
+            check_endpoint(ep, self.security)
 
 
 @dataclass(frozen=True)
@@ -33,6 +50,8 @@ class ServiceConfig:
     task_file: str = ""  # a tatic.task/1 JSON file; else the task arrives on {prefix}/task
     dwell_s: float = 0.6  # time at a component before the next subtask
     log_events: str = ""  # optional JSON-lines file of every published intent event
+    worker_stall_s: float = 5.0  # worker not round its loop this long -> hold, failed, exit 3
+    drop_log_interval_s: float = 10.0  # at most one log line per kind of bad input this often
 
     def validate(self, where: str) -> None:
         if self.engine not in ("auto", "model", "rule"):
@@ -41,6 +60,9 @@ class ServiceConfig:
             raise TaticError(f"config: {where} queue_size and semantic_stride must be >= 1")
         if not self.stale_ms > 0 or not self.heartbeat_hz > 0:
             raise TaticError(f"config: {where} stale_ms and heartbeat_hz must be > 0")
+        if not self.worker_stall_s > 0 or not self.drop_log_interval_s >= 0:
+            raise TaticError(f"config: {where} worker_stall_s must be > 0 and "
+                             "drop_log_interval_s >= 0")
 
     @property
     def key_prefix(self) -> str:

@@ -5,14 +5,25 @@ dropped and counted); one worker runs everything else in order: the 1 kHz estima
 sample, and per semantic step the features and query monitor, the intent engine, the commit
 rule and the adaptation layer; a timer thread publishes heartbeats and watches for stale
 state. Nothing here imports the simulator.
+
+Bad input on any key is dropped, counted per kind (`drops` in the status) and logged with a
+rate limit (tatic.daemon.guard); it never raises in a thread. `supervise` watches the threads:
+a worker that dies or stalls is a failure, never a live-looking daemon that does not process:
+the robot is told to hold, the status says `failed`, and the process exits non-zero so that
+its supervisor (systemd, the launcher) restarts it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import queue
+import secrets
+import sys
 import threading
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,6 +34,7 @@ from tatic.adapt import MotionAdapter, sanitize
 from tatic.daemon import wire
 from tatic.daemon.config import DaemonConfig
 from tatic.daemon.engine import make_engine, model_estimator_config
+from tatic.daemon.guard import DropLog
 from tatic.daemon.mission import Mission
 from tatic.daemon.net import open_session
 from tatic.errors import TaticError
@@ -33,6 +45,9 @@ from tatic.planner import Task
 from tatic.taxonomy import OPERATORS, SWITCH
 
 FLAG_LOCKSTEP = 8  # state flag: the robot runs on a virtual clock (no wall-clock watchdog)
+MAX_TASK_BYTES = 1 << 20  # a task of a dozen components is ~3 kB
+TASK_QUEUE = 16  # task messages buffered for the worker (each one is parsed and counted)
+EXIT_FAILED = 3  # `tatic daemon` exit code when its own threads failed (a supervisor restarts)
 
 
 @dataclass
@@ -51,6 +66,8 @@ class Counters:
     uncertain: int = 0
     resumes: int = 0
     stale_holds: int = 0
+    robot_watchdog_holds: int = 0  # the robot reported its watchdog hold; held until taps
+    stream_restarts: int = 0  # the robot's seq/clock went back and a new stream was adopted
     commands: int = 0
 
 
@@ -104,15 +121,19 @@ class Daemon:
                                      float(self.est_cfg.get("threshold", 1.5)))
         self.mission: Mission | None = None
         self.task: Task | None = None
-        self._task_payload: bytes | None = None
+        self._tasks: deque[bytes] = deque()  # task messages not yet read by the worker
         if s.task_file:
             from pathlib import Path
 
             try:
-                self.task = Task.from_json(Path(s.task_file).read_text())
+                self.task = Task.from_json(Path(s.task_file).read_bytes())
             except OSError as exc:
                 raise TaticError(f"cannot read task file {s.task_file}: {exc.strerror}") \
                     from None
+            except (ValueError, RecursionError):  # not UTF-8, or absurdly nested JSON
+                raise TaticError(f"task file {s.task_file} is not a JSON text") from None
+            except TaticError as exc:
+                raise TaticError(f"task file {s.task_file}: {exc}") from None
         self.q: queue.Queue[tuple[float, bytes]] = queue.Queue(maxsize=s.queue_size)
         self.c = Counters()
         self.lock = threading.Lock()
@@ -123,8 +144,13 @@ class Daemon:
         self.lockstep = False
         self.stale_hold = False
         self.fresh_after_stale = 0
+        self._resumed_at = -math.inf  # robot stamp of our last resume (taps)
+        self._candidate: tuple[int, float, int] | None = None  # a new stream being confirmed
         self.episode: Episode | None = None
         self.intent_seq = 0
+        # Additive `stream` field of intent/contact events and the status: new at every start,
+        # so a subscriber tells a restart (new stream, seq from 0) from loss (a seq gap).
+        self.stream_id = secrets.token_hex(8)
         self.cmd_seq = 0
         self.step_ms: deque[float] = deque(maxlen=5000)
         self.commit_ms: deque[float] = deque(maxlen=1000)
@@ -132,6 +158,10 @@ class Daemon:
         self.cpu0 = time.process_time()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
+        self.drops = DropLog("tatic daemon", s.drop_log_interval_s)
+        self.failure: str | None = None  # set once: the daemon no longer processes
+        self._worker_beat = time.monotonic()
+        self._status_cache: tuple[float, bytes] | None = None
         self.session: Any = None
         self.events_log = open(s.log_events, "a") if s.log_events else None  # noqa: SIM115
         self.last_out: Any = None
@@ -139,7 +169,7 @@ class Daemon:
     # ------------------------------------------------------------------ Zenoh side
     def start(self) -> None:
         n = self.cfg.network
-        self.session = open_session(n.listen, n.connect)
+        self.session = open_session(n.listen, n.connect, n.security)
         p = self.prefix
         z = self.session
         self.pub_cmd = z.declare_publisher(f"{p}/command")
@@ -154,18 +184,88 @@ class Daemon:
             t.start()
             self._threads.append(t)
 
+    # Zenoh's callback threads: never block, never compute, never raise.
     def _on_state(self, sample: Any) -> None:
-        # Zenoh thread: copy the bytes and enqueue; never block, never compute.
         try:
             self.q.put_nowait((time.monotonic(), sample.payload.to_bytes()))
         except queue.Full:
             self.c.queue_drops += 1
+        except Exception as exc:  # a sample without a readable payload
+            self.drops.drop("state", f"unreadable sample ({type(exc).__name__})")
 
     def _on_task(self, sample: Any) -> None:
-        self._task_payload = sample.payload.to_bytes()
+        try:
+            payload = sample.payload.to_bytes()
+        except Exception as exc:
+            self.drops.drop("task", f"unreadable sample ({type(exc).__name__})")
+            return
+        if len(payload) > MAX_TASK_BYTES:
+            self.drops.drop("task", f"{len(payload)} bytes (at most {MAX_TASK_BYTES})")
+            return
+        if len(self._tasks) >= TASK_QUEUE:
+            with contextlib.suppress(IndexError):  # the worker may have emptied it just now
+                self._tasks.popleft()  # the newest task wins; the oldest unread one is lost
+            self.drops.drop("task", f"more than {TASK_QUEUE} task messages unread")
+        self._tasks.append(payload)  # parsed by the worker, in order with the state
 
     def _on_status(self, query: Any) -> None:
-        query.reply(f"{self.prefix}/status", json.dumps(self.status()))
+        # Whatever the query carries (parameters, a payload) it gets the status. A flood of
+        # queries is answered from a cache (dropped by every processed message and task, and
+        # at most 50 ms old), so queries faster than the state cannot contend for the lock.
+        try:
+            now = time.monotonic()
+            cached = self._status_cache
+            if cached is None or now - cached[0] > 0.05 or self.failure is not None:
+                cached = (now, json.dumps(self.status()).encode())
+                self._status_cache = cached
+            query.reply(f"{self.prefix}/status", cached[1])
+        except Exception as exc:
+            self.drops.drop("status", f"cannot answer the query ({type(exc).__name__}: {exc})")
+
+    # ------------------------------------------------------------------ supervision
+    def thread_failure(self) -> str | None:
+        """Why the daemon no longer processes (None: it does): a recorded failure, a thread
+        that has died, or a worker that has not come round its loop for `worker_stall_s`."""
+        if self.failure is not None:
+            return self.failure
+        if self._stop.is_set():
+            return None
+        for t in self._threads:
+            if not t.is_alive():
+                return f"thread {t.name} has stopped"
+        stall = time.monotonic() - self._worker_beat
+        if self._threads and stall > self.cfg.service.worker_stall_s:
+            return f"worker thread stalled for {stall:.1f} s"
+        return None
+
+    def fail(self, why: str) -> None:
+        """Hold the robot and mark the daemon failed (idempotent, from any thread, lock-free:
+        the failed thread may hold the lock)."""
+        if self.failure is not None:
+            return
+        self.failure = why
+        self.degraded["failed"] = why
+        print(f"tatic daemon: error: {why}; robot told to hold; exiting", file=sys.stderr,
+              flush=True)
+        try:
+            self.send({"kind": "hold", "reason": "daemon failure"})
+        except Exception:  # a closed session: the robot's own watchdog holds it then
+            pass
+
+    def supervise(self, done: threading.Event, poll_s: float = 0.05,
+                  grace_s: float = 1.0) -> int:
+        """Run until `done` (0) or a thread failure (EXIT_FAILED, after `grace_s` during
+        which the status still answers `failed`); the daemon is stopped either way."""
+        code = 0
+        while not done.wait(poll_s):
+            why = self.thread_failure()
+            if why is not None:
+                self.fail(why)
+                time.sleep(grace_s)
+                code = EXIT_FAILED
+                break
+        self.stop()
+        return code
 
     def stop(self) -> None:
         self._stop.set()
@@ -180,29 +280,51 @@ class Daemon:
 
     # ------------------------------------------------------------------ status
     def status(self) -> dict[str, Any]:
-        with self.lock:
-            c = dict(self.c.__dict__)
-            up = time.monotonic() - self.t_start
-            st = {
-                "schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
-                "model_id": self.engine.model_id, "uptime_s": round(up, 3),
-                # Whole-process CPU time over uptime: the share of one core the daemon uses.
-                "cpu_fraction": round((time.process_time() - self.cpu0) / max(up, 1e-9), 4),
-                "counters": c,
-                "rates_hz": {"state": round(c["processed"] / max(up, 1e-9), 2),
-                             "semantic": round(c["semantic_steps"] / max(up, 1e-9), 2)},
-                "step_ms": {"p50": _pct(self.step_ms, 50), "p95": _pct(self.step_ms, 95),
-                            "p99": _pct(self.step_ms, 99), "max": max(self.step_ms, default=None)},
-                "commit_latency_ms": {"p50": _pct(self.commit_ms, 50),
-                                      "p95": _pct(self.commit_ms, 95)},
-                "degraded": sorted(self.degraded.values()),
-                "hold": bool(self.adapter.hold.active or self.stale_hold),
-                "task": self.task is not None,
-                "mission": None if self.mission is None else {
-                    "phase": self.mission.phase, "segment": self.mission.segment,
-                    "history": list(self.mission.task.history)},
-                "lockstep": self.lockstep,
-            }
+        if not self.lock.acquire(timeout=0.25):
+            # The worker has held its lock for 250 ms: answer what is known without it (a
+            # stalled daemon must still say so) rather than block Zenoh's query thread.
+            why = self.failure or "the worker has held its lock for more than 250 ms"
+            return {"schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
+                    "model_id": self.engine.model_id,
+                    "health": "failed" if self.failure is not None else "degraded",
+                    "degraded": sorted({*self.degraded.values(), why}),
+                    "drops": self.drops.counts(), "counters": dict(self.c.__dict__),
+                    "hold": True if self.failure is not None else None}
+        try:
+            return self._status_locked()
+        finally:
+            self.lock.release()
+
+    def _status_locked(self) -> dict[str, Any]:
+        c = dict(self.c.__dict__)
+        up = time.monotonic() - self.t_start
+        st = {
+            "schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
+            "model_id": self.engine.model_id, "uptime_s": round(up, 3),
+            "stream": self.stream_id,
+            # Whole-process CPU time over uptime: the share of one core the daemon uses.
+            "cpu_fraction": round((time.process_time() - self.cpu0) / max(up, 1e-9), 4),
+            "counters": c,
+            "rates_hz": {"state": round(c["processed"] / max(up, 1e-9), 2),
+                         "semantic": round(c["semantic_steps"] / max(up, 1e-9), 2)},
+            "step_ms": {"p50": _pct(self.step_ms, 50), "p95": _pct(self.step_ms, 95),
+                        "p99": _pct(self.step_ms, 99), "max": max(self.step_ms, default=None)},
+            "commit_latency_ms": {"p50": _pct(self.commit_ms, 50),
+                                  "p95": _pct(self.commit_ms, 95)},
+            "degraded": sorted(self.degraded.values()),
+            # ok | degraded (running, with the reasons above) | failed (not processing:
+            # the process is about to exit non-zero).
+            "health": ("failed" if self.failure is not None else
+                       "degraded" if self.degraded else "ok"),
+            "drops": self.drops.counts(),  # bad messages per key kind, dropped
+            "hold": bool(self.adapter.hold.active or self.stale_hold
+                         or self.failure is not None),
+            "task": self.task is not None,
+            "mission": None if self.mission is None else {
+                "phase": self.mission.phase, "segment": self.mission.segment,
+                "history": list(self.mission.task.history)},
+            "lockstep": self.lockstep,
+        }
         return st
 
     # ------------------------------------------------------------------ publishing
@@ -223,7 +345,8 @@ class Daemon:
         ev = wire.intent_event(robot=self.cfg.service.robot, seq=self.intent_seq,
                                stamp=self._stamp(), phase=phase, operator=operator,
                                probs=probs, params=params, contact=contact, query=query,
-                               latency_ms=latency_ms, model_id=self.engine.model_id, **extra)
+                               latency_ms=latency_ms, model_id=self.engine.model_id,
+                               stream=self.stream_id, **extra)
         self.intent_seq += 1
         data = wire.dumps(ev)
         if self.session is not None:
@@ -247,7 +370,8 @@ class Daemon:
                                       f"{self.cfg.service.stale_ms:.0f} ms")
                 if now >= nxt:
                     self.send({"kind": "heartbeat", "ack": int(self.last_seq or 0),
-                               "hold": bool(self.adapter.hold.active or self.stale_hold)})
+                               "hold": bool(self.adapter.hold.active or self.stale_hold
+                                            or self.failure is not None)})
                     nxt = now + period
 
     def _enter_stale(self, why: str) -> None:
@@ -259,11 +383,19 @@ class Daemon:
 
     # ------------------------------------------------------------------ worker
     def _worker(self) -> None:
+        try:
+            self._work()
+        except BaseException as exc:  # a bug, not bad input: the daemon must not go on
+            why = f"worker thread failed: {type(exc).__name__}: {exc}"
+            traceback.print_exc(file=sys.stderr)
+            self.fail(why)
+
+    def _work(self) -> None:
         while not self._stop.is_set():
-            if self._task_payload is not None:
-                payload, self._task_payload = self._task_payload, None
+            self._worker_beat = time.monotonic()
+            if self._tasks:
                 with self.lock:
-                    self._load_task(payload)
+                    self._take_tasks()
             # A lockstep robot waits for every answer: never nap then.
             poll = 0.0 if self.lockstep else self.cfg.service.poll_ms / 1000.0
             try:
@@ -276,19 +408,27 @@ class Daemon:
             # Drain what has arrived under one lock: at 1 kHz this halves the thread wake-ups
             # (the worker naps `poll_ms` when idle instead of waking per message).
             with self.lock:
-                self._message(t_in, payload)
                 while True:
+                    if self._tasks:  # a task sent before this state applies before it
+                        self._take_tasks()
+                    self._message(t_in, payload)
                     try:
                         t_in, payload = self.q.get_nowait()
                     except queue.Empty:
                         break
-                    self._message(t_in, payload)
+
+    def _take_tasks(self) -> None:
+        while self._tasks:
+            self._load_task(self._tasks.popleft())
 
     def _load_task(self, payload: bytes) -> None:
+        self._status_cache = None
         try:
             task = Task.from_json(payload)
-        except TaticError as exc:
-            self.degraded["task"] = f"bad task message: {exc}"
+        except Exception as exc:  # TaticError, and anything the parser did not foresee
+            why = str(exc) if isinstance(exc, TaticError) else f"{type(exc).__name__}: {exc}"
+            self.drops.drop("task", why)
+            self.degraded["task"] = f"bad task message: {why}"
             return
         self.degraded.pop("task", None)
         if self.mission is None or self.mission.phase in ("idle", "done"):
@@ -298,6 +438,17 @@ class Daemon:
                 self._start_mission(self.last_rec)
 
     def _start_mission(self, rec: Any) -> None:
+        try:
+            self._plan_mission(rec)
+        except (TaticError, ValueError, ArithmeticError, IndexError, KeyError) as exc:
+            # A task that parsed but cannot be planned (degenerate geometry): dropped like a
+            # malformed one; the robot gets no path and stays where it is.
+            self.drops.drop("task", f"cannot plan it ({type(exc).__name__}: {exc})")
+            self.degraded["task"] = f"task rejected by the planner: {exc}"
+            self.task = None
+            self.mission = None
+
+    def _plan_mission(self, rec: Any) -> None:
         assert self.task is not None
         m = Mission(self.task, self.cfg.planner, self.cfg.adapt, self.cfg.service.dwell_s)
         m.quat = np.asarray(rec["quat_ee"], float)
@@ -308,16 +459,22 @@ class Daemon:
                 self.send(cmd)
 
     def _message(self, t_in: float, payload: bytes) -> None:
+        self._worker_beat = time.monotonic()  # a long drain is progress, not a stall
+        self._status_cache = None
         try:
             recs = wire.decode_state(payload)
-        except wire.DecodeError:
+        except wire.DecodeError as exc:
             self.c.malformed += 1
+            self.drops.drop("state", str(exc))
             return
         self.c.received += len(recs)
         header_ok, ok = wire.check(recs)
         if not ok.all():
-            self.c.malformed += int((~header_ok).sum())
-            self.c.nonfinite += int((header_ok & ~ok).sum())
+            bad_header, nonfinite = int((~header_ok).sum()), int((header_ok & ~ok).sum())
+            self.c.malformed += bad_header
+            self.c.nonfinite += nonfinite
+            self.drops.drop("state", f"{bad_header} record(s) with a bad header, {nonfinite} "
+                                     f"with NaN/Inf, of {len(recs)}")
         processed_any = False
         for i in np.flatnonzero(ok):
             rec = recs[i]
@@ -327,26 +484,69 @@ class Daemon:
                     self.c.duplicate += 1
                     continue
                 if seq < self.last_seq or stamp <= float(self.last_stamp or 0.0):
-                    self.c.out_of_order += 1
-                    continue
-                if stamp - float(self.last_stamp or 0.0) > self.cfg.service.stale_ms / 1000.0:
+                    if not self._new_stream(seq, stamp):
+                        self.c.out_of_order += 1
+                        continue
+                if self.last_stamp is not None and \
+                        stamp - self.last_stamp > self.cfg.service.stale_ms / 1000.0:
                     # A hole in the stream: the observer's integration and the window are no
                     # longer valid, so start them afresh, and hold until data is fresh again.
                     self.c.gaps += 1
                     self.est.reset()
                     self.sampler.reset()
                     if not self.stale_hold:
-                        gap_ms = 1e3 * (stamp - float(self.last_stamp or 0.0))
+                        gap_ms = 1e3 * (stamp - self.last_stamp)
                         self._enter_stale(f"state stream gap of {gap_ms:.0f} ms")
-            self.lockstep = bool(int(rec["flags"]) & FLAG_LOCKSTEP)
+            flags = int(rec["flags"])
+            self.lockstep = bool(flags & FLAG_LOCKSTEP)
             self.last_seq, self.last_stamp, self.last_rec = seq, stamp, rec
             self.last_valid_wall = time.monotonic()
+            if flags & wire.FLAG_WATCHDOG:
+                # (A robot that has not yet applied our resume still reports it: 0.5 s.)
+                if not self.adapter.hold.active and stamp - self._resumed_at > 0.5:
+                    self._robot_watchdog(stamp)
+            elif "robot_watchdog" in self.degraded:
+                del self.degraded["robot_watchdog"]
             self._sample(rec, t_in)
             processed_any = True
         if processed_any and self.lockstep:
             # The lockstep robot advances when it sees its last sample acknowledged.
             self.send({"kind": "heartbeat", "ack": int(self.last_seq),
                        "hold": bool(self.adapter.hold.active or self.stale_hold)})
+
+    def _new_stream(self, seq: int, stamp: float) -> bool:
+        """A record behind the stream: out of order, or the first of a new stream (a restarted
+        robot counts seq and its clock from 0 again; a clock stepped back). It is adopted
+        only after one semantic step of records that continue each other (seq +1, stamp up),
+        so a stray or replayed old record can never reset the daemon; until then they count
+        as out of order. Adopting restarts the estimator and holds until data is fresh."""
+        cand = self._candidate
+        if cand is not None and seq == cand[0] + 1 and stamp > cand[1]:
+            self._candidate = (seq, stamp, cand[2] + 1)
+        else:
+            self._candidate = (seq, stamp, 1)
+        if self._candidate[2] < self.stride:
+            return False
+        self._candidate = None
+        self.c.stream_restarts += 1
+        self.est.reset()
+        self.sampler.reset()
+        self.episode = None
+        self._resumed_at = -math.inf
+        self.last_seq = self.last_stamp = None
+        if not self.stale_hold:
+            self._enter_stale("the robot's state stream restarted (seq or clock went back)")
+        return True
+
+    def _robot_watchdog(self, stamp: float) -> None:
+        """The robot reports its own watchdog hold (it lost this daemon, or a previous one):
+        hold as after a Stop, so that only the explicit gesture (two taps) or a resume ends
+        it; never resume on our own because state flows again."""
+        self.adapter.hold.engage(stamp)
+        self.c.robot_watchdog_holds += 1
+        self.degraded["robot_watchdog"] = ("the robot is in its watchdog hold: tap twice to "
+                                           "resume")
+        self.send({"kind": "hold", "reason": "robot watchdog"})
 
     def _est_step(self, q: Any, qd: Any, tau: Any, stamp: float) -> Any:
         if self._stamped:
@@ -372,7 +572,10 @@ class Daemon:
         # itself across a gap (tatic_core's streaming API).
         r = self._est_step(rec["q"], rec["qd"], rec["tau"], stamp)
         for cmd in self.adapter.sample(stamp, float(r.eta_bar)):
-            self.send(cmd)
+            self._resumed_at = stamp
+            # The person's gesture: an explicit resume, the one kind that also ends the
+            # robot's latched watchdog hold (an automatic "fresh state" resume does not).
+            self.send({**cmd, "explicit": True})
             self.c.resumes += 1
             self.emit("resume", "stop", np.eye(len(OPERATORS))[3], {}, None, 0,
                       1e3 * (time.monotonic() - t_in))
@@ -402,7 +605,7 @@ class Daemon:
             self._start_mission(rec)
         m = self.mission
         if m is None:
-            self.degraded["task"] = "no task yet (tatic.task/1 on {prefix}/task)"
+            self.degraded.setdefault("task", "no task yet (tatic.task/1 on {prefix}/task)")
             return
         seg, sigma = int(rec["segment"]), float(rec["sigma"])
         nxt = m.on_state(seg, sigma, np.asarray(rec["x_ref"], float), float(rec["stamp"]))
@@ -433,6 +636,7 @@ class Daemon:
                 self.pub_contact.put(wire.dumps({
                     "schema": wire.CONTACT_SCHEMA, "robot": self.cfg.service.robot,
                     "stamp": float(rec["stamp"]), "episode_onset": ep.onset_stamp,
+                    "stream": self.stream_id,
                     **live, "q": int(fs.q), "valid": out.valid,
                     "probs": {n: round(float(v), 4) for n, v in zip(OPERATORS, out.probs,
                                                                    strict=True)}}))

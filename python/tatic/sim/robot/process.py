@@ -4,7 +4,9 @@ It publishes `{prefix}/state` (tatic.state/1, tatic.daemon.wire) and the cell's 
 `{prefix}/command`, and plays a scenario's simulated person. Two clocks:
 - realtime: 1 kHz paced to the wall clock, one state record per message; the tick jitter is
   measured and reported. A watchdog holds the arm when commands (heartbeats included) stop
-  for `watchdog_ms` or the daemon's liveliness token disappears.
+  for `watchdog_ms` or the daemon's liveliness token disappears. The watchdog hold latches:
+  it ends only on an explicit `resume` command, never because commands came back (a daemon
+  killed during a person's Stop must not let the arm drive on when it, or another, returns).
 - lockstep: a virtual clock. The sim sends one semantic step of samples (`stride`) in one
   message and advances only once the daemon has acknowledged the last of them (heartbeat
   `ack`), applying the commands that came before that acknowledgement. Same inputs, same run:
@@ -25,6 +27,7 @@ import mujoco
 import numpy as np
 
 from tatic.daemon import wire
+from tatic.daemon.guard import DropLog
 from tatic.daemon.net import open_session
 from tatic.errors import TaticError
 from tatic.sim.config import load_config as load_generator_config
@@ -112,6 +115,7 @@ class RobotProcess:
         self.seq = 0
         self.k = 0
         self.counts = {"commands": 0, "rejected": 0, "ignored": 0, "watchdog_holds": 0}
+        self.drops = DropLog("tatic sim")
         self.jitter: list[float] = []
         self.rows: list[np.ndarray] = []
         self.cmd_log: list[dict[str, Any]] = []
@@ -120,9 +124,17 @@ class RobotProcess:
 
     # ------------------------------------------------------------------ Zenoh side
     def _on_command(self, sample: Any) -> None:
-        msg = wire.parse_command(sample.payload.to_bytes())
+        # Zenoh's thread: any bytes are parsed totally (wire.parse_command), and nothing
+        # raised here may stop the command stream.
+        try:
+            msg = wire.parse_command(sample.payload.to_bytes())
+        except Exception as exc:
+            msg, why = None, f"{type(exc).__name__}: {exc}"
+        else:
+            why = "not a well-formed tatic.command/1"
         if msg is None:
             self.counts["rejected"] += 1
+            self.drops.drop("command", why)
             return
         self.last_cmd_wall = time.monotonic()
         if msg["kind"] == "heartbeat":
@@ -149,7 +161,9 @@ class RobotProcess:
             self.cmd_log.append({"t": self.k * self.dt, "kind": kind, "seq": msg["seq"],
                                  **({"segment": msg["segment"], "goal": msg.get("goal")}
                                     if kind == "path" else {}),
-                                 **({"scale": msg["scale"]} if kind == "speed" else {})})
+                                 **({"scale": msg["scale"]} if kind == "speed" else {}),
+                                 **({"explicit": msg.get("explicit") is True}
+                                    if kind == "resume" else {})})
             if self.cfg.ignore_commands:
                 # A robot that ignores tatic: it runs each planned segment as first sent and
                 # nothing else (no deformation, detour, speed, hold, or mid-motion goal change).
@@ -167,6 +181,8 @@ class RobotProcess:
                 ex.hold = True
             elif kind == "resume":
                 ex.hold = False
+                if msg.get("explicit") is True:  # a person's gesture or an operator's command
+                    ex.watchdog = False  # the one way out of a watchdog hold
 
     # ------------------------------------------------------------------ physics
     def _tick(self) -> np.ndarray:
@@ -326,9 +342,11 @@ class RobotProcess:
             self._apply_commands()
             now = time.monotonic()
             bad = (now - self.last_cmd_wall > wd) or not self.daemon_alive
-            if bad and not self.ex.watchdog:
+            # Armed once a daemon has spoken (before that there is no path to follow);
+            # latched until a `resume` (_apply_commands).
+            if bad and self.counts["commands"] > 0 and not self.ex.watchdog:
                 self.counts["watchdog_holds"] += 1
-            self.ex.watchdog = bad and self.k > 1000  # grace while the daemon starts
+                self.ex.watchdog = True
             due = t0 + self.k * self.dt
             while True:
                 now = time.monotonic()
