@@ -11,6 +11,7 @@ from tatic.adapt.config import AdaptConfig
 from tatic.adapt.stop import TapConfig
 from tatic.errors import TaticError
 from tatic.planner import PlannerParams
+from tatic.ros2.config import Ros2Config
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,7 @@ class DaemonConfig:
     tap: TapConfig = field(default_factory=TapConfig)
     rule: RuleConfig = field(default_factory=RuleConfig)
     planner: PlannerParams = field(default_factory=PlannerParams)
+    ros2: Ros2Config = field(default_factory=Ros2Config)
 
 
 def default_config_path() -> Path:

@@ -135,6 +135,7 @@ class Daemon:
         self.session: Any = None
         self.events_log = open(s.log_events, "a") if s.log_events else None  # noqa: SIM115
         self.last_out: Any = None
+        self.ros2: Any = None  # tatic.ros2.outputs.Ros2Outputs when [ros2] is enabled
 
     # ------------------------------------------------------------------ Zenoh side
     def start(self) -> None:
@@ -149,6 +150,10 @@ class Daemon:
                      z.declare_subscriber(f"{p}/task", self._on_task)]
         self.queryable = z.declare_queryable(f"{p}/status", self._on_status)
         self.token = z.liveliness().declare_token(f"{p}/alive/daemon")
+        if self.cfg.ros2.enabled:
+            from tatic.ros2.outputs import Ros2Outputs
+
+            self.ros2 = Ros2Outputs(z, self.cfg.ros2, p)
         for fn in (self._worker, self._timer):
             t = threading.Thread(target=fn, daemon=True, name=f"tatic-{fn.__name__}")
             t.start()
@@ -172,6 +177,8 @@ class Daemon:
         for t in self._threads:
             t.join(timeout=2.0)
         if self.session is not None:
+            if self.ros2 is not None:
+                self.ros2.close()
             self.token.undeclare()
             self.session.close()
             self.session = None
@@ -228,6 +235,8 @@ class Daemon:
         data = wire.dumps(ev)
         if self.session is not None:
             self.pub_intent.put(data)
+            if self.ros2 is not None:
+                self.ros2.intent(data)
         if self.events_log:
             self.events_log.write(data.decode() + "\n")
             self.events_log.flush()
@@ -238,8 +247,14 @@ class Daemon:
         period = 1.0 / self.cfg.service.heartbeat_hz
         stale = self.cfg.service.stale_ms / 1000.0
         nxt = time.monotonic()
+        st_period = self.cfg.ros2.status_period_s
+        st_next = nxt + st_period
         while not self._stop.wait(max(0.0, min(nxt - time.monotonic(), stale / 4))):
             now = time.monotonic()
+            if self.ros2 is not None and st_period > 0 and now >= st_next:
+                # status() takes the lock itself: publish it outside the block below.
+                self.ros2.status(json.dumps(self.status()).encode())
+                st_next = now + st_period
             with self.lock:
                 if (not self.lockstep and self.last_seq is not None and not self.stale_hold
                         and now - self.last_valid_wall > stale):
@@ -283,6 +298,18 @@ class Daemon:
                     except queue.Empty:
                         break
                     self._message(t_in, payload)
+
+    # ------------------------------------------------------------------ offline feeding
+    def feed_task(self, payload: bytes) -> None:
+        """Process a `{prefix}/task` message now, in the caller's thread (replay)."""
+        with self.lock:
+            self._load_task(payload)
+
+    def feed_state(self, payload: bytes) -> None:
+        """Process a `{prefix}/state` message now, in the caller's thread (replay): the same
+        path as the worker's, without the queue."""
+        with self.lock:
+            self._message(time.monotonic(), payload)
 
     def _load_task(self, payload: bytes) -> None:
         try:
@@ -430,12 +457,15 @@ class Daemon:
             self.last_out = out
             lat = 1e3 * (time.monotonic() - t_in)
             if self.session is not None:
-                self.pub_contact.put(wire.dumps({
+                cmsg = {
                     "schema": wire.CONTACT_SCHEMA, "robot": self.cfg.service.robot,
                     "stamp": float(rec["stamp"]), "episode_onset": ep.onset_stamp,
                     **live, "q": int(fs.q), "valid": out.valid,
                     "probs": {n: round(float(v), 4) for n, v in zip(OPERATORS, out.probs,
-                                                                   strict=True)}}))
+                                                                   strict=True)}}
+                self.pub_contact.put(wire.dumps(cmsg))
+                if self.ros2 is not None:
+                    self.ros2.contact(cmsg)
             if self.adapter.hold.active and not ep.decided:
                 # Contact during a Stop hold is the resume gesture (or the Stop push itself):
                 # the tap detector owns it; no new decision is made on it.
