@@ -65,7 +65,7 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
         load_toml(scenario)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("events.jsonl", "contact.jsonl", "summary.json", "status.json"):
+    for name in ("events.jsonl", "contact.jsonl", "summary.json", "status.json", "demo.mcap"):
         (out_dir / name).unlink(missing_ok=True)
     ep = endpoint(free_port())
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
@@ -75,10 +75,20 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
     pumps = [_pump(daemon, out_dir / "daemon.log", not quiet, "daemon")]
     events: list[bytes] = []
     contacts: list[bytes] = []
-    z = open_session(connect=[ep])
+    # The demo's own peer also listens, and the sim connects to it as well as to the daemon:
+    # Zenoh peers do not route for each other, and the recording needs the sim's state.
+    ep_rec = endpoint(free_port())
+    z = open_session(listen=[ep_rec], connect=[ep])
     sim = None
+    recorder = None
     try:
         prefix = "tatic/arm0"
+        # Everything under the prefix goes to demo.mcap too (`tatic replay` reproduces it).
+        from tatic.recording.record import Recorder
+
+        recorder = Recorder(z, prefix, out_dir / "demo.mcap", status_period_s=0.0,
+                            metadata={"engine": engine, "model": model or "",
+                                      "source": "tatic demo"})
         subs = [z.declare_subscriber(f"{prefix}/intent",
                                      lambda s: events.append(s.payload.to_bytes())),
                 z.declare_subscriber(f"{prefix}/contact",
@@ -91,7 +101,7 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
             if time.monotonic() > deadline:
                 raise TaticError("the daemon did not come up within 120 s")
             time.sleep(0.2)
-        args = ["sim", "--connect", ep, "--out", str(out_dir)]
+        args = ["sim", "--connect", ep, "--connect", ep_rec, "--out", str(out_dir)]
         if scenario:
             args += ["--scenario", scenario]
         if seed is not None:
@@ -111,13 +121,13 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
                              f"{out_dir / 'sim.log'}")
         time.sleep(0.3)  # the last events in flight
         status: dict[str, Any] = {}
-        for reply in z.get(f"{prefix}/status", timeout=5.0):
-            if reply.ok is not None:
-                status = json.loads(reply.ok.payload.to_bytes())
+        status = recorder.poll_status(timeout=5.0) or {}
         (out_dir / "status.json").write_text(json.dumps(status, indent=1))
         for s in subs:
             s.undeclare()
     finally:
+        if recorder is not None:
+            recorder.close()
         z.close()
         if sim is not None:
             _stop(sim)

@@ -1,0 +1,81 @@
+"""`tatic record` and `tatic replay`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import threading
+import time
+from typing import Any
+
+
+def run_record(args: argparse.Namespace) -> int:
+    from tatic.daemon.net import open_session
+    from tatic.recording.record import Recorder
+
+    prefix = args.prefix or f"tatic/{args.robot}"
+    z = open_session(args.listen or [], args.connect or [])
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    rec = Recorder(z, prefix, args.out, status_period_s=args.status_period)
+    print(f"tatic record: {prefix}/** -> {args.out} (Ctrl-C to stop)", flush=True)
+    try:
+        done.wait(args.duration if args.duration > 0 else None)
+    finally:
+        rec.close()
+        z.close()
+    n = sum(rec.mcap.counts.values())
+    print(f"tatic record: {n} messages written to {args.out}", flush=True)
+    return 0
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    from tatic.recording.replay import replay
+
+    t0 = time.monotonic()
+    r = replay(args.recording, args.config, args.engine, args.model)
+    if args.events:
+        with open(args.events, "w") as fh:
+            for ev in r.replayed:
+                fh.write(json.dumps(ev, separators=(",", ":")) + "\n")
+    verdict = "identical to the recording (apart from latency_ms)" if r.identical else \
+        f"DIFFERENT from the recording: {len(r.mismatches)} difference(s)"
+    print(f"tatic replay: {r.states} state messages, engine {r.model_id}, "
+          f"{len(r.replayed)} intent events replayed, {verdict}; "
+          f"{time.monotonic() - t0:.1f} s", flush=True)
+    for line in r.mismatches[:10]:
+        print(f"  {line}", flush=True)
+    return 0 if r.identical or not r.recorded else 1
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("record", help="write every message under a prefix to MCAP "
+                              "(Foxglove-readable)", description="Record a tatic session: "
+                              "state, command, intent, contact, task and the polled status.")
+    p.add_argument("--out", required=True, help="the .mcap file to write")
+    p.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help="endpoint of the daemon or router to join (repeatable)")
+    p.add_argument("--listen", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help="listen endpoint (repeatable)")
+    p.add_argument("--robot", default="arm0", help="robot name: records tatic/ROBOT/**")
+    p.add_argument("--prefix", help="key prefix to record instead of tatic/ROBOT")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="stop after this many seconds (default 0: until Ctrl-C)")
+    p.add_argument("--status-period", type=float, default=1.0,
+                   help="poll the daemon's status every this many seconds (0: never)")
+    p.set_defaults(handler=run_record)
+    r = subparsers.add_parser("replay", help="run the daemon's pipeline offline on a "
+                              "recording and compare the intent streams",
+                              description="Feed a recording's state and task through the "
+                              "daemon's pipeline (offline, in order) and check that the intent "
+                              "events come out as recorded. Exit 1 if they differ.")
+    r.add_argument("recording", help="an .mcap file from `tatic record` or `tatic demo`")
+    r.add_argument("--config", help="daemon TOML config (as the recorded daemon had)")
+    r.add_argument("--engine", choices=("auto", "model", "rule"),
+                   help="intent engine (default: the recording's, else auto)")
+    r.add_argument("--model", help="intent model file (default: the recording's, else the "
+                   "shipped one)")
+    r.add_argument("--events", help="also write the replayed events to this JSON-lines file")
+    r.set_defaults(handler=run_replay)
