@@ -16,6 +16,7 @@ one (`stamp`). Metadata `tatic` names the recorder and, from the demo, the daemo
 from __future__ import annotations
 
 import json
+import struct
 import threading
 import time
 from collections.abc import Iterator
@@ -148,12 +149,19 @@ class Message:
 
 def read_metadata(path: str | Path) -> dict[str, str]:
     _require_mcap()
+    from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
-    with Path(path).open("rb") as fh:
-        for m in make_reader(fh).iter_metadata():
-            if m.name == "tatic":
-                return dict(m.metadata)
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            for m in make_reader(fh).iter_metadata():
+                if m.name == "tatic":
+                    return dict(m.metadata)
+    except OSError as exc:
+        raise TaticError(f"cannot read {p}: {exc.strerror}") from None
+    except (McapError, ValueError, struct.error, EOFError) as exc:
+        raise TaticError(f"{p} is not a readable MCAP file ({exc})") from None
     return {}
 
 
@@ -173,5 +181,5 @@ def read(path: str | Path, topics: list[str] | None = None) -> Iterator[Message]
             reader = make_reader(fh)
             for _, ch, msg in reader.iter_messages(topics=topics, log_time_order=True):
                 yield Message(ch.topic, ch.message_encoding, msg.log_time, bytes(msg.data))
-        except (McapError, ValueError) as exc:
+        except (McapError, ValueError, struct.error, EOFError) as exc:
             raise TaticError(f"{p} is not a readable MCAP file ({exc})") from None

@@ -45,9 +45,16 @@ TASK = {
     "$id": "tatic.task/1",
     "title": "tatic task ({prefix}/task)",
     "type": "object",
-    "properties": {"components": {"type": "array"}, "relations": {"type": "array"},
-                   "goals": {"type": "array"}, "history": {"type": "array"},
-                   "hw": {"type": "object"}},
+    "properties": {
+        "schema": {"const": "tatic.task/1"},
+        "components": {"type": "array", "items": {"type": "object", "properties": {
+            "name": {"type": "string"}, "position": _VEC3, "yaw": _NUM}}},
+        "relations": {"type": "object", "properties": {
+            "connected": {"type": "array"}, "prerequisite": {"type": "array"}}},
+        "goals": {"type": "array", "items": {"type": "integer"}},
+        "hw": {"type": "object"}, "history": {"type": "array", "items": {"type": "integer"}},
+        "current": {"type": ["integer", "null"]},
+    },
 }
 
 STATUS = {
