@@ -29,8 +29,8 @@ from tatic.recording import schemas
 
 RAW_STATE_ENCODING = "tatic.state/1"
 KINDS = ("state", "command", "intent", "contact", "task", "status")
-# The state's JSON copy is for looking at: 1e-9 (rad, N m, m) is far below any sensor's noise.
-_DIGITS = 9
+# The state's JSON copy is for looking at: 1e-6 (rad, N m, m) is below any arm sensor's noise.
+_DIGITS = 6
 
 
 def _require_mcap() -> None:
