@@ -59,6 +59,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TaticError as exc:
         print(f"tatic {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as exc:
+        from tatic.extras import explain
+
+        line = explain(exc, args.command)
+        if line is None:
+            raise
+        print(f"tatic {args.command}: error: {line}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"tatic {args.command}: interrupted", file=sys.stderr)
         return 130

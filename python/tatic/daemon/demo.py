@@ -57,6 +57,9 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
          ignore_commands: bool = False, engine: str = "auto", model: str | None = None,
          sim_timeout_s: float = 400.0) -> int:
     t0 = time.monotonic()
+    from tatic.extras import require
+
+    require("demo", "mujoco", "matplotlib")  # the sim process and the report
     if scenario is not None:
         # Fail before any process starts; the sim validates the content (the daemon side may
         # not import the simulator).
