@@ -120,3 +120,114 @@ def test_recorder_writes_a_bad_state_message_raw_only(tmp_path) -> None:
     rec.close()
     c = Counter(m.topic for m in read(tmp_path / "x.mcap"))
     assert c == {f"{P}/state": 2, f"{P}/state/json": 3, f"{P}/other": 1}
+
+
+def test_runtime_profile_replays_in_a_fresh_venv(short_run, tmp_path) -> None:
+    """`pip install .`'s dependencies alone (no simulator, no torch) run the daemon with the
+    shipped model and replay a recording, in a venv that sees nothing of this environment."""
+    import os
+    import shutil
+    import tomllib
+    from pathlib import Path
+
+    import tatic
+    import tatic_core
+
+    root = Path(__file__).resolve().parents[1]
+    deps = tomllib.loads((root / "pyproject.toml").read_text())["project"]["dependencies"]
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    py = str(venv / "bin" / "python")
+    r = subprocess.run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", *deps],
+                       capture_output=True, text=True, timeout=900)
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or ["?"])[-1]
+        pytest.skip(f"cannot install the runtime dependencies from PyPI here: {last}")
+    # tatic and tatic_core as built here, copied alone (pip install . would rebuild the Rust).
+    pkgs = tmp_path / "pkgs"
+    for mod in (tatic, tatic_core):
+        src = Path(mod.__file__).resolve().parent
+        shutil.copytree(src, pkgs / src.name, ignore=shutil.ignore_patterns("__pycache__"))
+    env = {"PATH": os.environ.get("PATH", ""), "PYTHONPATH": str(pkgs), "HOME": str(tmp_path),
+           "PYTHONNOUSERSITE": "1"}
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([py, *args], capture_output=True, text=True, env=env,
+                              cwd=tmp_path, timeout=300)
+
+    absent = run("-c", "import importlib.util as u; print([m for m in ('torch', 'mujoco', "
+                 "'matplotlib', 'h5py', 'sklearn') if u.find_spec(m)])")
+    assert absent.returncode == 0 and absent.stdout.strip() == "[]", absent.stdout + absent.stderr
+    model = run("-c", "from tatic.daemon.config import load_config; from tatic.daemon.service "
+                "import Daemon; d = Daemon(load_config(None, {})); "
+                "print(d.engine.model_id, len(d.degraded))")
+    assert model.returncode == 0 and model.stdout.startswith("tcn-"), model.stderr
+    assert model.stdout.split()[1] == "0"  # the shipped model, not degraded to the rule
+    rep = run("-m", "tatic", "replay", str(short_run / "demo.mcap"))
+    assert rep.returncode == 0 and "identical" in rep.stdout, rep.stdout + rep.stderr
+    demo_cmd = run("-m", "tatic", "demo", "--out", str(tmp_path / "d"))
+    assert demo_cmd.returncode == 2 and "'sim' extra" in demo_cmd.stderr
+
+
+def test_daemon_ros2_topics_of_a_replayed_demo(short_run) -> None:
+    """A daemon with `[ros2] enabled = true`, fed the demo's recorded state: its ROS 2 topics,
+    received by a plain Zenoh subscriber, carry the same intent JSON and one WrenchStamped per
+    contact message (PointStamped where a link was isolated)."""
+    import threading
+    import time
+
+    pytest.importorskip("rosbags")
+    from tatic.daemon.config import load_config
+    from tatic.daemon.net import endpoint, free_port, open_session
+    from tatic.daemon.service import Daemon
+    from tatic.recording.mcap_file import read_metadata
+    from tatic.ros2 import messages
+
+    path = short_run / "demo.mcap"
+    assert read_metadata(path)["engine"] == "rule"
+    ep = endpoint(free_port())
+    cfg = load_config(None, {"service": {"engine": "rule"}, "network": {"listen": [ep]},
+                             "ros2": {"enabled": True, "status_period_s": 0.0}})
+    d = Daemon(cfg)
+    d.start()
+    lis = open_session(connect=[ep])
+    got: list[tuple[str, bytes]] = []
+    lock = threading.Lock()
+
+    def on(s) -> None:
+        with lock:
+            got.append((str(s.key_expr), s.payload.to_bytes()))
+
+    sub = lis.declare_subscriber("0/tatic/arm0/**", on)
+    try:
+        time.sleep(0.5)
+        for m in read(path, [f"{P}/task", f"{P}/state"]):
+            (d.feed_state if m.topic.endswith("/state") else d.feed_task)(m.data)
+        events = [json.loads(m.data) for m in read(path, [f"{P}/intent"])]
+        contacts = [json.loads(m.data) for m in read(path, [f"{P}/contact"])]
+        n_pts = sum(c["point"] is not None for c in contacts)
+        want = len(events) + len(contacts) + n_pts
+        deadline = time.monotonic() + 20
+        while len(got) < want and time.monotonic() < deadline:
+            time.sleep(0.05)
+        with lock:
+            by = {p.fq_name: [v for k, v in got if k == p.key] for p in d.ros2.node.publishers}
+        ns = "/tatic/arm0/"
+        ros_events = [json.loads(messages.decode(b, messages.STRING).data)
+                      for b in by[ns + "intent"]]
+        assert len(ros_events) == len(events)
+        for a, b in zip(events, ros_events, strict=True):
+            a.pop("latency_ms")
+            b.pop("latency_ms")
+            assert a == b
+        wrenches = [messages.decode(b, messages.WRENCH_STAMPED) for b in by[ns + "contact/wrench"]]
+        assert len(wrenches) == len(contacts)
+        for c, w in zip(contacts, wrenches, strict=True):
+            f = w.wrench.force
+            assert [f.x, f.y, f.z] == c["force"]
+            assert abs(w.header.stamp.sec + 1e-9 * w.header.stamp.nanosec - c["stamp"]) < 1e-9
+        assert len(by[ns + "contact/point"]) == n_pts > 0
+    finally:
+        sub.undeclare()
+        lis.close()
+        d.stop()
