@@ -231,3 +231,44 @@ def test_daemon_ros2_topics_of_a_replayed_demo(short_run) -> None:
         sub.undeclare()
         lis.close()
         d.stop()
+
+
+def test_record_cli_records_a_live_session(short_run, tmp_path) -> None:
+    """`tatic record` as its own process, beside a daemon and a robot (the docs' recipe): the
+    robot's state and task, the daemon's commands and its polled status all land in the file."""
+    import time
+
+    from tatic.daemon.config import load_config
+    from tatic.daemon.net import endpoint, free_port, open_session
+    from tatic.daemon.service import Daemon
+
+    ep_d, ep_r = endpoint(free_port()), endpoint(free_port())
+    d = Daemon(load_config(None, {"service": {"engine": "rule"},
+                                  "network": {"listen": [ep_d]}}))
+    d.start()
+    out = tmp_path / "run.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "tatic", "record", "--connect", ep_d,
+                             "--listen", ep_r, "--out", str(out), "--duration", "8",
+                             "--status-period", "0.5"], stdout=subprocess.PIPE, text=True)
+    robot = None
+    try:
+        assert proc.stdout is not None
+        assert "tatic record:" in proc.stdout.readline()  # subscribed and listening
+        robot = open_session(connect=[ep_d, ep_r])
+        time.sleep(1.0)
+        msgs = list(read(short_run / "demo.mcap", [f"{P}/task", f"{P}/state"]))[:200]
+        for m in msgs:
+            robot.put(m.topic, m.data)
+            time.sleep(0.002)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        if robot is not None:
+            robot.close()
+        d.stop()
+    c = Counter(m.topic for m in read(out))
+    assert c[f"{P}/state"] == sum(m.topic.endswith("/state") for m in msgs)
+    assert c[f"{P}/task"] >= 1 and c[f"{P}/command"] > 0 and c[f"{P}/status"] >= 3
+    raw = [m.data for m in read(out, [f"{P}/state"])]
+    assert raw == [m.data for m in msgs if m.topic.endswith("/state")]  # in order, intact
