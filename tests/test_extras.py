@@ -67,3 +67,12 @@ def test_missing_extra_is_one_line_and_exit_2(tmp_path: Path) -> None:
         assert len(lines) == 1 and f"'{extra}' extra" in lines[0], r.stderr
         assert f'pip install ".[{extra}]"' in lines[0]
     assert not (tmp_path / "d").exists()  # the demo failed before it started anything
+
+
+def test_record_and_replay_are_listed_with_help() -> None:
+    r = subprocess.run([sys.executable, "-m", "tatic", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "record" in r.stdout and "replay" in r.stdout
+    for cmd in ("record", "replay"):
+        h = subprocess.run([sys.executable, "-m", "tatic", cmd, "--help"], capture_output=True,
+                           text=True)
+        assert h.returncode == 0 and "usage: tatic " + cmd in h.stdout
