@@ -17,8 +17,8 @@ jsonschema = pytest.importorskip("jsonschema")
 
 from tatic.daemon import wire  # noqa: E402
 from tatic.daemon.demo import demo  # noqa: E402
-from tatic.recording.mcap_file import RAW_STATE_ENCODING, McapRecorder, read  # noqa: E402
-from tatic.recording.replay import compare, replay  # noqa: E402
+from tatic.record.mcap_file import RAW_STATE_ENCODING, McapRecorder, read  # noqa: E402
+from tatic.record.replay import compare, replay  # noqa: E402
 from tatic.sim.robot.scenario import default_scenario_path  # noqa: E402
 
 P = "tatic/arm0"
@@ -180,7 +180,7 @@ def test_daemon_ros2_topics_of_a_replayed_demo(short_run) -> None:
     from tatic.daemon.config import load_config
     from tatic.daemon.net import endpoint, free_port, open_session
     from tatic.daemon.service import Daemon
-    from tatic.recording.mcap_file import read_metadata
+    from tatic.record.mcap_file import read_metadata
     from tatic.ros2 import messages
 
     path = short_run / "demo.mcap"

@@ -61,7 +61,7 @@ def test_the_checker_sees_an_import() -> None:
 # sit above all of them.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("tatic", "tatic.__version__", "tatic.taxonomy", "tatic.errors", "tatic.config",
-     "tatic.protocol", "tatic.models"),
+     "tatic.protocol", "tatic.models", "tatic.extras"),
     ("tatic.estimation",),
     ("tatic.features", "tatic.planner", "tatic.monitor"),
     ("tatic.intent",),

@@ -16,7 +16,7 @@ _SUBCOMMAND_MODULES = (
     "tatic.sim.cli",  # dataset generate / evaluate / calibrate / audit, sim
     "tatic.intent.cli",  # train / evaluate / reproduce
     "tatic.daemon.cli",  # daemon / demo
-    "tatic.recording.cli",  # record / replay
+    "tatic.record.cli",  # record / replay
     "tatic.sim.robot.cli",  # sim (the MuJoCo robot process)
     "tatic.drivers.cli",  # driver franka (a real arm)
 )

@@ -87,7 +87,7 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
     try:
         prefix = "tatic/arm0"
         # Everything under the prefix goes to demo.mcap too (`tatic replay` reproduces it).
-        from tatic.recording.record import Recorder
+        from tatic.record.recorder import Recorder
 
         recorder = Recorder(z, prefix, out_dir / "demo.mcap", status_period_s=0.0,
                             metadata={"engine": engine, "model": model or "",

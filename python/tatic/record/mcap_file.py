@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from tatic.errors import TaticError
-from tatic.recording import schemas
+from tatic.record import schemas
 
 RAW_STATE_ENCODING = "tatic.state/1"
 KINDS = ("state", "command", "intent", "contact", "task", "status")

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from tatic.errors import TaticError
-from tatic.recording.mcap_file import RAW_STATE_ENCODING, read, read_metadata
+from tatic.record.mcap_file import RAW_STATE_ENCODING, read, read_metadata
 
 WALL_CLOCK_FIELDS = ("latency_ms",)
 

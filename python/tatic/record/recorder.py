@@ -11,7 +11,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from tatic.recording.mcap_file import McapRecorder
+from tatic.record.mcap_file import McapRecorder
 
 
 class Recorder:

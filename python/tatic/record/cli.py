@@ -12,7 +12,7 @@ from typing import Any
 
 def run_record(args: argparse.Namespace) -> int:
     from tatic.daemon.net import open_session
-    from tatic.recording.record import Recorder
+    from tatic.record.recorder import Recorder
 
     prefix = args.prefix or f"tatic/{args.robot}"
     z = open_session(args.listen or [], args.connect or [])
@@ -32,7 +32,7 @@ def run_record(args: argparse.Namespace) -> int:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from tatic.recording.replay import replay
+    from tatic.record.replay import replay
 
     t0 = time.monotonic()
     r = replay(args.recording, args.config, args.engine, args.model)
