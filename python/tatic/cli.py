@@ -16,6 +16,7 @@ _SUBCOMMAND_MODULES = (
     "tatic.sim.cli",  # dataset generate / evaluate / calibrate / audit, sim
     "tatic.intent.cli",  # train / evaluate / reproduce
     "tatic.daemon.cli",  # daemon / demo
+    "tatic.record.cli",  # record / replay
     "tatic.sim.robot.cli",  # sim (the MuJoCo robot process)
     "tatic.drivers.cli",  # driver franka (a real arm)
 )
@@ -57,6 +58,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return handler(args)
     except TaticError as exc:
         print(f"tatic {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        from tatic.extras import explain
+
+        line = explain(exc, args.command)
+        if line is None:
+            raise
+        print(f"tatic {args.command}: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"tatic {args.command}: interrupted", file=sys.stderr)
