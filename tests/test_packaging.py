@@ -10,7 +10,7 @@ from pathlib import Path
 
 import tatic
 import tatic.models
-from tatic.sim import benchmark
+from tatic.estimation import ESTIMATOR_CONFIG
 
 
 def test_shipped_files_are_inside_the_package() -> None:
@@ -18,7 +18,8 @@ def test_shipped_files_are_inside_the_package() -> None:
     for path in (
         tatic.models.urdf_path("panda"),
         tatic.models.robot_file_path("panda"),
-        benchmark.ESTIMATOR_CONFIG,
+        ESTIMATOR_CONFIG,
+        pkg / "sim" / "configs" / "profiles" / "v2.toml",
         pkg / "sim" / "configs" / "dataset.toml",
         pkg / "models" / "intent" / "tcn.safetensors",
         pkg / "models" / "intent" / "tcn.json",

@@ -29,7 +29,9 @@ def test_partial_user_file_overrides_one_key(tmp_path: Path) -> None:
     ("[dataset]\nidtrajectories = 3\n", "unknown key 'dataset.idtrajectories'"),
     ("[robot]\nstiffness = [1.0]\n", "must have 7"),
     ("[dataset]\nsplit = [0.5, 0.5, 0.5]\n", "sum"),
-    ("[human.guide]\ndirection = 'x'\n", "lateral, escape, goal or oppose"),
+    ("[human.guide]\ndirection = 'x'\n", "lateral, guide, escape, goal or oppose"),
+    ("[context]\nfar_committed = [1.0, 0.0, 0.0, 0.0, 0.0]\n", "at least 3 operators"),
+    ("[context]\nnear_committed = [0.3, 0.3, 0.2, 0.1, 0.1]\n", "Switch needs an undecided"),
     ("[dataset\n", "not valid TOML"),
 ])
 def test_config_errors_are_one_clear_line(tmp_path: Path, text: str, needle: str) -> None:
@@ -61,31 +63,53 @@ def test_bad_shard_specs(text: str) -> None:
         dataset.parse_shard(text)
 
 
-def test_default_plan_sizes_split_and_balance() -> None:
+def test_default_plan_sizes_split_and_parts() -> None:
     cfg = GeneratorConfig()
     specs, parts = dataset.plan_split(cfg, "id")
     assert len(specs) == 500 and len({s.trajectory for s in specs}) == 100
     assert [len(parts[k]) for k in ("train", "val", "test")] == [70, 15, 15]
     assert sorted(parts["train"] + parts["val"] + parts["test"]) == list(range(100))
-    assert Counter(s.operator for s in specs) == {op: 100 for op in OPERATORS}
     for split, nt in (("ood", 50), ("persons", 50)):
         other, oparts = dataset.plan_split(cfg, split)
         assert len(other) == 5 * nt and oparts["test"] == list(range(nt))
-        assert Counter(s.operator for s in other) == {op: nt for op in OPERATORS}
 
 
-@pytest.mark.parametrize("split", ["id", "ood", "persons"])
-def test_switch_only_at_ambiguous_states_with_balanced_targets(split: str) -> None:
-    cfg = GeneratorConfig()
-    kinds = dataset.trajectory_kinds(cfg, split)
-    specs, _ = dataset.plan_split(cfg, split)
+def test_v2_profile_keeps_v2s_exact_operator_balance() -> None:
+    cfg = load_config("v2")
+    assert not cfg.context.enabled and cfg.human.guide.direction == "lateral"
+    specs, _ = dataset.plan_split(cfg, "id")
+    assert Counter(s.operator for s in specs) == {op: 100 for op in OPERATORS}
+    kinds = dataset.trajectory_kinds(cfg, "id")
     sw = [s for s in specs if s.operator == "switch"]
     assert all(kinds[s.trajectory] == "ambiguous" for s in sw)
     assert Counter(s.target for s in sw) == {0: len(sw) // 2, 1: len(sw) // 2}
-    # Every other operator also happens where the planner is ambiguous.
-    amb_ops = {s.operator for s in specs if kinds[s.trajectory] == "ambiguous"}
-    assert amb_ops == set(OPERATORS)
+
+
+@pytest.mark.parametrize("split", ["id", "ood", "persons"])
+def test_v3_draws_the_context_first_and_the_operator_from_its_table(split: str) -> None:
+    cfg = GeneratorConfig()
+    kinds = dataset.trajectory_kinds(cfg, split)
+    specs, _ = dataset.plan_split(cfg, split)
+    # A Switch only where the planner is undecided, a Yield only near O_hw; each operator
+    # occurs (about a fifth each in expectation), every state holds at least 3 operators.
+    assert all(kinds[s.trajectory] == "ambiguous" for s in specs if s.operator == "switch")
+    assert all(s.near == 1 for s in specs if s.operator == "yield")
+    assert all(s.target in (0, 1) for s in specs if s.operator == "switch")
     assert all(s.target == -1 for s in specs if s.operator != "switch")
+    counts = Counter(s.operator for s in specs)
+    assert set(counts) == set(OPERATORS) and min(counts.values()) >= 0.1 * len(specs)
+    states: dict[tuple[int, bool], set[str]] = {}
+    for s in specs:
+        states.setdefault((s.near, kinds[s.trajectory] == "ambiguous"), set()).add(s.operator)
+    assert len(states) == 4 and all(len(v) >= 3 for v in states.values())
+
+
+def test_context_table_rows_are_normalised_and_late_reweighted() -> None:
+    c = GeneratorConfig().context
+    early, late = c.row(True, True, False), c.row(True, True, True)
+    assert abs(sum(early) - 1) < 1e-12 and abs(sum(late) - 1) < 1e-12
+    stop = OPERATORS.index("stop")
+    assert late[stop] > early[stop]  # late_weight 1.2 on Stop
 
 
 def test_evaluate_rejects_a_negative_max(capsys: pytest.CaptureFixture[str]) -> None:

@@ -209,8 +209,8 @@ class TraitConfig:
     tremor_amp: Range = (0.02, 0.07)  # relative to the force
     tremor_hz: Range = (7.0, 11.0)
     jitter_amp: Range = (0.04, 0.12)  # relative slow wander of the magnitude
-    dir_jitter_deg: Range = (3.0, 10.0)  # slow wander of the direction
-    aim_error_deg: Range = (8.0, 18.0)  # fixed per-episode error of the applied direction
+    dir_jitter_deg: Range = (2.0, 7.0)  # slow wander of the direction
+    aim_error_deg: Range = (5.0, 12.0)  # fixed per-episode error of the applied direction
     vertical_bias_std: float = 0.15  # habit of pushing slightly down or up
     link_concentration: float = 0.9  # Dirichlet concentration of link preferences
     tap_count: tuple[int, int] = (2, 3)  # taps to resume after a Stop hold
@@ -256,18 +256,21 @@ class HumanConfig:
     surface_spread_deg: float = 30.0  # where on a primitive the hand lands vs. straight on
     traits: TraitConfig = field(default_factory=TraitConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
-    guide: OperatorProfile = _op(direction="lateral", near_hw=0.3, toward_goal=0.1,
-                                 azimuth_deg=(20.0, 130.0))
-    yield_: OperatorProfile = _op(direction="escape", near_hw=1.0, cone_deg=20.0)
+    # v3's per-operator table (the v2 table is the profile configs/profiles/v2.toml).
+    guide: OperatorProfile = _op(direction="guide", near_hw=0.3, toward_goal=0.1,
+                                 azimuth_deg=(20.0, 130.0), elevation_deg=(-25.0, 40.0),
+                                 max_goal_cos=0.35, max_escape_cos=-0.05)
+    yield_: OperatorProfile = _op(direction="escape", near_hw=1.0, cone_deg=15.0,
+                                  min_escape=0.4, escape_blend=(0.1, 0.5), escape_3d=True)
     slow: OperatorProfile = _op(direction="oppose", force=(6.0, 17.0), duration=(0.9, 1.98),
-                                rise=(0.18, 0.60), release=(0.15, 0.45), near_hw=0.3,
+                                rise=(0.16, 0.55), release=(0.15, 0.45), near_hw=0.3,
                                 cone_deg=18.0, link_bias=(1.0, 1.0, 1.2, 1.2, 1.2))
     stop: OperatorProfile = _op(direction="oppose", force=(11.0, 28.0), duration=(0.53, 1.5),
-                                rise=(0.06, 0.34), release=(0.06, 0.30), near_hw=0.45,
+                                rise=(0.05, 0.27), release=(0.06, 0.30), near_hw=0.45,
                                 cone_deg=18.0, onset=(0.08, 0.6),
                                 link_bias=(0.8, 0.8, 1.2, 1.3, 1.4))
     switch: OperatorProfile = _op(direction="goal", near_hw=0.3, cone_deg=0.0,
-                                  forward_drop=(0.2, 0.6))
+                                  forward_drop=(0.2, 0.6), elevation_deg=(-15.0, 30.0))
 
     def validate(self, where: str) -> None:
         if not self.links or any(not 1 <= k <= 7 for k in self.links):
