@@ -63,3 +63,32 @@ def test_segmenter_bridges_short_gaps_and_releases_after_quiet_steps() -> None:
     seg = ContactSegmenter(2)
     assert [seg.step(x) for x in (False, True, False, True, False, False, False)] == \
         ["idle", "onset", "active", "active", "active", "release", "idle"]
+
+
+def test_revise_rule_moves_a_slow_to_a_stop_with_hysteresis():
+    from tatic.intent.decision import ReviseParams, ReviseRule
+
+    ops = ("guide", "yield", "slow", "stop", "switch")
+    r = ReviseRule(ReviseParams(threshold=0.75, margin=0.3, steps=5), ops, 2, _p(2, 0.8))
+    # A brief excursion toward Stop (3 steps) is not enough ...
+    assert [r.step(_p(3, 0.95)) for _ in range(3)] == [None] * 3
+    assert [r.step(_p(2, 0.9)) for _ in range(6)] == [None] * 6
+    # ... a sustained one is: once p_bar clears threshold and margin, 5 steps in a row.
+    got = [r.step(_p(3, 0.95)) for _ in range(12)]
+    k = next(i for i, v in enumerate(got) if v is not None)
+    assert got[k] == 3 and all(v is None for v in got[k + 1:])
+    assert r.current == 3 and r.revisions == 1
+
+
+def test_revise_rule_never_leaves_a_stop_or_a_switch_and_respects_its_budget():
+    from tatic.intent.decision import ReviseParams, ReviseRule
+
+    ops = ("guide", "yield", "slow", "stop", "switch")
+    for final in (3, 4):
+        r = ReviseRule(ReviseParams(steps=2), ops, final, _p(final, 0.8))
+        assert all(r.step(_p(0, 0.99)) is None for _ in range(30))
+    r = ReviseRule(ReviseParams(steps=2, max_revisions=1), ops, 0, _p(0, 0.8))
+    assert any(r.step(_p(1, 0.99)) == 1 for _ in range(10))
+    assert all(r.step(_p(2, 0.99)) is None for _ in range(30))  # budget spent
+    off = ReviseRule(ReviseParams(enabled=False, steps=1), ops, 0, _p(0, 0.8))
+    assert all(off.step(_p(1, 0.99)) is None for _ in range(10))

@@ -115,6 +115,16 @@ class MotionAdapter:
             return Effect([], {"speed_scale": round(a, 6)}, abs(a - old) > 0.01)
         return Effect([], {}, False)
 
+    def revoke(self, op: str) -> None:
+        """A decision is being revised away from `op`: what it would go on doing stops (a
+        Guide's increments, a Slow's scaling, which ramps back to nominal). What is already
+        executed stays, and a Yield's inflated zone is kept: a revision never removes a
+        safety margin."""
+        if op == "guide":
+            self.guide = None
+        elif op == "slow":
+            self.slow.set_target(1.0)
+
     def release(self) -> None:
         self.guide = None
 

@@ -11,6 +11,7 @@ from tatic.adapt.config import AdaptConfig
 from tatic.adapt.stop import TapConfig
 from tatic.daemon.net import Security, TlsConfig, check_endpoint
 from tatic.errors import TaticError
+from tatic.intent.decision import ReviseParams
 from tatic.planner import PlannerParams
 from tatic.ros2.config import Ros2Config
 
@@ -92,6 +93,7 @@ class DaemonConfig:
     adapt: AdaptConfig = field(default_factory=AdaptConfig)
     tap: TapConfig = field(default_factory=TapConfig)
     rule: RuleConfig = field(default_factory=RuleConfig)
+    revise: ReviseParams = field(default_factory=ReviseParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
     ros2: Ros2Config = field(default_factory=Ros2Config)
 

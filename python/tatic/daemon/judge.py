@@ -110,6 +110,11 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
             res["phase"] = ev["phase"]
             res["latency_s"] = float(ev["stamp"]) - t_on
             res["correct"] = ev["phase"] == "commit" and ev["operator"] == op
+            # Scored on the commit; the decision the push ended with is reported beside it.
+            revs = [e for e in events if e["phase"] == "revise"
+                    and e.get("onset_stamp") == ev.get("onset_stamp")]
+            res["final"] = revs[-1]["operator"] if revs else ev["operator"]
+            res["revised"] = bool(revs)
         det = res["detail"]
         if res["correct"]:
             tc = float(ev["stamp"])
@@ -195,6 +200,13 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
         "corrections": out,
         "success_rate": (sum(r["success"] for r in out) / n) if n else None,
         "commit_accuracy": (sum(r["correct"] for r in out) / n) if n else None,
+        "final_accuracy": (sum(r.get("final") == r["intended"] for r in out) / n) if n else None,
+        "revisions": {
+            "n": sum(bool(r.get("revised")) for r in out),
+            "fixed": sum(bool(r.get("revised")) and not r["correct"]
+                         and r.get("final") == r["intended"] for r in out),
+            "broke": sum(bool(r.get("revised")) and r["correct"]
+                         and r.get("final") != r["intended"] for r in out)},
         "onset_to_commit_ms": None if not lat else {
             "p50": round(1e3 * float(np.percentile(lat, 50)), 1),
             "p95": round(1e3 * float(np.percentile(lat, 95)), 1), "n": len(lat)},

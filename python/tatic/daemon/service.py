@@ -40,7 +40,14 @@ from tatic.daemon.net import open_session
 from tatic.errors import TaticError
 from tatic.features.estimated import SemanticSampler, default_estimator_config, default_robot
 from tatic.features.online import OnlineFeatures, SemanticInput
-from tatic.intent.decision import COMMIT, ONSET, RELEASE, CommitRule, ContactSegmenter
+from tatic.intent.decision import (
+    COMMIT,
+    ONSET,
+    RELEASE,
+    CommitRule,
+    ContactSegmenter,
+    ReviseRule,
+)
 from tatic.planner import Task
 from tatic.taxonomy import OPERATORS, SWITCH
 
@@ -63,6 +70,7 @@ class Counters:
     late: int = 0  # processed more than one semantic step after arrival
     semantic_steps: int = 0
     commits: int = 0
+    revisions: int = 0
     uncertain: int = 0
     resumes: int = 0
     stale_holds: int = 0
@@ -80,6 +88,8 @@ class Episode:
     steps: int = 0
     params: dict[str, Any] = field(default_factory=dict)
     contact: dict[str, Any] | None = None
+    revise: ReviseRule | None = None  # after the commit: may the decision still change?
+    decision_seq: int = -1  # seq of the intent event the robot acts on now
 
 
 def _pct(v: deque[float], q: float) -> float | None:
@@ -679,10 +689,15 @@ class Daemon:
                 if d is not None:
                     self._decide(d, out, fs, rec, ep, contact, lat)
             elif ep.operator is not None and inp.contact:
-                # Updates only while the push lasts: once released, the episode's tail
-                # (release_steps) carries no new intent.
-                eff = self.adapter.update(ep.operator, out, fs.E, sigma)
-                if eff.acted:
+                # Updates (and revisions) only while the push lasts: once released, the
+                # episode's tail (release_steps) carries no new intent.
+                r = ep.revise.step(out.probs) if ep.revise is not None and out.valid else None
+                if r is not None:
+                    self._revise(r, out, fs, rec, ep, contact, lat)
+                    eff = None
+                else:
+                    eff = self.adapter.update(ep.operator, out, fs.E, sigma)
+                if eff is not None and eff.acted:
                     for cmd in eff.commands:
                         self.send(cmd)
                     self.emit("update", ep.operator, out.probs, eff.params, contact, fs.q, lat,
@@ -709,15 +724,29 @@ class Daemon:
             self.emit("uncertain", op, d.probs, {}, contact, fs.q, lat,
                       onset_stamp=ep.onset_stamp, acted=False)
             return
+        eff = self._act(d.operator, out, fs, rec)
+        self.c.commits += 1
+        ep.operator = op
+        ep.params = eff.params
+        self.commit_ms.append(1e3 * (time.monotonic() - ep.onset_wall))
+        self.emit("commit", op, d.probs, eff.params, contact, fs.q, lat,
+                  onset_stamp=ep.onset_stamp, acted=eff.acted, note=eff.note,
+                  segment=self.mission.segment if self.mission else None)
+        ep.decision_seq = self.intent_seq - 1  # the event just emitted
+        ep.revise = ReviseRule(self.cfg.revise, OPERATORS, d.operator, d.probs)
+
+    def _act(self, k: int, out: Any, fs: Any, rec: Any) -> Any:
+        """Adapt the motion to operator k (a commit or a revision): the adapter's effect,
+        with a Switch's replan; its commands are sent."""
         m = self.mission
         assert m is not None
         ctx = m.context()
         sigma = float(rec["sigma"])
-        eff = self.adapter.commit(op, out, fs.E, sigma, float(rec["stamp"]),
+        eff = self.adapter.commit(OPERATORS[k], out, fs.E, sigma, float(rec["stamp"]),
                                   ctx.hw_centre, ctx.hw_radius, ctx.admissible)
-        if d.operator == SWITCH and eff.acted:
-            k = int(eff.params["target"])
-            path = m.switch(k, np.asarray(rec["x_ref"], float), float(rec["stamp"]))
+        if k == SWITCH and eff.acted:
+            path = m.switch(int(eff.params["target"]), np.asarray(rec["x_ref"], float),
+                            float(rec["stamp"]))
             if path is None:
                 eff.acted = False
                 eff.note = "the planner was already committed"
@@ -725,10 +754,19 @@ class Daemon:
                 eff.commands = self.adapter.new_path(path, 1.0)
         for cmd in eff.commands:
             self.send(cmd)
-        self.c.commits += 1
-        ep.operator = op
+        return eff
+
+    def _revise(self, k: int, out: Any, fs: Any, rec: Any, ep: Episode,
+                contact: dict[str, Any], lat: float) -> None:
+        """The push says something else than what was committed (ReviseRule): the robot
+        follows the latest decision (a Stop hold is never lifted this way)."""
+        assert ep.operator is not None and ep.revise is not None
+        self.adapter.revoke(ep.operator)
+        eff = self._act(k, out, fs, rec)
+        self.c.revisions += 1
+        ep.operator = OPERATORS[k]
         ep.params = eff.params
-        self.commit_ms.append(1e3 * (time.monotonic() - ep.onset_wall))
-        self.emit("commit", op, d.probs, eff.params, contact, fs.q, lat,
-                  onset_stamp=ep.onset_stamp, acted=eff.acted, note=eff.note,
-                  segment=m.segment)
+        self.emit("revise", ep.operator, ep.revise.p_bar, eff.params, contact, fs.q, lat,
+                  onset_stamp=ep.onset_stamp, revises=ep.decision_seq, acted=eff.acted,
+                  note=eff.note, segment=self.mission.segment if self.mission else None)
+        ep.decision_seq = self.intent_seq - 1

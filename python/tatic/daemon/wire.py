@@ -45,7 +45,7 @@ INTENT_SCHEMA = "tatic.intent/1"
 CONTACT_SCHEMA = "tatic.contact/1"
 STATUS_SCHEMA = "tatic.status/1"
 COMMAND_KINDS = ("path", "speed", "hold", "resume", "heartbeat")
-PHASES = ("commit", "update", "release", "uncertain", "resume")
+PHASES = ("commit", "revise", "update", "release", "uncertain", "resume")
 
 FLAG_HOLD = 1
 FLAG_WATCHDOG = 2

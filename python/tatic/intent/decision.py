@@ -22,8 +22,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from tatic.features.segment import ONSET, RELEASE, ContactSegmenter, segments
 
-__all__ = ["COMMIT", "ONSET", "RELEASE", "UNCERTAIN", "CommitRule", "ContactSegmenter",
-           "Decision", "DecisionParams", "segments"]
+__all__ = ["COMMIT", "FINAL_OPERATORS", "ONSET", "RELEASE", "UNCERTAIN", "CommitRule",
+           "ContactSegmenter", "Decision", "DecisionParams", "ReviseParams", "ReviseRule",
+           "segments"]
 
 COMMIT = "commit"
 UNCERTAIN = "uncertain"
@@ -85,4 +86,60 @@ class CommitRule:
             self.decision = Decision(UNCERTAIN, int(self._bar.argmax()),
                                      float(self._bar.max()), self._n, self._bar.copy())
             return self.decision
+        return None
+
+
+@dataclass(frozen=True)
+class ReviseParams:
+    """When a committed decision may change while the same push lasts (DESIGN: `revise`)."""
+
+    enabled: bool = True
+    threshold: float = 0.75  # the new operator's smoothed posterior must reach this ...
+    margin: float = 0.3  # ... and exceed the committed operator's by this much ...
+    steps: int = 5  # ... for this many consecutive semantic steps (100 ms at 50 Hz)
+    smoothing: float = 0.5  # EMA gain per step, as the commit rule's
+    max_revisions: int = 1  # per contact episode
+
+
+# A Stop is never revised away (its hold ends only with the resume gesture), nor a Switch (the
+# planner has already replanned to the new goal).
+FINAL_OPERATORS = ("stop", "switch")
+
+
+class ReviseRule:
+    """Per contact episode, after its commit: a hysteresis on the posterior.
+
+    p_bar follows the posterior with the commit rule's EMA from the commit on; the decision
+    moves to operator o when p_bar[o] >= threshold and p_bar[o] - p_bar[current] >= margin
+    for `steps` consecutive steps, at most `max_revisions` times, never away from a final
+    operator (FINAL_OPERATORS). For example a Slow becomes a Stop when the person pushes on,
+    firmer, against an arm that has slowed.
+    """
+
+    def __init__(self, params: ReviseParams, operators: tuple[str, ...], current: int,
+                 probs: ArrayLike) -> None:
+        self.p = params
+        self.ops = operators
+        self.current = int(current)
+        self.p_bar = np.asarray(probs, float).copy()
+        self.run = 0
+        self.revisions = 0
+        self._cand = -1
+
+    def step(self, probs: ArrayLike) -> int | None:
+        """The operator to revise to at this step, or None."""
+        p = self.p
+        self.p_bar += p.smoothing * (np.asarray(probs, float) - self.p_bar)
+        if (not p.enabled or self.revisions >= p.max_revisions
+                or self.ops[self.current] in FINAL_OPERATORS):
+            return None
+        k = int(np.argmax(self.p_bar))
+        ok = (k != self.current and self.p_bar[k] >= p.threshold
+              and self.p_bar[k] - self.p_bar[self.current] >= p.margin)
+        self.run = self.run + 1 if ok and k == self._cand else int(ok)
+        self._cand = k if ok else -1
+        if self.run >= p.steps:
+            self.current, self.run, self._cand = k, 0, -1
+            self.revisions += 1
+            return k
         return None

@@ -1,0 +1,81 @@
+"""A decision may change while the push lasts: the real daemon (estimator, rule engine,
+commit and revise rules, adaptation) on a synthetic push that starts as a Slow and firms up
+into a Stop. The revision is its own intent event (phase `revise`, `revises` = the commit's
+seq) and the robot follows it (a hold)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tatic.daemon
+from tatic.daemon import wire
+from tatic.daemon.config import load_config
+from tatic.daemon.service import FLAG_LOCKSTEP, Daemon
+from tatic.planner import Task
+from tatic.sim.robot.scenario import load_scenario
+
+Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+SCHEMA = json.loads((Path(tatic.daemon.__file__).parent / "schemas" / "intent.schema.json")
+                    .read_text())
+
+
+def _stream(robot, phases: list[tuple[int, float]]) -> list[bytes]:
+    """Lockstep state of an arm at rest; a push on link 6 against the canonical forward axis
+    with the magnitude of each (semantic steps, N) phase in turn."""
+    tau0 = robot.gravity_torque(Q0)
+    jt = robot.point_jacobian(Q0, 5, [0.0, 0.0, 0.0]).T
+    mags = [m for n, m in phases for _ in range(n)]
+    out = []
+    for k, mag in enumerate(mags):
+        rec = wire.empty_states(20)
+        rec["seq"] = 20 * k + np.arange(20)
+        rec["stamp"] = 1e-3 * rec["seq"]
+        rec["flags"] = FLAG_LOCKSTEP
+        rec["q"] = Q0
+        rec["tau"] = tau0 - jt @ np.array([-mag, 0.0, 0.0])  # M qdd + h = tau + J^T f
+        rec["x_ref"] = [0.3, -0.4, 0.15]
+        rec["quat_ee"] = [0.0, 1.0, 0.0, 0.0]
+        out.append(wire.encode_state(rec))
+    return out
+
+
+def _run(revise: bool) -> tuple[list[dict], list[dict]]:
+    import tatic_core as tc
+    from tatic import models
+
+    d = Daemon(load_config(None, {"service": {"engine": "rule"},
+                                  "revise": {"enabled": revise}}))
+    d.task = Task.from_json(load_scenario().task_message())
+    sent: list[dict] = []
+    events: list[dict] = []
+    d.send = lambda body: sent.append(dict(body))
+    emit = d.emit
+    d.emit = lambda *a, **k: events.append(emit(*a, **k))
+    robot = tc.Robot.from_urdf(models.urdf_path("panda"))
+    for p in _stream(robot, [(50, 0.0), (25, 12.0), (25, 26.0), (50, 0.0)]):
+        d._message(0.0, p)
+    return events, sent
+
+
+def test_a_slow_that_firms_up_is_revised_to_a_stop_and_the_robot_holds():
+    events, sent = _run(revise=True)
+    phases = [(e["phase"], e["operator"]) for e in events]
+    assert phases[0] == ("commit", "slow"), phases
+    rev = [e for e in events if e["phase"] == "revise"]
+    assert len(rev) == 1 and rev[0]["operator"] == "stop"
+    assert rev[0]["revises"] == events[0]["seq"] and rev[0]["seq"] > events[0]["seq"]
+    assert rev[0]["onset_stamp"] == events[0]["onset_stamp"]
+    jsonschema = pytest.importorskip("jsonschema")
+    for e in events:
+        jsonschema.validate(json.loads(wire.dumps(e)), SCHEMA)
+    assert any(c["kind"] == "hold" for c in sent)  # the robot acts on the latest decision
+
+
+def test_without_revisions_the_commit_stands():
+    events, sent = _run(revise=False)
+    assert [e["phase"] for e in events if e["phase"] in ("commit", "revise")] == ["commit"]
+    assert not any(c["kind"] == "hold" for c in sent)
