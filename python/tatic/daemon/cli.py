@@ -60,6 +60,9 @@ def run_daemon(args: argparse.Namespace) -> int:
     print(f"tatic daemon: {d.prefix} on {', '.join(cfg.network.listen + cfg.network.connect)}"
           f", engine {st['model_id']}" + (f" (degraded: {'; '.join(st['degraded'])})"
                                           if st["degraded"] else ""), flush=True)
+    if d.ros2 is not None:
+        print(f"tatic daemon: ROS 2 topics under {d.ros2.node.info.namespace} (domain "
+              f"{cfg.ros2.domain_id}, {cfg.ros2.distro}) via rmw_zenoh's formats", flush=True)
     # The main thread supervises the worker and timer threads: a failure holds the robot
     # and exits EXIT_FAILED, so that a supervisor restarts the service.
     code = d.supervise(done)
