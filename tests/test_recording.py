@@ -81,8 +81,9 @@ def test_replay_reproduces_the_recorded_intent_stream(short_run) -> None:
     assert [e["phase"] for e in r.replayed] == [e["phase"] for e in r.recorded]
     # Equal apart from the wall clock: every field, to the bit, including floats.
     for a, b in zip(r.recorded, r.replayed, strict=True):
-        a.pop("latency_ms")
-        b.pop("latency_ms")
+        for k in ("latency_ms", "stream"):
+            a.pop(k)
+            b.pop(k)
         assert a == b
 
 
@@ -94,8 +95,8 @@ def test_replay_detects_a_different_config(short_run, tmp_path) -> None:
 
 
 def test_compare_ignores_only_wall_clock_fields() -> None:
-    a = [{"seq": 0, "stamp": 1.0, "latency_ms": 1.0, "confidence": 0.9}]
-    assert compare(a, [dict(a[0], latency_ms=7.0)]) == []
+    a = [{"seq": 0, "stamp": 1.0, "latency_ms": 1.0, "confidence": 0.9, "stream": "ab"}]
+    assert compare(a, [dict(a[0], latency_ms=7.0, stream="cd")]) == []
     assert compare(a, [dict(a[0], confidence=0.9000000001)])
     assert compare(a, a + a)
 
@@ -217,8 +218,9 @@ def test_daemon_ros2_topics_of_a_replayed_demo(short_run) -> None:
                       for b in by[ns + "intent"]]
         assert len(ros_events) == len(events)
         for a, b in zip(events, ros_events, strict=True):
-            a.pop("latency_ms")
-            b.pop("latency_ms")
+            for k in ("latency_ms", "stream"):
+                a.pop(k)
+                b.pop(k)
             assert a == b
         wrenches = [messages.decode(b, messages.WRENCH_STAMPED) for b in by[ns + "contact/wrench"]]
         assert len(wrenches) == len(contacts)

@@ -40,7 +40,7 @@ def run_replay(args: argparse.Namespace) -> int:
         with open(args.events, "w") as fh:
             for ev in r.replayed:
                 fh.write(json.dumps(ev, separators=(",", ":")) + "\n")
-    verdict = "identical to the recording (apart from latency_ms)" if r.identical else \
+    verdict = "identical to the recording (apart from latency_ms, stream)" if r.identical else \
         f"DIFFERENT from the recording: {len(r.mismatches)} difference(s)"
     print(f"tatic replay: {r.states} state messages, engine {r.model_id}, "
           f"{len(r.replayed)} intent events replayed, {verdict}; "

@@ -4,10 +4,10 @@ The recorded `{prefix}/state` messages (raw tatic.state/1) and `{prefix}/task` m
 fed, in arrival order, through `Daemon.feed_state` / `Daemon.feed_task`: the very code the
 running daemon executes per message, minus the Zenoh queue and the timer thread. For the same
 model and config the intent stream comes out identical to the recorded one, apart from the
-wall-clock field `latency_ms`. That holds when the recorded daemon saw every state message in
-that order, which is the case for lockstep robots (the simulator's default). A realtime
-recording with queue drops or stale holds (timer-driven) replays what the daemon should have
-seen, so it can differ there; `compare` says where.
+wall-clock field `latency_ms` and the per-start `stream` id. That holds when the recorded
+daemon saw every state message in that order, which is the case for lockstep robots (the
+simulator's default). A realtime recording with queue drops or stale holds (timer-driven)
+replays what the daemon should have seen, so it can differ there; `compare` says where.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from typing import Any
 from tatic.errors import TaticError
 from tatic.record.mcap_file import RAW_STATE_ENCODING, read, read_metadata
 
-WALL_CLOCK_FIELDS = ("latency_ms",)
+# latency_ms is wall-clock time; stream is drawn afresh at every daemon start.
+WALL_CLOCK_FIELDS = ("latency_ms", "stream")
 
 
 @dataclass
