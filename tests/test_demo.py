@@ -70,11 +70,13 @@ def test_the_loop_adapts_what_the_daemon_commits(default_run):
     if per["switch"]["correct"]:
         assert per["switch"]["detail"]["uncommitted_at_onset"]
     sl = per["slow"]
+    # The Slow's wish firms up while the push lasts (update events): the robot must run at
+    # the last ratio the daemon commanded for that push.
     slow_cmd = [e["params"]["speed_scale"] for e in _events(default_run)
-                if e["phase"] == "commit" and e["operator"] == "slow"
+                if e["phase"] in ("commit", "update") and e["operator"] == "slow"
                 and sl["t_on"] - 0.3 <= e.get("onset_stamp", e["stamp"]) <= sl["t_off"] + 0.3]
     if sl["correct"]:
-        assert abs(per["slow"]["detail"]["executed_ratio"] - slow_cmd[0]) <= 0.05
+        assert abs(per["slow"]["detail"]["executed_ratio"] - slow_cmd[-1]) <= 0.05
     rate = sum(r["correct"] and r["adapted"] for r in per.values()) / 5
     assert s["success_rate"] == pytest.approx(rate)
     # The rule engine refitted on benchmark v3 reads at least 3 of the default person's 5.
