@@ -178,6 +178,10 @@ class OperatorProfile:
     elevation_deg: Range = (0.0, 0.0)  # "guide", "goal": tilt of the push out of the horizontal
     max_goal_cos: float = 0.5  # "guide", undecided planner: most cosine with a goal ray
     max_escape_cos: float = 0.1  # "guide", near O_hw: most cosine with u_esc (Eq. 16)
+    # v3: the lateral operators exclude each other by meaning: a "goal" push near O_hw keeps
+    # d . u_esc <= max_escape_cos, an "escape" push at an undecided planner keeps its
+    # horizontal cosine to both goal rays <= max_goal_cos.
+    exclusive: bool = False
 
     def validate(self, where: str) -> None:
         if self.direction not in ("lateral", "guide", "escape", "goal", "oppose"):
@@ -261,7 +265,8 @@ class HumanConfig:
                                  azimuth_deg=(20.0, 130.0), elevation_deg=(-25.0, 40.0),
                                  max_goal_cos=0.35, max_escape_cos=-0.05)
     yield_: OperatorProfile = _op(direction="escape", near_hw=1.0, cone_deg=15.0,
-                                  min_escape=0.4, escape_blend=(0.1, 0.5), escape_3d=True)
+                                  min_escape=0.4, escape_blend=(0.1, 0.5), escape_3d=True,
+                                  exclusive=True, max_goal_cos=0.35)
     slow: OperatorProfile = _op(direction="oppose", force=(6.0, 17.0), duration=(0.9, 1.98),
                                 rise=(0.16, 0.55), release=(0.15, 0.45), near_hw=0.3,
                                 cone_deg=18.0, link_bias=(1.0, 1.0, 1.2, 1.2, 1.2))
@@ -270,7 +275,8 @@ class HumanConfig:
                                 cone_deg=18.0, onset=(0.08, 0.6),
                                 link_bias=(0.8, 0.8, 1.2, 1.3, 1.4))
     switch: OperatorProfile = _op(direction="goal", near_hw=0.3, cone_deg=0.0,
-                                  forward_drop=(0.2, 0.6), elevation_deg=(-15.0, 30.0))
+                                  forward_drop=(0.2, 0.6), elevation_deg=(-15.0, 30.0),
+                                  exclusive=True, max_escape_cos=0.1)
 
     def validate(self, where: str) -> None:
         if not self.links or any(not 1 <= k <= 7 for k in self.links):
@@ -304,7 +310,7 @@ class ContextConfig:
     near_committed: tuple[float, ...] = (0.25, 0.45, 0.15, 0.15, 0.0)
     near_undecided: tuple[float, ...] = (0.15, 0.30, 0.10, 0.10, 0.35)
     late_weight: tuple[float, ...] = (0.9, 1.0, 1.0, 1.2, 1.0)
-    far_band: float = 0.12  # a "far" push keeps the contact point this far outside O_hw, m
+    far_band: float = 0.18  # a "far" push keeps the link this far outside O_hw, m
 
     def row(self, near: bool, undecided: bool, late: bool) -> tuple[float, ...]:
         r = np.asarray(getattr(self, f"{'near' if near else 'far'}_"

@@ -173,41 +173,75 @@ def intent_direction(prof: OperatorProfile, e_on: Array, centre: Array, goals: A
     if kind == "oppose":
         return rotate_random(-e_on[:, 0], prof.cone_deg, rng)
     if kind == "goal" or (kind == "lateral" and rng.uniform() < prof.toward_goal):
-        k = target if (kind == "goal" and target is not None) else int(rng.integers(2))
-        to_goal = np.asarray(goals[k], float) - centre
-        to_goal[2] = 0.0
-        # The arm already moves forward: a redirecting push mostly carries the sideways
-        # part of the goal direction.
-        to_goal -= rng.uniform(*prof.forward_drop) * (to_goal @ h1) * h1
-        d = unit(to_goal)
-        if kind == "lateral":
-            d = yaw_rotate(d, prof.toward_goal_error_deg * rng.standard_normal())
-        elif prof.elevation_deg != (0.0, 0.0):
-            # People push "that way" with some lift or press of their own.
-            el = np.deg2rad(rng.uniform(*prof.elevation_deg))
-            d = unit(np.cos(el) * d + np.sin(el) * Z)
-        return d if prof.cone_deg <= 0 else rotate_random(d, prof.cone_deg, rng)
-    if kind == "escape":
-        # Away from O_hw: sideways off the path on the far side, partly along the escape
-        # direction itself. v3 (escape_3d) measures "away" by Eq. 16's u_esc itself, out of
-        # the hemisphere; v2 by its horizontal part.
-        raw = centre - hw_centre
-        esc = unit(raw)
-        flat = unit(np.array([raw[0], raw[1], 0.0]))
-        ref_dir = esc if prof.escape_3d else flat
-        away = h2 if flat @ h2 >= 0 else -h2
-        away = yaw_rotate(away, prof.azimuth_spread_deg * rng.standard_normal())
-        b = rng.uniform(*prof.escape_blend)
-        d = rotate_random(unit(b * ref_dir + (1 - b) * away), prof.cone_deg, rng)
-        for _ in range(20):  # whatever the spread, the push does lead away from O_hw
-            got = d if prof.escape_3d else unit(np.array([d[0], d[1], 0.0]))
-            if got @ ref_dir >= prof.min_escape:
+        d = _goal_direction(prof, kind, h1, centre, goals, target, rng)
+        # v3 (exclusive): a Switch where the arm skirts O_hw does not lead away from it; that
+        # push would mean a Yield.
+        for _ in range(30 if prof.exclusive and near else 0):
+            if d @ unit(centre - hw_centre) <= prof.max_escape_cos:
                 break
-            d = unit(d + 0.25 * ref_dir)
+            d = _goal_direction(prof, kind, h1, centre, goals, target, rng)
+        return d
+    if kind == "escape":
+        d = _escape_direction(prof, h2, centre, hw_centre, rng)
+        # v3 (exclusive): a Yield while the planner is undecided does not lead toward either
+        # candidate; that push would mean a Switch.
+        for _ in range(30 if prof.exclusive and undecided else 0):
+            if max(unit(np.array([d[0], d[1], 0.0])) @ r for r in _goal_rays(goals, centre)) \
+                    <= prof.max_goal_cos:
+                break
+            d = _escape_direction(prof, h2, centre, hw_centre, rng)
         return d
     az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
     d = np.cos(az) * h1 + np.sin(az) * h2
     return rotate_random(d, prof.cone_deg, rng)
+
+
+def _goal_rays(goals: Array, centre: Array) -> list[Array]:
+    rays = []
+    for g in goals:
+        r = np.asarray(g, float) - centre
+        r[2] = 0.0
+        rays.append(unit(r))
+    return rays
+
+
+def _goal_direction(prof: OperatorProfile, kind: str, h1: Array, centre: Array, goals: Array,
+                    target: int | None, rng: np.random.Generator) -> Array:
+    k = target if (kind == "goal" and target is not None) else int(rng.integers(2))
+    to_goal = np.asarray(goals[k], float) - centre
+    to_goal[2] = 0.0
+    # The arm already moves forward: a redirecting push mostly carries the sideways part of
+    # the goal direction.
+    to_goal -= rng.uniform(*prof.forward_drop) * (to_goal @ h1) * h1
+    d = unit(to_goal)
+    if kind == "lateral":
+        d = yaw_rotate(d, prof.toward_goal_error_deg * rng.standard_normal())
+    elif prof.elevation_deg != (0.0, 0.0):
+        # People push "that way" with some lift or press of their own.
+        el = np.deg2rad(rng.uniform(*prof.elevation_deg))
+        d = unit(np.cos(el) * d + np.sin(el) * Z)
+    return d if prof.cone_deg <= 0 else rotate_random(d, prof.cone_deg, rng)
+
+
+def _escape_direction(prof: OperatorProfile, h2: Array, centre: Array, hw_centre: Array,
+                      rng: np.random.Generator) -> Array:
+    """Away from O_hw: sideways off the path on the far side, partly along the escape
+    direction itself. v3 (escape_3d) measures "away" by Eq. 16's u_esc itself, out of the
+    hemisphere; v2 by its horizontal part."""
+    raw = centre - hw_centre
+    esc = unit(raw)
+    flat = unit(np.array([raw[0], raw[1], 0.0]))
+    ref_dir = esc if prof.escape_3d else flat
+    away = h2 if flat @ h2 >= 0 else -h2
+    away = yaw_rotate(away, prof.azimuth_spread_deg * rng.standard_normal())
+    b = rng.uniform(*prof.escape_blend)
+    d = rotate_random(unit(b * ref_dir + (1 - b) * away), prof.cone_deg, rng)
+    for _ in range(20):  # whatever the spread, the push does lead away from O_hw
+        got = d if prof.escape_3d else unit(np.array([d[0], d[1], 0.0]))
+        if got @ ref_dir >= prof.min_escape:
+            break
+        d = unit(d + 0.25 * ref_dir)
+    return d
 
 
 def _guide_direction(prof: OperatorProfile, h1: Array, h2: Array, centre: Array,
@@ -217,11 +251,7 @@ def _guide_direction(prof: OperatorProfile, h1: Array, h2: Array, centre: Array,
     planner is undecided it does not lead toward either candidate goal (that would be a
     Switch), and where the arm skirts O_hw it does not lead away from it (a Yield)."""
     esc = unit(centre - hw_centre)  # u_esc (Eq. 16)
-    rays = []
-    for g in goals:
-        r = np.asarray(g, float) - centre
-        r[2] = 0.0
-        rays.append(unit(r))
+    rays = _goal_rays(goals, centre)
     d = h2
     for _ in range(60):
         az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
