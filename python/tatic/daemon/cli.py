@@ -18,7 +18,8 @@ def _daemon_args(p: argparse.ArgumentParser) -> None:
                    help="listen endpoint (repeatable; replaces the config's)")
     p.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT",
                    help="connect endpoint (repeatable; replaces the config's)")
-    p.add_argument("--robot", help="robot name: keys live under tatic/ROBOT/")
+    p.add_argument("--robot", help="robot name: keys live under tatic/ROBOT/ (the {prefix} "
+                   "above; default arm0)")
     p.add_argument("--engine", choices=("auto", "model", "rule"), help="intent engine")
     p.add_argument("--model", help="intent model file (default: the shipped one)")
     p.add_argument("--task", help="a tatic.task/1 JSON file (else it arrives on {prefix}/task)")
@@ -74,33 +75,57 @@ def run_daemon(args: argparse.Namespace) -> int:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from tatic.daemon.demo import demo
+    from tatic.daemon.demo import default_out, demo
 
-    return demo(args.scenario, args.seed, args.out, quiet=args.quiet,
+    out = args.out if args.out is not None else default_out(args.scenario, args.seed)
+    return demo(args.scenario, args.seed, out, quiet=args.quiet,
                 ignore_commands=args.ignore_commands, engine=args.engine, model=args.model)
+
+
+_DAEMON_DESC = """the tatic service: state in, intent and commands out, over Zenoh.
+
+{prefix} is the robot's key prefix, tatic/ROBOT (tatic/arm0 by default; --robot, or
+[service] prefix in the config). The daemon reads {prefix}/state and {prefix}/task,
+publishes {prefix}/intent, {prefix}/command and {prefix}/contact, answers queries on
+{prefix}/status and holds the liveliness token {prefix}/alive/daemon (docs/daemon.md)."""
+
+_DEMO_DESC = """Run `tatic daemon` and `tatic sim` as two processes on loopback: the simulated arm
+plays a scenario's corrections, the daemon reads them and adapts the arm, and the run is
+scored against what the scenario intended. Writes index.html (the report), summary.json,
+the streams (events.jsonl, contact.jsonl, demo.mcap) and the two logs to the report
+directory. Simulated data only."""
 
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("daemon", help="the tatic service: state in, intent and commands "
-                              "out, over Zenoh (loopback)")
+                              "out, over Zenoh (loopback)", description=_DAEMON_DESC,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     _daemon_args(p)
     p.set_defaults(handler=run_daemon)
     d = subparsers.add_parser("demo", help="closed loop on loopback: `tatic sim` + `tatic "
-                              "daemon` play a scenario, then a report")
+                              "daemon` play a scenario, then a report", description=_DEMO_DESC,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     d.add_argument("--scenario", help="scenario TOML (default: the shipped one)")
     d.add_argument("--seed", type=int, default=None,
                    help="the seed the scenario's person draws from (default 0)")
-    d.add_argument("--out", default="tatic-out/demo", help="report directory")
-    d.add_argument("--engine", choices=("auto", "model", "rule"), default="auto")
+    d.add_argument("--out", default=None,
+                   help="report directory (default: tatic-out/demo, or tatic-out/demo-seedS "
+                   "with --seed S, tatic-out/demo-NAME for --scenario NAME.toml, so that "
+                   "each run keeps its report)")
+    d.add_argument("--engine", choices=("auto", "model", "rule"), default="auto",
+                   help="the daemon's intent engine: model = the shipped TCN, rule = the "
+                   "rule baseline, auto (default) = the model if it loads, else the rule")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
     d.add_argument("--ignore-commands", action="store_true",
                    help="the robot ignores adaptation commands (a control run)")
-    d.add_argument("--quiet", action="store_true")
+    d.add_argument("--quiet", action="store_true",
+                   help="print only errors (not the daemon's and sim's lines, nor the summary)")
     d.set_defaults(handler=run_demo)
 
 
 def daemon_main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="tatic-daemon", description="the tatic service")
+    parser = argparse.ArgumentParser(prog="tatic-daemon", description=_DAEMON_DESC,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     _daemon_args(parser)
     args = parser.parse_args(argv)
     try:

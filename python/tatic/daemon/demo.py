@@ -64,6 +64,17 @@ def _daemon_error(log: Path, code: int) -> str:
             f"the daemon exited (code {code}); see {log}")
 
 
+def default_out(scenario: str | None, seed: int | None) -> str:
+    """The report directory of a run: each scenario and seed its own, so that a second run
+    does not overwrite the first one's report (`tatic demo` alone keeps tatic-out/demo)."""
+    name = "demo"
+    if scenario is not None:
+        name += "-" + Path(scenario).stem
+    if seed is not None and seed != 0:  # seed 0 is the default run
+        name += f"-seed{seed}"
+    return str(Path("tatic-out") / name)
+
+
 def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
          ignore_commands: bool = False, engine: str = "auto", model: str | None = None,
          sim_timeout_s: float = 400.0) -> int:
