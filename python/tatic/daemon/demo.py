@@ -64,6 +64,18 @@ def _daemon_error(log: Path, code: int) -> str:
             f"the daemon exited (code {code}); see {log}")
 
 
+def _check_scenario(scenario: str) -> None:
+    """Fail before any process starts, with the sim's one-line verdict on the scenario: the
+    simulator validates it (`tatic sim --check`), as the daemon side may not import it."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    r = subprocess.run([sys.executable, "-m", "tatic", "sim", "--check", "--scenario",
+                        scenario], capture_output=True, text=True, env=env, timeout=120)
+    if r.returncode != 0:
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        raise TaticError(lines[-1].removeprefix("tatic sim: error: ") if lines else
+                         f"scenario {scenario}: the check failed (code {r.returncode})")
+
+
 def default_out(scenario: str | None, seed: int | None) -> str:
     """The report directory of a run: each scenario and seed its own, so that a second run
     does not overwrite the first one's report (`tatic demo` alone keeps tatic-out/demo)."""
@@ -83,11 +95,7 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
 
     require("demo", "mujoco", "matplotlib")  # the sim process and the report
     if scenario is not None:
-        # Fail before any process starts; the sim validates the content (the daemon side may
-        # not import the simulator).
-        from tatic.config import load_toml
-
-        load_toml(scenario)
+        _check_scenario(scenario)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("events.jsonl", "contact.jsonl", "summary.json", "status.json", "demo.mcap"):

@@ -27,6 +27,29 @@ def load_sim_config(path: str | None, overrides: dict[str, Any]) -> Any:
     return tconfig.from_dict(SimConfig, data)
 
 
+def check_scenario(scenario: str | None, config: str | None, ov: dict[str, Any]) -> int:
+    """`tatic sim --check`: validate the scenario (and the sim config) without starting the
+    simulator; one error line with one prefix, so `tatic demo` can check before it starts
+    any process (the daemon side may not import tatic.sim)."""
+    import sys
+
+    from tatic.errors import TaticError
+    from tatic.sim.robot.scenario import load_scenario
+
+    name = scenario or "the shipped scenario"
+    try:
+        load_scenario(scenario)
+    except TaticError as exc:
+        msg = str(exc)
+        for pre in ("config: ", "scenario: "):
+            msg = msg.removeprefix(pre)
+        msg = msg.replace("config file ", "file ", 1)
+        print(f"scenario {name}: {msg}", file=sys.stderr)
+        return 2
+    load_sim_config(config, ov)
+    return 0
+
+
 def run_sim(args: argparse.Namespace) -> int:
     from tatic.sim.robot.process import RobotProcess
     from tatic.sim.robot.scenario import load_scenario
@@ -42,6 +65,8 @@ def run_sim(args: argparse.Namespace) -> int:
         ov["ignore_commands"] = True
     if args.seed is not None:
         ov["seed"] = args.seed
+    if args.check:
+        return check_scenario(args.scenario, args.config, ov)
     cfg = load_sim_config(args.config, ov)
     sc = load_scenario(args.scenario)
     proc = RobotProcess(cfg, sc, args.out, progress=not args.quiet)
@@ -72,6 +97,8 @@ def register(subparsers: Any) -> None:
                    help="run the nominal segments only (a robot that ignores tatic)")
     p.add_argument("--summary", help="write a short JSON summary (jitter, counts) here")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--check", action="store_true",
+                   help="only validate the scenario and config, then exit (0: valid)")
     p.set_defaults(handler=run_sim)
 
 

@@ -1,0 +1,74 @@
+"""`tatic demo` as a newcomer meets it: its help, where each run's report goes, and a bad
+scenario refused in one line before any process starts."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tatic.cli import _build_parser
+from tatic.daemon.demo import default_out, demo
+from tatic.errors import TaticError
+
+
+def _help(*cmd: str) -> str:
+    r = subprocess.run([sys.executable, "-m", "tatic", *cmd, "--help"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def test_demo_help_describes_every_option() -> None:
+    text = _help("demo")
+    assert "scored against what the scenario intended" in text  # the description
+    assert "tatic-out/demo" in text  # --out's default
+    for opt in ("--engine", "--quiet", "--out", "--seed", "--scenario"):
+        block = text.split(opt, 2)[-1].split("\n  -", 1)[0]
+        assert len(block.split()) > 3, f"{opt} has no help text"
+
+
+def test_daemon_help_explains_prefix() -> None:
+    text = _help("daemon")
+    assert "{prefix} is the robot's key prefix, tatic/ROBOT" in text
+
+
+def test_each_run_keeps_its_report_directory() -> None:
+    assert default_out(None, None) == "tatic-out/demo"  # README relies on it
+    assert default_out(None, 0) == "tatic-out/demo"  # seed 0 is the default run
+    outs = {default_out(None, 3), default_out(None, 4), default_out("x/my.toml", None),
+            default_out("x/my.toml", 3), default_out(None, None)}
+    assert len(outs) == 5
+    assert default_out(None, 3) == "tatic-out/demo-seed3"
+
+
+def test_the_cli_fills_the_per_seed_default() -> None:
+    args = _build_parser().parse_args(["demo", "--seed", "3"])
+    assert args.out is None  # run_demo picks default_out(scenario, seed)
+
+
+@pytest.mark.parametrize(("body", "want"), [
+    ('[[correction]]\noperator = "shove"\n', "correction[0].operator must be one of"),
+    ('[[correction]]\noperator = "slow"\nfoo = 1\n', "unknown key 'correction[0].foo'"),
+    ('[[correction]]\noperator = "switch"\n', "a Switch needs its target"),
+    ('[[correction]\n', "not valid TOML"),
+])
+def test_a_bad_scenario_fails_in_one_line_before_any_process(
+        tmp_path: Path, body: str, want: str) -> None:
+    scen = tmp_path / "bad.toml"
+    scen.write_text(body)
+    out = tmp_path / "out"
+    with pytest.raises(TaticError) as exc:
+        demo(str(scen), None, str(out), quiet=True, engine="rule")
+    msg = str(exc.value)
+    assert msg.startswith(f"scenario {scen}: ") and want in msg, msg
+    assert "\n" not in msg and "config:" not in msg and "scenario:" not in msg
+    assert not out.exists()  # nothing started, nothing written
+
+
+def test_the_shipped_scenario_checks_clean() -> None:
+    r = subprocess.run([sys.executable, "-m", "tatic", "sim", "--check"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
