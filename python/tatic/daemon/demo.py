@@ -169,7 +169,7 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
             p.join(timeout=2.0)
     (out_dir / "events.jsonl").write_bytes(b"".join(e + b"\n" for e in events))
     (out_dir / "contact.jsonl").write_bytes(b"".join(c + b"\n" for c in contacts))
-    from tatic.daemon.report import build
+    from tatic.daemon.report import build, detail_text
 
     summary = build(out_dir, {"wall_s": round(time.monotonic() - t0, 1),
                               "daemon_exit_code": code})
@@ -180,6 +180,8 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
     if degraded:
         say(f"tatic demo: the daemon ran DEGRADED: {'; '.join(degraded)}")
     for r in summary["corrections"]:
+        x = r.get("explain") or {}
+        miss = "" if x.get("miss") is None else f"  [miss from {x['miss']}: {x.get('why')}]"
         say(f"  {r['intended']:>6} -> {r['committed'] or '-':>6}  adapted={r['adapted']}  "
-            + ", ".join(f"{k}={v}" for k, v in r["detail"].items()))
+            + detail_text(r) + miss)
     return 0

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from tatic.daemon.explain import explain
 from tatic.daemon.judge import Log, judge
 from tatic.taxonomy import OPERATORS
 
@@ -72,6 +73,18 @@ def _path_figure(out: Path, sim: dict[str, Any], log: Log, res: dict[str, Any]) 
     plt.close(fig)
 
 
+def force_axis_top(f_true: np.ndarray, f_est: np.ndarray) -> float:
+    """The force axis' top: robust to a single outlier. The 99th percentile of the estimates,
+    but no more than twice the largest force the person applied (the truth is on the plot,
+    so an estimate beyond that is an outlier whatever the sample count), and never below it."""
+    true_hi = float(np.max(f_true, initial=0.0))
+    hi = true_hi
+    if f_est.size:
+        p99 = float(np.percentile(f_est, 99))
+        hi = max(hi, min(p99, 2.0 * true_hi) if true_hi > 0 else p99)
+    return max(1.15 * hi, 1.0)
+
+
 def _timeline_figure(out: Path, log: Log, contacts: list[dict[str, Any]],
                      events: list[dict[str, Any]], res: dict[str, Any]) -> None:
     import matplotlib
@@ -79,7 +92,7 @@ def _timeline_figure(out: Path, log: Log, contacts: list[dict[str, Any]],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(3, 1, figsize=(12, 7.5), sharex=True)
+    fig, ax = plt.subplots(3, 1, figsize=(13.5, 7.5), sharex=True)
     t = log.t
     if contacts:
         tc = np.array([c["stamp"] for c in contacts])
@@ -94,28 +107,42 @@ def _timeline_figure(out: Path, log: Log, contacts: list[dict[str, Any]],
                        fontsize=7, rotation=45, color=COLORS.get(e["operator"], "k"))
     ax[0].set_ylabel("operator posterior")
     ax[0].set_ylim(0, 1.15)
-    ax[0].legend(ncol=5, fontsize=8, loc="upper right")
     f_true = np.linalg.norm(log.vec("force"), axis=1)
     ax[1].plot(t, f_true, color="k", lw=1, label="applied by the person (sim truth)")
+    f_est = np.array([np.linalg.norm(c["force"]) for c in contacts]) if contacts else \
+        np.zeros(0)
+    top = force_axis_top(f_true, f_est)
     if contacts:
-        ax[1].plot(tc, [np.linalg.norm(c["force"]) for c in contacts], ".", ms=3,
-                   color="#e15759", label="estimated (tatic_core fit)")
+        keep = f_est <= top
+        ax[1].plot(tc[keep], f_est[keep], ".", ms=3, color="#e15759",
+                   label="estimated (tatic_core fit)")
+        if not keep.all():
+            # A rare outlier must not squash the pushes: clip it to the top, marked.
+            ax[1].plot(tc[~keep], np.full(int((~keep).sum()), top * 0.98), "^", ms=5,
+                       color="#e15759", mfc="none",
+                       label=f"estimate above {top:.0f} N (clipped; max {f_est.max():.0f} N)")
+    ax[1].set_ylim(0, top)
     ax[1].set_ylabel("contact force (N)")
-    ax[1].legend(fontsize=8)
     ax[2].plot(t, log.col("speed"), color="#ff7f0e", label="speed scale executed")
-    ax[2].plot(t, np.linalg.norm(log.vec("vref"), axis=1) / 0.2, color="0.4", lw=0.8,
-               label="|v_ref| / 0.2 m/s")
+    v_rel = np.linalg.norm(log.vec("vref"), axis=1) / 0.2
+    ax[2].plot(t, v_rel, color="0.4", lw=0.8, label="|v_ref| / 0.2 m/s")
     hold = log.col("hold") > 0.5
-    ax[2].fill_between(t, 0, 1.1, where=hold, color="#d62728", alpha=0.15, label="hold")
+    speed_top = max(1.1, 1.05 * float(np.max(v_rel, initial=0.0)),
+                    1.05 * float(np.max(log.col("speed"), initial=0.0)))
+    if hold.any():  # no legend entry for a hold that never happened
+        ax[2].fill_between(t, 0, speed_top, where=hold, color="#d62728", alpha=0.15,
+                           label="hold")
     for r in res["corrections"]:
         if r["t_on"] is None:
             continue
         for a in ax:
             a.axvspan(r["t_on"], r["t_off"], color=COLORS[r["intended"]], alpha=0.08)
     ax[2].set_ylabel("speed")
-    ax[2].set_ylim(0, 1.5)
+    ax[2].set_ylim(0, speed_top)
     ax[2].set_xlabel("time (s, robot clock)")
-    ax[2].legend(fontsize=8, loc="lower right")
+    # Legends outside the axes, so that the commit labels above the posteriors stay visible.
+    for a in ax:
+        a.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0)
     fig.suptitle("Posteriors, contact force and speed (shaded: scripted pushes; simulated)",
                  fontsize=11)
     fig.tight_layout()
@@ -133,12 +160,16 @@ def build(out_dir: str | Path, extra: dict[str, Any] | None = None) -> dict[str,
     status = json.loads((out / "status.json").read_text()) if (out / "status.json").is_file() \
         else {}
     res = judge(sim, log, events)
+    why = explain(sim, log, events, contacts, res)
+    for r in res["corrections"]:
+        r["explain"] = why.get(r["index"])
     summary: dict[str, Any] = {
         "schema": "tatic.demo-summary/1",
         "data": "simulated (MuJoCo arm, simulated person); not a hardware result",
         "scenario": sim["scenario"], "model_id": status.get("model_id"),
         "ignore_commands": sim["ignore_commands"],
         "success_rate": res["success_rate"], "commit_accuracy": res["commit_accuracy"],
+        "final_accuracy": res["final_accuracy"], "revisions": res["revisions"],
         "onset_to_commit_ms": res["onset_to_commit_ms"],
         "false_resumes": res["false_resumes"],
         "recovery_taps": res["recoveries"],
@@ -158,46 +189,107 @@ def build(out_dir: str | Path, extra: dict[str, Any] | None = None) -> dict[str,
         figs = True
     except ImportError:
         figs = False
-    md = _markdown(summary)
-    (out / "summary.md").write_text(md)
-    (out / "index.html").write_text(_html(summary, md, figs))
+    (out / "summary.md").write_text(_markdown(summary))
+    (out / "index.html").write_text(_html(summary, figs))
     return summary
+
+
+def _committed(r: dict[str, Any]) -> str:
+    txt = r["committed"] or "-"
+    if r["phase"] not in (None, "commit"):
+        txt += f" ({r['phase']})"
+    return txt
+
+
+def _final(r: dict[str, Any]) -> str:
+    if r.get("final") is None:
+        return "-"
+    return r["final"] + (" (revised)" if r.get("revised") else "")
+
+
+def detail_text(r: dict[str, Any]) -> str:
+    """The judge's measurements; where it measured nothing, say why (never an empty cell)."""
+    if r["detail"]:
+        return ", ".join(f"{k}={v}" for k, v in r["detail"].items())
+    if r["t_on"] is None:
+        return "not performed (the run ended first)"
+    if r["committed"] is None:
+        return "no decision during the push: adaptation not judged"
+    if r["phase"] == "uncertain":
+        return f"abstained (best guess {r['committed']}): adaptation not judged"
+    return f"committed {r['committed']}, not {r['intended']}: adaptation not judged"
+
+
+def _read(r: dict[str, Any]) -> str:
+    x = (r.get("explain") or {}).get("read")
+    if not x:
+        return "-"
+    post = " ".join(f"{k} {v:.2f}" for k, v in x["posterior"].items())
+    cos = "" if x["force_cos"] is None else f", cos {x['force_cos']:.2f}"
+    link = x["link"] or "-"
+    if x["link_true"] and x["link"] != x["link_true"]:
+        link += f" (pushed {x['link_true']})"
+    return (f"posterior {post}; force {x['force_est_n']:.1f} N (applied "
+            f"{x['force_true_n']:.1f} N{cos}); link {link}; query {x['query']}")
+
+
+def _rate(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"
+
+
+def _lines(s: dict[str, Any]) -> list[str]:
+    """The latency and load lines, shared by summary.md and index.html."""
+    d = s["daemon"]
+    step = d.get("step_ms") or {}
+    c = d.get("counters") or {}
+    oc = s["onset_to_commit_ms"] or {}
+    return [f"contact onset (person's first force) to commit, robot clock: p50 "
+            f"{oc.get('p50')} ms, p95 {oc.get('p95')} ms",
+            f"daemon per-semantic-step processing (wall): p50 {_f(step.get('p50'))} ms, "
+            f"p95 {_f(step.get('p95'))} ms, p99 {_f(step.get('p99'))} ms",
+            f"state samples: {c.get('processed')} processed, queue drops "
+            f"{c.get('queue_drops')}, late {c.get('late')}, malformed {c.get('malformed')}, "
+            f"non-finite {c.get('nonfinite')}, duplicates {c.get('duplicate')}, "
+            f"out of order {c.get('out_of_order')}",
+            f"sim: {s['sim']['mode']}, {s['sim']['sim_time_s']:.1f} s simulated in "
+            f"{s['sim']['wall_s']:.1f} s wall",
+            f"false resumes: {s['false_resumes']}; times the person had to tap a held arm "
+            f"back into motion after a misread Stop: {s['recovery_taps']}",
+            f"degraded: {'; '.join(d.get('degraded') or []) or 'none'}"]
+
+
+def _headline(s: dict[str, Any]) -> str:
+    rv = s.get("revisions") or {}
+    return (f"success_rate = {s['success_rate']:.2f} (committed correctly and adapted), "
+            f"commit accuracy {_rate(s['commit_accuracy'])}, accuracy of the final decision "
+            f"{_rate(s.get('final_accuracy'))} ({rv.get('n', 0)} revised: {rv.get('fixed', 0)} "
+            f"fixed, {rv.get('broke', 0)} broke a right commit)")
+
+
+_COLS = ("#", "intended", "committed", "final", "latency (ms)", "adapted", "success",
+         "detail", "read at the decision", "robot then", "miss from")
+
+
+def _row(r: dict[str, Any]) -> list[str]:
+    lat = r.get("latency_s")
+    x = r.get("explain") or {}
+    miss = "-" if x.get("miss") is None else f"{x['miss']}: {x.get('why', '')}"
+    return [str(r["index"]), r["intended"], _committed(r), _final(r),
+            "-" if lat is None else f"{1e3 * lat:.0f}", "yes" if r["adapted"] else "no",
+            "yes" if r["success"] else "no", detail_text(r), _read(r), x.get("did", "-"), miss]
 
 
 def _markdown(s: dict[str, Any]) -> str:
     lines = [f"# tatic demo: {s['scenario']}", "",
              f"*{s['data']}.* Intent engine: `{s['model_id']}`"
              + (" — **robot ignoring commands (control run)**" if s["ignore_commands"] else ""),
-             "", f"**success_rate = {s['success_rate']:.2f}** (committed correctly and adapted),"
-             f" commit accuracy {s['commit_accuracy']:.2f}", "",
-             "| # | intended | committed | latency (ms) | adapted | success | detail |",
-             "|---|---|---|---|---|---|---|"]
-    for r in s["corrections"]:
-        lat = r.get("latency_s")
-        lines.append(f"| {r['index']} | {r['intended']} | {r['committed'] or '-'}"
-                     f"{'' if r['phase'] in (None, 'commit') else ' (' + r['phase'] + ')'} | "
-                     f"{'-' if lat is None else f'{1e3 * lat:.0f}'} | "
-                     f"{'yes' if r['adapted'] else 'no'} | {'yes' if r['success'] else 'no'} | "
-                     + ", ".join(f"{k}={v}" for k, v in r["detail"].items()) + " |")
-    d = s["daemon"]
-    step = d.get("step_ms") or {}
-    c = d.get("counters") or {}
-    oc = s["onset_to_commit_ms"] or {}
-    lines += ["", "## Latency and load", "",
-              f"- contact onset (person's first force) to commit, robot clock: p50 "
-              f"{oc.get('p50')} ms, p95 {oc.get('p95')} ms",
-              f"- daemon per-semantic-step processing (wall): p50 {_f(step.get('p50'))} ms, "
-              f"p95 {_f(step.get('p95'))} ms, p99 {_f(step.get('p99'))} ms",
-              f"- state samples: {c.get('processed')} processed, queue drops "
-              f"{c.get('queue_drops')}, late {c.get('late')}, malformed {c.get('malformed')}, "
-              f"non-finite {c.get('nonfinite')}, duplicates {c.get('duplicate')}, "
-              f"out of order {c.get('out_of_order')}",
-              f"- sim: {s['sim']['mode']}, {s['sim']['sim_time_s']:.1f} s simulated in "
-              f"{s['sim']['wall_s']:.1f} s wall",
-              f"- false resumes: {s['false_resumes']}; times the person had to tap a held arm "
-              f"back into motion after a misread Stop: {s['recovery_taps']}",
-              f"- degraded: {'; '.join(d.get('degraded') or []) or 'none'}", "",
-              "How each adaptation is judged: `tatic/daemon/judge.py` (docs/daemon.md)."]
+             "", f"**{_headline(s)}**", "",
+             "| " + " | ".join(_COLS) + " |", "|" + "---|" * len(_COLS)]
+    lines += ["| " + " | ".join(c.replace("|", "/") for c in _row(r)) + " |"
+              for r in s["corrections"]]
+    lines += ["", "## Latency and load", ""] + [f"- {ln}" for ln in _lines(s)]
+    lines += ["", "How each adaptation is judged: `tatic/daemon/judge.py`; where a miss came "
+              "from: `tatic/daemon/explain.py` (docs/daemon.md)."]
     return "\n".join(lines) + "\n"
 
 
@@ -205,14 +297,35 @@ def _f(x: Any) -> str:
     return "-" if x is None else f"{x:.2f}"
 
 
-def _html(s: dict[str, Any], md: str, figs: bool) -> str:
-    body = html.escape(md)
+def _html(s: dict[str, Any], figs: bool) -> str:
+    e = html.escape
+    head = "".join(f"<th>{e(c)}</th>" for c in _COLS)
+    rows = "".join(
+        f"<tr class='{'ok' if r['success'] else 'bad'}'>"
+        + "".join(f"<td>{e(c)}</td>" for c in _row(r)) + "</tr>" for r in s["corrections"])
+    load = "".join(f"<li>{e(ln)}</li>" for ln in _lines(s))
+    ctrl = " — <b>robot ignoring commands (control run)</b>" if s["ignore_commands"] else ""
     imgs = ('<h2>Paths</h2><img src="paths.png" style="max-width:100%">'
             '<h2>Timeline</h2><img src="timeline.png" style="max-width:100%">') if figs else ""
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>tatic demo</title>"
-            f"<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto}}"
-            f"pre{{background:#f6f6f6;padding:1em;white-space:pre-wrap}}</style></head><body>"
+            f"<style>body{{font-family:sans-serif;max-width:1400px;margin:2em auto}}"
+            f"table{{border-collapse:collapse;font-size:0.85em}}"
+            f"td,th{{border:1px solid #ccc;padding:0.3em 0.5em;vertical-align:top;"
+            f"text-align:left}}th{{background:#f0f0f0}}tr.bad td:nth-child(7){{color:#c00}}"
+            f"tr.ok td:nth-child(7){{color:#070}}</style></head><body>"
             f"<h1>tatic demo — success_rate {s['success_rate']:.2f}</h1>"
-            f"<p>{html.escape(s['data'])}</p>{imgs}<h2>Summary</h2><pre>{body}</pre>"
+            f"<p><i>{e(s['data'])}.</i> Scenario <code>{e(str(s['scenario']))}</code>, intent "
+            f"engine <code>{e(str(s['model_id']))}</code>{ctrl}.</p>"
+            f"<p><b>{e(_headline(s))}</b></p>"
+            f"<h2>Corrections</h2><table><tr>{head}</tr>{rows}</table>"
+            f"<p>“read at the decision”: the daemon's top posteriors, its force estimate beside "
+            f"the force the simulated person applied at that instant, the contact link and the "
+            f"query bit. “miss from”: the estimate (wrong link, force direction or magnitude), "
+            f"the model (a good estimate read as another operator or parameter, or no "
+            f"decision) or the adaptation (the right commit, the motion missed); a reading of "
+            f"the records (<code>tatic/daemon/explain.py</code>), not a counterfactual.</p>"
+            f"{imgs}<h2>Latency and load</h2><ul>{load}</ul>"
             f"<p>Files: <a href='summary.json'>summary.json</a>, "
-            f"<a href='events.jsonl'>events.jsonl</a></p></body></html>")
+            f"<a href='summary.md'>summary.md</a>, <a href='events.jsonl'>events.jsonl</a>, "
+            f"<a href='contact.jsonl'>contact.jsonl</a>, <a href='demo.mcap'>demo.mcap</a></p>"
+            f"</body></html>")
