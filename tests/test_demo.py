@@ -99,3 +99,21 @@ def test_a_robot_that_ignores_commands_scores_lower(tmp_path, default_run):
     assert s["success_rate"] == 0.0  # ... but nothing was adapted
     base = json.loads((default_run / "summary.json").read_text())
     assert s["success_rate"] < base["success_rate"]
+
+
+def test_the_report_says_why(default_run):
+    """Every correction carries what the daemon read, what the robot did and where a miss
+    came from; the page is an HTML table (not Markdown in <pre>) with no empty detail cell."""
+    s = json.loads((default_run / "summary.json").read_text())
+    assert "final_accuracy" in s and set(s["revisions"]) == {"n", "fixed", "broke"}
+    for r in s["corrections"]:
+        x = r["explain"]
+        assert (x["miss"] is None) == r["success"], r
+        if r["committed"] is not None:
+            read = x["read"]
+            assert set(read["posterior"]) <= {"guide", "yield", "slow", "stop", "switch"}
+            assert read["force_true_n"] > 0 and read["query"] in (0, 1) and read["link"]
+        assert x["did"]
+    page = (default_run / "index.html").read_text()
+    assert "<table>" in page and "<pre>" not in page and "<td></td>" not in page
+    assert page.count("<tr class=") == len(s["corrections"])

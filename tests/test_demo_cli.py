@@ -72,3 +72,26 @@ def test_the_shipped_scenario_checks_clean() -> None:
     r = subprocess.run([sys.executable, "-m", "tatic", "sim", "--check"], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 0 and r.stderr == "", r.stderr
+
+
+def test_one_outlier_does_not_set_the_force_axis() -> None:
+    import numpy as np
+
+    from tatic.daemon.report import force_axis_top
+
+    f_true = np.r_[np.zeros(100), np.full(50, 30.0)]
+    f_est = np.r_[np.full(60, 15.0), np.full(60, 29.0), [150.0]]
+    top = force_axis_top(f_true, f_est)
+    assert 30.0 < top < 40.0
+    assert force_axis_top(f_true, f_est[:-1]) == pytest.approx(top)
+
+
+def test_a_failed_correction_never_has_an_empty_detail_cell() -> None:
+    from tatic.daemon.report import detail_text
+
+    base = {"intended": "stop", "t_on": 1.0, "detail": {}, "committed": "slow",
+            "phase": "commit"}
+    assert "committed slow, not stop" in detail_text(base)
+    assert "abstained" in detail_text(dict(base, phase="uncertain"))
+    assert "no decision" in detail_text(dict(base, committed=None, phase=None))
+    assert "not performed" in detail_text(dict(base, t_on=None, committed=None))

@@ -36,9 +36,17 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def test_evaluate_scores_every_episode(data: Path, tmp_path: Path) -> None:
+def test_evaluate_scores_every_episode(data: Path, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "eval.json"
     assert main(["dataset", "evaluate", str(data), "--out", str(out)]) == 0
+    # A short summary that fits a terminal; the full table goes to a file (beside --out).
+    printed = capsys.readouterr().out
+    lines = printed.splitlines()
+    assert all(len(ln) <= 100 or str(data) in ln or str(tmp_path) in ln for ln in lines)
+    assert len(lines) <= 9 and str(out.with_suffix(".md")) in printed
+    table = out.with_suffix(".md").read_text()
+    assert "| all |" in table and "e2e_force_err_pct_median" in table
     res = json.loads(out.read_text())
     total = res["per_link"]["all"]
     assert res["episodes"] == total["episodes"] == 6

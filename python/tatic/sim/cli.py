@@ -43,6 +43,9 @@ def register(sub: Any) -> None:
                     help="estimator config: a JSON object or a JSON/TOML file (default: the "
                     "shipped tatic/estimation/estimator.toml)")
     ev.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
+    ev.add_argument("--table", type=Path, default=None,
+                    help="write the full per-link table (Markdown) here (default: beside "
+                    "--out as .md, else tatic-out/evaluate-DATA-SUBSET.md)")
     ev.add_argument("--max", type=_positive, default=None, help="only the first N episodes")
     ev.add_argument("--subset", choices=["all", "train", "val", "test"], default="all",
                     help="trajectory-level subset from the manifest (default: all)")
@@ -145,11 +148,44 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     cfg = load_estimator_config(args.config)
     res = benchmark.evaluate(args.data, cfg, args.max, subset=args.subset, progress=True)
-    print(benchmark.table(res))
+    # The full 22-column table wraps in a terminal: a short summary here, the table in a file.
+    table = args.table or (args.out.with_suffix(".md") if args.out else
+                           Path("tatic-out") / f"evaluate-{args.data.name}-{args.subset}.md")
+    table.parent.mkdir(parents=True, exist_ok=True)
+    table.write_text(benchmark.table(res) + "\n")
+    print(evaluate_summary(res, table))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(res, indent=1) + "\n")
     return 0
+
+
+def evaluate_summary(res: dict[str, Any], table: Path) -> str:
+    """A few lines that fit a terminal: the `all` row's headline metrics, the end-to-end link
+    accuracy per link, and where the full table went."""
+    def f(x: Any, fmt: str) -> str:
+        return "-" if x is None else fmt.format(x)
+
+    a = res["per_link"].get("all") or {}
+    links = {k: v for k, v in res["per_link"].items() if k not in ("all", "links 3-7")}
+    return "\n".join([
+        f"tatic_core on {res['episodes']} episodes ({res['subset']}) of {res['data']}",
+        "  simulated data (MuJoCo Panda + simulated human), not a real robot",
+        f"  detection: missed {f(a.get('missed'), '{:.3f}')}, delay from 5 N median "
+        f"{f(a.get('delay5_median_ms'), '{:.0f}')} ms (p95 "
+        f"{f(a.get('delay5_p95_ms'), '{:.0f}')}), false alarms "
+        f"{res['false_alarms_per_min']:.3f} / min",
+        f"  isolation (episodes): Eq. 5 {f(a.get('isolation_episode_acc'), '{:.2f}')}, fit "
+        f"{f(a.get('fit_isolation_episode_acc'), '{:.2f}')}, posterior "
+        f"{f(a.get('post_isolation_episode_acc'), '{:.2f}')}",
+        f"  end to end: link {f(a.get('e2e_link_acc'), '{:.2f}')}, position error median "
+        f"{f(a.get('e2e_position_err_cm_median'), '{:.1f}')} cm, force error median "
+        f"{f(a.get('e2e_force_err_pct_median'), '{:.0f}')} %",
+        "  end-to-end link accuracy per link: " + ", ".join(
+            f"{k.removeprefix('panda_')} {f(v.get('e2e_link_acc'), '{:.2f}')}"
+            for k, v in links.items()),
+        f"  full table ({len(res['per_link'])} rows x 21 metrics; README: Reading `tatic "
+        f"dataset evaluate`):", f"  {table}"])
 
 
 def _calibrate(args: argparse.Namespace) -> int:
