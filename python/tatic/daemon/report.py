@@ -125,10 +125,14 @@ def _timeline_figure(out: Path, log: Log, contacts: list[dict[str, Any]],
     ax[1].set_ylabel("contact force (N)")
     ax[2].plot(t, log.col("speed"), color="#ff7f0e", label="speed scale executed")
     v_rel = np.linalg.norm(log.vec("vref"), axis=1) / 0.2
-    ax[2].plot(t, v_rel, color="0.4", lw=0.8, label="|v_ref| / 0.2 m/s")
+    # The axis fits the reference speed (no fixed clip), but not the brief spikes of a path
+    # switch: above its 99.5th percentile it is clipped, and the label says so.
+    v_hi = float(np.percentile(v_rel, 99.5)) if v_rel.size else 0.0
+    speed_top = max(1.1, 1.05 * v_hi, 1.05 * float(np.max(log.col("speed"), initial=0.0)))
+    v_max = float(np.max(v_rel, initial=0.0))
+    ax[2].plot(t, v_rel, color="0.4", lw=0.8, label="|v_ref| / 0.2 m/s" + (
+        f" (clipped at {speed_top:.1f}; max {v_max:.1f})" if v_max > speed_top else ""))
     hold = log.col("hold") > 0.5
-    speed_top = max(1.1, 1.05 * float(np.max(v_rel, initial=0.0)),
-                    1.05 * float(np.max(log.col("speed"), initial=0.0)))
     if hold.any():  # no legend entry for a hold that never happened
         ax[2].fill_between(t, 0, speed_top, where=hold, color="#d62728", alpha=0.15,
                            label="hold")
