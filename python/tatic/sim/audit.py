@@ -171,7 +171,7 @@ def load_split(data: Path, limit: int | None = None, workers: int = 1) -> list[d
     return [episode_features(p) for p in paths]
 
 
-def scaling(train: Path, test: Path, sizes: tuple[int, ...] = (500, 2000, 8000),
+def scaling(train: Path, test: Path, sizes: tuple[int, ...] = (500, 1000, 2000, 4000, 8000),
             seed: int = 0, workers: int = 1) -> dict[str, Any]:
     """The full-feature learner trained on the first N episodes of a training split, scored
     on one fixed test split (a fresh seed): is the ceiling the data's, or the sample size's?"""

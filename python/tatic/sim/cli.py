@@ -79,8 +79,8 @@ def register(sub: Any) -> None:
                     "'<!-- audit:begin -->' and '<!-- audit:end -->' (e.g. docs/benchmark-card.md)")
     au.add_argument("--scaling", type=Path, nargs=2, default=None, metavar=("TRAIN", "TEST"),
                     help="also the scaling row: the full-feature learner trained on the first "
-                    "500, 2,000 and 8,000 episodes of TRAIN (e.g. --split train), scored on "
-                    "TEST (a fresh seed)")
+                    "500, 1,000, 2,000, 4,000 and 8,000 episodes of TRAIN (as many as it "
+                    "holds; e.g. --split train), scored on TEST (a fresh seed)")
     au.add_argument("--workers", type=_positive, default=1,
                     help="processes reading episodes for --scaling")
     au.add_argument("--folds", type=_positive, default=5, help="trajectory-grouped CV folds")
