@@ -137,12 +137,12 @@ def test_shipped_acl_example_is_a_valid_zenoh_section_and_matches_the_docs() -> 
     cfg = session_config(["tcp/127.0.0.1:7447"], (), Security(access_control=str(acl)))
     got = json.loads(cfg.get_json("access_control"))
     assert got["default_permission"] == "deny" and got["enabled"] is True
-    who = {p["rules"][0]: p["subjects"] for p in got["policies"]}
+    who = {r: p["subjects"] for p in got["policies"] for r in p["rules"]}
     keys = {r["id"]: r["key_exprs"] for r in got["rules"]}
-    assert who["robot-pub"] == ["robot"] and keys["robot-pub"][0].endswith("/state")
-    assert who["perception-pub"] == ["perception"] and keys["perception-pub"][0].endswith("/task")
-    assert who["daemon-pub"] == ["daemon"] and any(k.endswith("/command")
-                                                   for k in keys["daemon-pub"])
+    assert who["state-from-robot"] == ["robot"] and keys["state-from-robot"] == [
+        "tatic/arm0/state"]
+    assert who["task-from-perception"] == ["perception"]
+    assert keys["task-from-perception"] == ["tatic/arm0/task"]
     doc = (Path(__file__).parents[1] / "docs" / "reliability.md").read_text()
     block = re.search(r"```json5\n(.*?)```", doc, re.S).group(1)
     assert block.strip() in acl.read_text()

@@ -23,8 +23,9 @@ class Robot:
     """A minimal robot on the wire: publishes state records, collects commands and intent
     events."""
 
-    def __init__(self, ep: str) -> None:
-        self.z = open_session(connect=[ep])
+    def __init__(self, ep: str, security=None) -> None:
+        self.z = open_session(connect=[ep]) if security is None else \
+            open_session(connect=[ep], security=security)
         self.pub = self.z.declare_publisher(f"{PREFIX}/state")
         self.cmds: list[dict] = []
         self.events: list[dict] = []
