@@ -161,3 +161,29 @@ def test_drop_log_is_rate_limited_per_kind():
     log.interval_s = 0.0
     log.drop("state", "again")
     assert "+999 more" in out.getvalue().splitlines()[-1]
+
+
+def test_a_late_subscriber_fetches_the_recent_events(live):
+    """The intent publisher keeps a history (intent_history): a subscriber that starts after
+    the commit (late, or restarted) still gets it, with the same stream id."""
+    import zenoh.ext as zext
+
+    from tatic.daemon.net import open_session
+
+    robot, _ = live
+    ev = _push_and_commit(robot)
+    late = open_session(connect=[robot.ep])
+    got: list[dict] = []
+    try:
+        sub = zext.declare_advanced_subscriber(
+            late, f"{PREFIX}/intent", lambda s: got.append(json.loads(s.payload.to_bytes())),
+            history=zext.HistoryConfig(detect_late_publishers=True, max_samples=100))
+        deadline = time.monotonic() + 10
+        while not any(e.get("seq") == ev["seq"] for e in got):
+            assert time.monotonic() < deadline, f"no history: {[e.get('seq') for e in got]}"
+            time.sleep(0.05)
+        old = next(e for e in got if e.get("seq") == ev["seq"])
+        assert old == ev and old["stream"] == ev["stream"]
+        sub.undeclare()
+    finally:
+        late.close()

@@ -24,6 +24,7 @@ class Robot:
     events."""
 
     def __init__(self, ep: str, security=None) -> None:
+        self.ep = ep
         self.z = open_session(connect=[ep]) if security is None else \
             open_session(connect=[ep], security=security)
         self.pub = self.z.declare_publisher(f"{PREFIX}/state")

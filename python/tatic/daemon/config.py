@@ -53,6 +53,7 @@ class ServiceConfig:
     dwell_s: float = 0.6  # time at a component before the next subtask
     log_events: str = ""  # optional JSON-lines file of every published intent event
     worker_stall_s: float = 5.0  # worker not round its loop this long -> hold, failed, exit 3
+    intent_history: int = 100  # intent events a late or restarted subscriber can fetch (0: none)
     drop_log_interval_s: float = 10.0  # at most one log line per kind of bad input this often
 
     def validate(self, where: str) -> None:
@@ -62,6 +63,8 @@ class ServiceConfig:
             raise TaticError(f"config: {where} queue_size and semantic_stride must be >= 1")
         if not self.stale_ms > 0 or not self.heartbeat_hz > 0:
             raise TaticError(f"config: {where} stale_ms and heartbeat_hz must be > 0")
+        if self.intent_history < 0:
+            raise TaticError(f"config: {where}.intent_history must be >= 0")
         if not self.worker_stall_s > 0 or not self.drop_log_interval_s >= 0:
             raise TaticError(f"config: {where} worker_stall_s must be > 0 and "
                              "drop_log_interval_s >= 0")

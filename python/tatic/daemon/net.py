@@ -109,7 +109,7 @@ def _check_files(security: Security) -> None:
 
 
 def session_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
-                   security: Security = LOOPBACK_ONLY):
+                   security: Security = LOOPBACK_ONLY, *, timestamping: bool = False):
     import zenoh
 
     listen = [check_endpoint(e, security, listen=True) for e in listen]
@@ -120,6 +120,8 @@ def session_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
+    if timestamping:  # Zenoh's advanced publisher (a history for late subscribers) needs it
+        cfg.insert_json5("timestamping/enabled", "true")
     t = security.tls
     if t.configured:
         for key in ("root_ca_certificate", "listen_certificate", "listen_private_key",
@@ -142,11 +144,11 @@ def session_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
 
 
 def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (),
-                 security: Security = LOOPBACK_ONLY):
+                 security: Security = LOOPBACK_ONLY, *, timestamping: bool = False):
     import zenoh
 
     try:
-        return zenoh.open(session_config(listen, connect, security))
+        return zenoh.open(session_config(listen, connect, security, timestamping=timestamping))
     except zenoh.ZError as exc:
         raise TaticError(f"cannot open the Zenoh session ({exc}); is the port free?") from None
 

@@ -180,11 +180,21 @@ class Daemon:
     # ------------------------------------------------------------------ Zenoh side
     def start(self) -> None:
         n = self.cfg.network
-        self.session = open_session(n.listen, n.connect, n.security)
+        hist = self.cfg.service.intent_history
+        self.session = open_session(n.listen, n.connect, n.security, timestamping=hist > 0)
         p = self.prefix
         z = self.session
         self.pub_cmd = z.declare_publisher(f"{p}/command")
-        self.pub_intent = z.declare_publisher(f"{p}/intent")
+        if hist > 0:
+            # A late or restarted subscriber fetches the last `hist` events (a Zenoh advanced
+            # subscriber with history); plain subscribers see an ordinary publisher.
+            import zenoh.ext as zext
+
+            self.pub_intent = zext.declare_advanced_publisher(
+                z, f"{p}/intent", cache=zext.CacheConfig(max_samples=hist),
+                publisher_detection=True)
+        else:
+            self.pub_intent = z.declare_publisher(f"{p}/intent")
         self.pub_contact = z.declare_publisher(f"{p}/contact")
         self.subs = [z.declare_subscriber(f"{p}/state", self._on_state),
                      z.declare_subscriber(f"{p}/task", self._on_task)]
