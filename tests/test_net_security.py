@@ -146,3 +146,25 @@ def test_shipped_acl_example_is_a_valid_zenoh_section_and_matches_the_docs() -> 
     doc = (Path(__file__).parents[1] / "docs" / "reliability.md").read_text()
     block = re.search(r"```json5\n(.*?)```", doc, re.S).group(1)
     assert block.strip() in acl.read_text()
+
+
+def test_network_mode() -> None:
+    assert load_config(None, {"network": {"mode": "client"}}).network.mode == "client"
+    with pytest.raises(TaticError, match="mode must be peer or client"):
+        load_config(None, {"network": {"mode": "router"}})
+    with pytest.raises(TaticError, match="Zenoh mode"):
+        session_config(["tcp/127.0.0.1:7447"], mode="broker")
+    router = default_config_path_router()
+    import zenoh
+
+    cfg = zenoh.Config.from_json5(router.read_text())
+    assert json.loads(cfg.get_json("mode")) == "router"
+    assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False
+    assert all(is_loopback(e.split("/", 1)[1].rsplit(":", 1)[0])
+               for e in json.loads(cfg.get_json("listen/endpoints")))
+
+
+def default_config_path_router() -> Path:
+    from tatic.daemon.config import default_config_path
+
+    return default_config_path().with_name("router.json5")

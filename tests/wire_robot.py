@@ -23,16 +23,17 @@ class Robot:
     """A minimal robot on the wire: publishes state records, collects commands and intent
     events."""
 
-    def __init__(self, ep: str, security=None) -> None:
+    def __init__(self, ep: str, security=None, prefix: str = PREFIX, mode: str = "peer") -> None:
         self.ep = ep
-        self.z = open_session(connect=[ep]) if security is None else \
-            open_session(connect=[ep], security=security)
-        self.pub = self.z.declare_publisher(f"{PREFIX}/state")
+        self.prefix = prefix
+        self.z = open_session(connect=[ep], mode=mode) if security is None else \
+            open_session(connect=[ep], security=security, mode=mode)
+        self.pub = self.z.declare_publisher(f"{self.prefix}/state")
         self.cmds: list[dict] = []
         self.events: list[dict] = []
         self.cv = threading.Condition()
-        self.sub = self.z.declare_subscriber(f"{PREFIX}/command", self._on)
-        self.isub = self.z.declare_subscriber(f"{PREFIX}/intent", self._on_intent)
+        self.sub = self.z.declare_subscriber(f"{self.prefix}/command", self._on)
+        self.isub = self.z.declare_subscriber(f"{self.prefix}/intent", self._on_intent)
         import tatic_core as tc
         from tatic import models
 
@@ -79,7 +80,7 @@ class Robot:
             assert got is not None, "no acknowledgement from the daemon"
 
     def status(self) -> dict:
-        for r in self.z.get(f"{PREFIX}/status", timeout=5.0):
+        for r in self.z.get(f"{self.prefix}/status", timeout=5.0):
             if r.ok is not None:
                 return json.loads(r.ok.payload.to_bytes())
         raise AssertionError("no status reply")
@@ -130,6 +131,6 @@ def start_daemon(ep: str, *extra: str) -> subprocess.Popen:
 
 def wait_alive(robot: Robot, timeout: float = 20.0) -> None:
     deadline = time.monotonic() + timeout
-    while not list(robot.z.liveliness().get(f"{PREFIX}/alive/daemon")):
+    while not list(robot.z.liveliness().get(f"{robot.prefix}/alive/daemon")):
         assert time.monotonic() < deadline, "daemon liveliness token never appeared"
         time.sleep(0.1)

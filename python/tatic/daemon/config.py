@@ -25,12 +25,15 @@ class NetworkConfig:
     allow_remote: bool = False  # endpoints off this machine: only with this, and tls/ ones
     tls: TlsConfig = field(default_factory=TlsConfig)
     access_control: str = ""  # a JSON5 file holding Zenoh's `access_control` section
+    mode: str = "peer"  # "client" when every process connects to one router (a cell)
 
     @property
     def security(self) -> Security:
         return Security(self.allow_remote, self.tls, self.access_control)
 
     def validate(self, where: str) -> None:
+        if self.mode not in ("peer", "client"):
+            raise TaticError(f"config: {where}.mode must be peer or client")
         # At start-up, before anything opens: one clear line for a refused endpoint.
         for ep in self.listen:
             check_endpoint(ep, self.security, listen=True)

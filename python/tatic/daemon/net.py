@@ -22,6 +22,9 @@ from pathlib import Path
 from tatic.errors import TaticError
 
 PROTOCOLS = ("tcp", "tls")
+# peer: point to point (the default: one daemon, one robot); client: through a router (a cell
+# of several arms, tatic.daemon.router); router: the router itself.
+MODES = ("peer", "client", "router")
 
 
 @dataclass(frozen=True)
@@ -109,14 +112,17 @@ def _check_files(security: Security) -> None:
 
 
 def session_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
-                   security: Security = LOOPBACK_ONLY, *, timestamping: bool = False):
+                   security: Security = LOOPBACK_ONLY, *, timestamping: bool = False,
+                   mode: str = "peer"):
     import zenoh
 
     listen = [check_endpoint(e, security, listen=True) for e in listen]
     connect = [check_endpoint(e, security) for e in connect]
     _check_files(security)
     cfg = zenoh.Config()
-    cfg.insert_json5("mode", json.dumps("peer"))
+    if mode not in MODES:
+        raise TaticError(f"Zenoh mode {mode!r}: one of {', '.join(MODES)}")
+    cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
@@ -144,11 +150,13 @@ def session_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
 
 
 def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (),
-                 security: Security = LOOPBACK_ONLY, *, timestamping: bool = False):
+                 security: Security = LOOPBACK_ONLY, *, timestamping: bool = False,
+                 mode: str = "peer"):
     import zenoh
 
     try:
-        return zenoh.open(session_config(listen, connect, security, timestamping=timestamping))
+        return zenoh.open(session_config(listen, connect, security, timestamping=timestamping,
+                                         mode=mode))
     except zenoh.ZError as exc:
         raise TaticError(f"cannot open the Zenoh session ({exc}); is the port free?") from None
 

@@ -181,7 +181,8 @@ class Daemon:
     def start(self) -> None:
         n = self.cfg.network
         hist = self.cfg.service.intent_history
-        self.session = open_session(n.listen, n.connect, n.security, timestamping=hist > 0)
+        self.session = open_session(n.listen, n.connect, n.security, timestamping=hist > 0,
+                                    mode=n.mode)
         p = self.prefix
         z = self.session
         self.pub_cmd = z.declare_publisher(f"{p}/command")
