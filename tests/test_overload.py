@@ -1,0 +1,59 @@
+"""Overload (bounded): a burst of state far beyond the 1 kHz the daemon is built for. The
+policy (docs/reliability.md): Zenoh's callback never blocks; the queue holds `queue_size`
+messages and drops what does not fit (counted `queue_drops`); a hole longer than stale_ms in
+what is processed is a gap (estimator restarted, hold until fresh). The daemon stays healthy,
+every command it sends stays well-formed, and it serves normally right after."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+from wire_robot import Robot, wait_alive
+
+from tatic.daemon import wire
+from tatic.daemon.net import endpoint, free_port
+
+
+def test_a_burst_is_shed_counted_and_survived(tmp_path) -> None:
+    cfg = tmp_path / "small_queue.toml"
+    cfg.write_text("[service]\nqueue_size = 64\n")  # small, so a short burst overflows it
+    ep = endpoint(free_port())
+    proc = subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep,
+                             "--engine", "rule", "--config", str(cfg)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    robot = None
+    try:
+        assert "tatic daemon" in proc.stdout.readline()
+        robot = Robot(ep)
+        wait_alive(robot)
+        robot.send(robot.records(20))  # lockstep: a baseline, acknowledged
+        n_msgs, per = 3000, 5  # 15 000 records (15 s of robot time) as fast as we can put
+        t0 = time.monotonic()
+        for _ in range(n_msgs):
+            robot.pub.put(wire.encode_state(robot.records(per, flags=0)))
+        burst_s = time.monotonic() - t0
+        deadline = time.monotonic() + 30
+        st = robot.status()
+        while st["counters"]["received"] + st["counters"]["queue_drops"] * per < 20 + n_msgs * per:
+            assert time.monotonic() < deadline, st["counters"]
+            time.sleep(0.2)
+            st = robot.status()
+        c = st["counters"]
+        print(f"burst: {n_msgs * per} records in {burst_s:.2f} s "
+              f"({n_msgs * per / burst_s:.0f}/s); queue_drops {c['queue_drops']} messages, "
+              f"processed {c['processed']}, gaps {c['gaps']}, late {c['late']}")
+        assert st["health"] != "failed" and proc.poll() is None
+        assert c["received"] + c["queue_drops"] * per == 20 + n_msgs * per  # all accounted for
+        assert c["processed"] == c["received"] - c["duplicate"] - c["out_of_order"]
+        for cmd in robot.cmds:  # whatever it sent during the burst is well-formed
+            assert wire.parse_command(wire.dumps(cmd)) is not None
+        # And right after, it serves normally: lockstep records acknowledged.
+        robot.send(robot.records(20))
+        robot.send(robot.records(20))
+    finally:
+        if robot is not None:
+            robot.z.close()
+        proc.terminate()
+        proc.wait(timeout=15)
