@@ -187,3 +187,68 @@ def test_a_late_subscriber_fetches_the_recent_events(live):
         sub.undeclare()
     finally:
         late.close()
+
+
+def _bad_commands() -> list[bytes]:
+    """Commands that look almost right: each must be rejected by the robot, none obeyed."""
+    base = {"schema": wire.COMMAND_SCHEMA, "robot": "arm0", "seq": 10**6, "stamp": 0.0}
+    bad = [{**base, "kind": "speed", "scale": s} for s in (2.0, -1.0, None, "0.5", True)]
+    bad += [{**base, "kind": "heartbeat", "ack": a} for a in ("x", 1.5, None, [1])]
+    bad += [{**base, "kind": "hold", "reason": 3}, {**base, "kind": "resume", "explicit": "yes"},
+            {**base, "kind": "path", "segment": 0, "goal": 1, "sigma": [0, 1], "t": [0, 1],
+             "p": [[0, 0, 0], [1e9, 0, 0]], "quat": [1, 0, 0, 0], "keep_out": []},
+            {**base, "kind": "path", "segment": 0, "goal": 1, "sigma": [[0, 1]], "t": [0, 1],
+             "p": [[0, 0, 0], [1, 0, 0]], "quat": [0, 0, 0, 0], "keep_out": []},
+            {**base, "kind": "stop"}, {**base, "seq": -1, "kind": "hold"}]
+    return [json.dumps(b).encode() for b in bad]
+
+
+def test_sim_robot_side_survives_garbage_commands(tmp_path) -> None:
+    """`tatic sim` (lockstep) with garbage and near-miss commands on its command key before
+    and while it runs: all rejected and counted, none obeyed, and the run goes on."""
+    import subprocess
+    import sys
+
+    from tatic.daemon.net import open_session
+    from tatic.sim.robot.scenario import default_scenario_path
+
+    text = default_scenario_path().read_text()
+    head = text[:text.index("[[correction]]")] if "[[correction]]" in text else text
+    import re
+
+    scen = tmp_path / "short.toml"
+    scen.write_text(re.sub(r"max_time_s\s*=\s*[0-9.]+", "max_time_s = 4.0", head))
+    ep = endpoint(free_port())
+    ep_bad = endpoint(free_port())
+    daemon = start_daemon(ep)
+    bad_z = open_session(listen=[ep_bad])  # the sim connects to it too: peers do not forward
+    sim = subprocess.Popen([sys.executable, "-m", "tatic", "sim", "--connect", ep, "--connect",
+                            ep_bad, "--scenario", str(scen), "--out", str(tmp_path), "--quiet"],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    sent = 0
+    try:
+        junk = GARBAGE[:12] + _bad_commands()
+        deadline = time.monotonic() + 120
+        while sim.poll() is None and time.monotonic() < deadline:
+            for g in junk:
+                bad_z.put(f"{PREFIX}/command", g)
+                sent += 1
+            time.sleep(0.05)
+        out = sim.communicate(timeout=30)[0]
+        assert sim.returncode == 0, out
+    finally:
+        bad_z.close()
+        if sim.poll() is None:
+            sim.kill()
+        daemon.terminate()
+        daemon.wait(timeout=15)
+    summary = json.loads((tmp_path / "sim.json").read_text())
+    assert summary["counts"]["rejected"] >= len(junk)  # at least the first round reached it
+    assert all(c["seq"] != 10**6 for c in summary["commands"])  # no near-miss was obeyed
+    log = np.load(tmp_path / "sim_log.npz")
+    cols = [str(c) for c in log["columns"]]
+    sigma = log["rows"][:, cols.index("sigma")]
+    assert sigma.max() > 0.3  # it kept following the daemon's path
+    # Logged, rate-limited: one line per kind per 10 s, not one per bad message.
+    lines = [ln for ln in out.splitlines() if "tatic sim: dropped a bad command" in ln]
+    assert 1 <= len(lines) <= 2 and sent > 100, (len(lines), sent)
