@@ -95,7 +95,7 @@ def _check_command(msg: dict[str, Any] | None) -> None:
     if msg["kind"] == "speed":
         assert 0.0 <= msg["scale"] <= 1.0
     if msg["kind"] == "heartbeat":
-        assert isinstance(msg["ack"], int)
+        assert isinstance(msg.get("ack", 0), int) and not isinstance(msg.get("ack"), bool)
 
 
 def test_valid_commands_parse() -> None:

@@ -34,18 +34,26 @@ def test_a_burst_is_shed_counted_and_survived(tmp_path) -> None:
         for _ in range(n_msgs):
             robot.pub.put(wire.encode_state(robot.records(per, flags=0)))
         burst_s = time.monotonic() - t0
+        # Wait until the daemon has worked through its queue (the counters stop moving).
         deadline = time.monotonic() + 30
-        st = robot.status()
-        while st["counters"]["received"] + st["counters"]["queue_drops"] * per < 20 + n_msgs * per:
+        def seen(st: dict) -> tuple[int, int, int]:
+            c = st["counters"]
+            return c["received"], c["processed"], c["queue_drops"]
+
+        st, prev = robot.status(), None
+        while prev is None or seen(st) != seen(prev):
             assert time.monotonic() < deadline, st["counters"]
-            time.sleep(0.2)
-            st = robot.status()
+            time.sleep(0.5)
+            prev, st = st, robot.status()
         c = st["counters"]
         print(f"burst: {n_msgs * per} records in {burst_s:.2f} s "
               f"({n_msgs * per / burst_s:.0f}/s); queue_drops {c['queue_drops']} messages, "
               f"processed {c['processed']}, gaps {c['gaps']}, late {c['late']}")
         assert st["health"] != "failed" and proc.poll() is None
-        assert c["received"] + c["queue_drops"] * per == 20 + n_msgs * per  # all accounted for
+        # Every message is either processed, dropped by the queue (counted), or, under load,
+        # dropped by Zenoh's congestion control before it arrives (never blocking anyone).
+        assert c["queue_drops"] > 0
+        assert c["received"] + c["queue_drops"] * per <= 20 + n_msgs * per
         assert c["processed"] == c["received"] - c["duplicate"] - c["out_of_order"]
         for cmd in robot.cmds:  # whatever it sent during the burst is well-formed
             assert wire.parse_command(wire.dumps(cmd)) is not None

@@ -198,8 +198,10 @@ def parse_command(payload: bytes | str) -> dict[str, Any] | None:
     if not _is_int(seq) or seq < 0 or not _is_num(msg.get("stamp")):
         return None
     if kind == "heartbeat":
-        ack = msg.get("ack")
-        if not _is_int(ack) or "hold" in msg and not isinstance(msg["hold"], bool):
+        # `ack` is what a lockstep robot waits for; a heartbeat without one is still a
+        # heartbeat (the watchdog's), one with a non-integer ack is not.
+        if "ack" in msg and not _is_int(msg["ack"]) or \
+                "hold" in msg and not isinstance(msg["hold"], bool):
             return None
     elif kind in ("hold", "resume"):
         if not isinstance(msg.get("explicit", False), bool) or \
