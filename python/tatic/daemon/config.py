@@ -25,12 +25,15 @@ class NetworkConfig:
     allow_remote: bool = False  # endpoints off this machine: only with this, and tls/ ones
     tls: TlsConfig = field(default_factory=TlsConfig)
     access_control: str = ""  # a JSON5 file holding Zenoh's `access_control` section
+    mode: str = "peer"  # "client" when every process connects to one router (a cell)
 
     @property
     def security(self) -> Security:
         return Security(self.allow_remote, self.tls, self.access_control)
 
     def validate(self, where: str) -> None:
+        if self.mode not in ("peer", "client"):
+            raise TaticError(f"config: {where}.mode must be peer or client")
         # At start-up, before anything opens: one clear line for a refused endpoint.
         for ep in self.listen:
             check_endpoint(ep, self.security, listen=True)
@@ -53,6 +56,7 @@ class ServiceConfig:
     dwell_s: float = 0.6  # time at a component before the next subtask
     log_events: str = ""  # optional JSON-lines file of every published intent event
     worker_stall_s: float = 5.0  # worker not round its loop this long -> hold, failed, exit 3
+    intent_history: int = 100  # intent events a late or restarted subscriber can fetch (0: none)
     drop_log_interval_s: float = 10.0  # at most one log line per kind of bad input this often
 
     def validate(self, where: str) -> None:
@@ -62,6 +66,8 @@ class ServiceConfig:
             raise TaticError(f"config: {where} queue_size and semantic_stride must be >= 1")
         if not self.stale_ms > 0 or not self.heartbeat_hz > 0:
             raise TaticError(f"config: {where} stale_ms and heartbeat_hz must be > 0")
+        if self.intent_history < 0:
+            raise TaticError(f"config: {where}.intent_history must be >= 0")
         if not self.worker_stall_s > 0 or not self.drop_log_interval_s >= 0:
             raise TaticError(f"config: {where} worker_stall_s must be > 0 and "
                              "drop_log_interval_s >= 0")
