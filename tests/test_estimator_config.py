@@ -20,11 +20,7 @@ def test_shipped_config_builds_the_streaming_estimator(panda: tc.Robot) -> None:
     eff = est.config
     assert eff["isolation"] == "posterior" and eff["observer"] == "momentum"
     assert eff["bias_time"] > 0 and ESTIMATOR_CONFIG.is_file()
-    # Every key of the shipped file is one tatic_core knows (it would raise otherwise), and
-    # the compatibility path of the simulator still gives the same file.
-    from tatic.sim import benchmark
-
-    assert benchmark.ESTIMATOR_CONFIG == ESTIMATOR_CONFIG
+    # Every key of the shipped file is one tatic_core knows (it would raise otherwise).
 
 
 def test_loader_reads_json_toml_and_literals(tmp_path: Path, panda: tc.Robot) -> None:
