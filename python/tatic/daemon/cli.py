@@ -78,8 +78,13 @@ def run_demo(args: argparse.Namespace) -> int:
     from tatic.daemon.demo import default_out, demo
 
     out = args.out if args.out is not None else default_out(args.scenario, args.seed)
+    # A named model is run by the model engine; naming it with --engine rule is a mistake.
+    engine = args.engine or ("model" if args.model else "rule")
+    if args.model and engine == "rule":
+        print("tatic demo: error: --model needs --engine model or auto", file=sys.stderr)
+        return 2
     return demo(args.scenario, args.seed, out, quiet=args.quiet,
-                ignore_commands=args.ignore_commands, engine=args.engine, model=args.model)
+                ignore_commands=args.ignore_commands, engine=engine, model=args.model)
 
 
 _DAEMON_DESC = """the tatic service: state in, intent and commands out, over Zenoh.
@@ -112,9 +117,12 @@ def register(subparsers: Any) -> None:
                    help="report directory (default: tatic-out/demo, or tatic-out/demo-seedS "
                    "with --seed S, tatic-out/demo-NAME for --scenario NAME.toml, so that "
                    "each run keeps its report)")
-    d.add_argument("--engine", choices=("auto", "model", "rule"), default="auto",
-                   help="the daemon's intent engine: model = the shipped TCN, rule = the "
-                   "rule baseline, auto (default) = the model if it loads, else the rule")
+    d.add_argument("--engine", choices=("auto", "model", "rule"), default=None,
+                   help="the daemon's intent engine: rule (default; model if --model is "
+                   "given) = the rule engine fitted "
+                   "on benchmark v3; model = the shipped TCN (trained on benchmark v2's "
+                   "simulated person, it misreads v3's: docs/daemon.md); auto = the model if "
+                   "it loads, else the rule")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
     d.add_argument("--ignore-commands", action="store_true",
                    help="the robot ignores adaptation commands (a control run)")

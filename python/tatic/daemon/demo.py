@@ -88,7 +88,7 @@ def default_out(scenario: str | None, seed: int | None) -> str:
 
 
 def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
-         ignore_commands: bool = False, engine: str = "auto", model: str | None = None,
+         ignore_commands: bool = False, engine: str = "rule", model: str | None = None,
          sim_timeout_s: float = 400.0) -> int:
     t0 = time.monotonic()
     from tatic.extras import require
