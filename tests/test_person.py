@@ -25,6 +25,7 @@ from tatic.sim.scene import READY_Q
 
 N = 500
 LAYOUTS = 10
+AIM_AT = 10  # sample at which the applied direction is compared
 WINDOW = 200  # samples of the push compared (200 ms at 1 kHz), before any robot reaction
 ALPHA = 1e-3
 CFG = load_config()
@@ -69,16 +70,17 @@ def paths() -> dict[str, dict[str, np.ndarray]]:
             ctx = Context(near=op == "yield", late=bool(i % 2), far_band=0.12)
             plan = human.plan(op, ref, lay, frames, stride, rng,
                               target=i % 2 if op == "switch" else None, context=ctx)
-            mean_dir = plan.force[:WINDOW].sum(axis=0)
-            ds.append(_stats(plan.force, mean_dir, plan.direction, plan.frame_onset[:, 0],
-                             plan.link))
+            # The aim is read at the onset (sample AIM_AT): later, an opposing push follows the
+            # reference's turning frame, which this static scenario arm does not have.
+            ds.append(_stats(plan.force, plan.force[AIM_AT], plan.direction,
+                             plan.frame_onset[:, 0], plan.link))
             h = ScenarioHuman(scene, sc, dt, seed=i, human=CFG.human)
             h.E = h.frame.update(ex.v_ref)
             corr = Correction(op, target="battery" if op == "switch" else "")
             act = h._start(0, corr, 0.0, d, ex)
             f = np.array([h._push_force(act, ex) for _ in range(WINDOW)])
             ds_e1 = h.E[:, 0]
-            sim.append(_stats(f, f.sum(axis=0), np.asarray(act.log["direction"]), ds_e1,
+            sim.append(_stats(f, f[AIM_AT], np.asarray(act.log["direction"]), ds_e1,
                               act.log["link"]))
         out[op] = {"dataset": np.array(ds), "sim": np.array(sim)}
     return out
