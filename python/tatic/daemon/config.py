@@ -44,6 +44,10 @@ class NetworkConfig:
 @dataclass(frozen=True)
 class ServiceConfig:
     robot: str = "arm0"
+    # The arm it runs: a shipped robot (models/robots/NAME: "panda", "fr3") or a URDF path
+    # (its .tatic.json next to it); compared with the estimator's and the model's (robots.py).
+    robot_model: str = "panda"
+    allow_robot_mismatch: bool = False  # run an estimator config calibrated on another arm
     prefix: str = ""  # empty: tatic/{robot}
     queue_size: int = 4096  # state messages buffered between the Zenoh callback and the worker
     stale_ms: float = 50.0  # no valid state for this long -> hold + degraded
@@ -60,6 +64,8 @@ class ServiceConfig:
     drop_log_interval_s: float = 10.0  # at most one log line per kind of bad input this often
 
     def validate(self, where: str) -> None:
+        if not self.robot_model:
+            raise TaticError(f"config: {where}.robot_model must name a robot or a URDF")
         if self.engine not in ("auto", "model", "rule"):
             raise TaticError(f"config: {where}.engine must be auto, model or rule")
         if self.queue_size < 1 or self.semantic_stride < 1:

@@ -37,8 +37,10 @@ from tatic.daemon.engine import make_engine, model_estimator_config
 from tatic.daemon.guard import DropLog
 from tatic.daemon.mission import Mission
 from tatic.daemon.net import open_session
+from tatic.daemon.robots import check_robots, model_robot
 from tatic.errors import TaticError
-from tatic.features.estimated import SemanticSampler, default_estimator_config, default_robot
+from tatic.estimation.config import load_estimator_config_robot, split_robot
+from tatic.features.estimated import SemanticSampler, load_robot
 from tatic.features.online import OnlineFeatures, SemanticInput
 from tatic.intent.decision import (
     COMMIT,
@@ -101,16 +103,22 @@ class Daemon:
         self.cfg = cfg
         s = cfg.service
         self.prefix = s.key_prefix
-        self.robot_model = default_robot()
+        self.robot_model = load_robot(s.robot_model)
         import tatic_core as tc
 
         # The estimator must produce the features the model was trained on: with no
         # [estimator] table in the config, the model card's estimator config is used (else
         # the shipped one). An explicit table wins, and load() warns if it differs.
-        self.engine, reasons = make_engine(cfg, dict(cfg.estimator) or None)
+        est_robot, user_est = split_robot(dict(cfg.estimator))
+        self.engine, reasons = make_engine(cfg, user_est or None)
         self.degraded: dict[str, str] = {f"model{i}": r for i, r in enumerate(reasons)}
-        self.est_cfg = dict(cfg.estimator) or model_estimator_config(self.engine) \
-            or default_estimator_config()
+        shipped_robot, shipped_est = load_estimator_config_robot(None)
+        card_est = model_estimator_config(self.engine)
+        # The robot each config was made for: a table that does not say is the user's own,
+        # for the robot configured here; a card's is its training robot's.
+        self.est_cfg = user_est or card_est or shipped_est
+        est_robot = (est_robot or self.robot_model.name) if user_est else \
+            (model_robot(self.engine) if card_est else shipped_robot)
         try:
             self.est = tc.ContactEstimator(self.robot_model, self.est_cfg)
         except ValueError as exc:
@@ -118,8 +126,13 @@ class Daemon:
                 raise TaticError(f"estimator config rejected: {exc}") from None
             self.degraded["estimator"] = (f"the model's estimator config is not accepted by "
                                           f"this tatic_core ({exc}); shipped config in use")
-            self.est_cfg = default_estimator_config()
+            self.est_cfg, est_robot = shipped_est, shipped_robot
             self.est = tc.ContactEstimator(self.robot_model, self.est_cfg)
+        for key, why in check_robots(self.robot_model.name, est_robot or "unstated robot",
+                                     model_robot(self.engine),
+                                     s.allow_robot_mismatch).items():
+            self.degraded[key] = why
+            print(f"tatic daemon: warning: {why}", file=sys.stderr, flush=True)
         self._stamped = True
         spec = self.engine.spec
         self.stride = spec.semantic_stride
@@ -328,6 +341,7 @@ class Daemon:
         up = time.monotonic() - self.t_start
         st = {
             "schema": wire.STATUS_SCHEMA, "robot": self.cfg.service.robot,
+            "robot_model": self.robot_model.name,  # the arm it runs ([service] robot_model)
             "model_id": self.engine.model_id, "uptime_s": round(up, 3),
             "stream": self.stream_id,
             # Whole-process CPU time over uptime: the share of one core the daemon uses.

@@ -19,7 +19,27 @@ ESTIMATOR_CONFIG = Path(__file__).resolve().parent / "estimator.toml"
 
 def load_estimator_config(arg: str | Path | None = None) -> dict[str, Any]:
     """None: the shipped config; else a JSON object literal, or a .json / .toml file (a TOML
-    file may hold an `[estimator]` table or the keys at top level)."""
+    file may hold an `[estimator]` table or the keys at top level). Its `robot` key (the robot
+    it was calibrated on) is not a tatic_core key: see `load_estimator_config_robot`."""
+    return split_robot(_load(arg))[1]
+
+
+def load_estimator_config_robot(arg: str | Path | None = None
+                                ) -> tuple[str | None, dict[str, Any]]:
+    """(the robot the config states it was calibrated on, or None; the tatic_core config)."""
+    return split_robot(_load(arg))
+
+
+def split_robot(cfg: dict[str, Any]) -> tuple[str | None, dict[str, Any]]:
+    """A config's `robot` key apart from the tatic_core keys (which reject it)."""
+    rest = dict(cfg)
+    robot = rest.pop("robot", None)
+    if robot is not None and not isinstance(robot, str):
+        raise TaticError("estimator config: robot must be a robot name (e.g. \"panda\")")
+    return robot, rest
+
+
+def _load(arg: str | Path | None) -> dict[str, Any]:
     if arg is None:
         return dict(tomllib.loads(ESTIMATOR_CONFIG.read_text())["estimator"])
     text = str(arg).strip()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,15 +38,39 @@ def config_fingerprint(cfg: dict[str, Any]) -> str:
 
 
 def default_robot() -> Any:
+    return load_robot("panda")
+
+
+def load_robot(robot: str = "panda") -> Any:
+    """A tatic_core.Robot: a shipped robot by name (models/robots/NAME), or a path to a URDF
+    (its `<stem>.tatic.json` next to it). Its `.name` is the robot file's `robot`."""
     import tatic_core as tc
     from tatic import models
+    from tatic.errors import TaticError
 
-    return tc.Robot.from_urdf(models.urdf_path("panda"))
+    if robot.endswith(".urdf") or "/" in robot:
+        path = Path(robot)
+        if not path.is_file():
+            raise TaticError(f"robot URDF not found: {robot}")
+    else:
+        path = models.urdf_path(robot)
+    try:
+        return tc.Robot.from_urdf(str(path))
+    except (ValueError, OSError) as exc:
+        raise TaticError(f"cannot load robot {robot}: {exc}") from None
+
+
+def hand_frame(robot: Any) -> str:
+    """The hand frame the TCP hangs off: `{name}_hand` (panda_hand, fr3_hand), if the robot
+    has it, else the Panda's name (an error from link_pose then names the robot's frames)."""
+    name = f"{robot.name}_hand"
+    return name if name in robot.frame_names else HAND_FRAME
 
 
 def tcp_pose(robot: Any, q: Array) -> tuple[Array, Array]:
-    """TCP orientation and position from the measured joints (forward kinematics)."""
-    r, p = robot.link_pose(q, HAND_FRAME)
+    """TCP orientation and position from the measured joints (forward kinematics). The
+    Panda's and the FR3's hands both put the TCP 0.1034 m along the hand's z axis."""
+    r, p = robot.link_pose(q, hand_frame(robot))
     return np.asarray(r), np.asarray(p) + TCP_OFFSET * np.asarray(r)[:, 2]
 
 

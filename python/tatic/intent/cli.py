@@ -25,7 +25,9 @@ def _est_config(arg: str | None) -> dict:
         d = tomllib.loads(p.read_text()) if p.suffix == ".toml" else json.loads(p.read_text())
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         raise TaticError(f"estimator config {p}: {exc}") from None
-    return dict(d.get("estimator", d))
+    from tatic.estimation.config import split_robot
+
+    return split_robot(dict(d.get("estimator", d)))[1]  # `robot` is not a tatic_core key
 
 
 def _check_data(path: str) -> Path:

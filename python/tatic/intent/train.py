@@ -409,6 +409,7 @@ def write_model(out: str | Path, net: Any, spec: FeatureSpec, mean: np.ndarray,
 
     import tatic_core
     from tatic import __version__
+    from tatic.features.estimated import default_robot
     from tatic.intent import net as netmod
     from tatic.intent.api import CARD_SCHEMA, paths, sha256
 
@@ -427,6 +428,9 @@ def write_model(out: str | Path, net: Any, spec: FeatureSpec, mean: np.ndarray,
                                             "parameters": n_params,
                                             "batch_norm": "folded into weights (frozen)"},
         "feature_spec": spec.to_dict(),
+        # The robot whose (simulated) data the features came from: load_table's default.
+        # The daemon compares it with the robot it runs ([service] robot_model).
+        "robot": default_robot().name,
         "normalization": {"mean": mean.tolist(), "std": std.tolist()},
         "calibration": {"temperature": temperature, "fitted_on": "val"},
         "decision": to_dict(cfg.decision),

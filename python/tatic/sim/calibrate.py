@@ -120,7 +120,7 @@ def calibrate(data: Path, observer: str = "residual", subset: str = "train",
         "data": str(data), "subset": subset, "episodes": len(recs),
         "free_motion_s": count * 1e-3, "tau_ext_rms": rms.tolist(),
         "tau_ext_rms_uncompensated": rms_before.tolist(), "friction_identified": friction,
-        "eta_bar_peak_free": peak, "k_tau": k_tau, "margin": margin,
+        "eta_bar_peak_free": peak, "k_tau": k_tau, "margin": margin, "robot": robot.name,
     }
     return cfg
 
@@ -129,6 +129,8 @@ def to_toml(cfg: dict[str, Any]) -> str:
     info = cfg.get("_calibration", {})
     lines = ["# tatic_core estimator config written by `tatic dataset calibrate`.",
              f"# {json.dumps(info)}", "[estimator]"]
+    if info.get("robot"):  # the robot it was calibrated on (not a tatic_core key)
+        lines.append(f'robot = "{info["robot"]}"')
     for key, value in cfg.items():
         if key.startswith("_"):
             continue
