@@ -35,3 +35,23 @@ def test_driver_needs_a_known_robot(argv, capsys) -> None:
     with pytest.raises(SystemExit) as e:
         main(argv)
     assert e.value.code == 2
+
+
+def test_the_driver_stays_on_loopback_unless_told_and_then_only_with_tls(tmp_path) -> None:
+    from tatic.drivers.cli import load_franka_config
+    from tatic.errors import TaticError
+
+    base = {"robot_ip": "127.0.0.1"}
+    with pytest.raises(TaticError, match="not on this machine"):
+        load_franka_config(None, {**base, "network": {"connect": ["tcp/10.1.2.3:7447"]}})
+    with pytest.raises(TaticError, match="must be tls/"):
+        load_franka_config(None, {**base, "network": {"connect": ["tcp/10.1.2.3:7447"],
+                                                      "allow_remote": True}})
+    with pytest.raises(TaticError, match="no \\[network.tls\\] root_ca_certificate"):
+        load_franka_config(None, {**base, "network": {"connect": ["tls/10.1.2.3:7447"],
+                                                      "allow_remote": True}})
+    files = {k: str(tmp_path / f"{k}.pem") for k in
+             ("root_ca_certificate", "connect_certificate", "connect_private_key")}
+    cfg = load_franka_config(None, {**base, "network": {
+        "connect": ["tls/10.1.2.3:7447"], "allow_remote": True, "tls": files}})
+    assert cfg.network.security.allow_remote and cfg.network.security.tls.configured

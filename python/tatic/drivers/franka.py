@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tatic.daemon import wire
-from tatic.daemon.net import open_session
+from tatic.daemon.net import Security, TlsConfig, check_endpoint, open_session
 from tatic.drivers.executor import Executor, ExecutorConfig, mat_to_quat
 from tatic.drivers.fr3 import FR3_Q_MAX, FR3_Q_MIN, FR3_READY_Q, FrankyKinematics
 from tatic.errors import TaticError
@@ -62,8 +62,24 @@ class DriverFault(TaticError):
 
 @dataclass(frozen=True)
 class DriverNetConfig:
+    """As the daemon's [network] (docs/reliability.md): loopback unless allow_remote with TLS,
+    so the daemon may run on another PC than the arm's controller PC."""
+
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     listen: tuple[str, ...] = ()
+    allow_remote: bool = False
+    tls: TlsConfig = field(default_factory=TlsConfig)
+    access_control: str = ""
+
+    @property
+    def security(self) -> Security:
+        return Security(self.allow_remote, self.tls, self.access_control)
+
+    def validate(self, where: str) -> None:
+        for ep in self.listen:
+            check_endpoint(ep, self.security, listen=True)
+        for ep in self.connect:
+            check_endpoint(ep, self.security)
 
 
 @dataclass(frozen=True)
@@ -338,7 +354,7 @@ class FrankaDriver:
     def run(self, duration_s: float | None = None) -> dict[str, Any]:
         c = self.cfg
         p = c.key_prefix
-        z = open_session(c.network.listen, c.network.connect)
+        z = open_session(c.network.listen, c.network.connect, c.network.security)
         token = None
         pub = None
         t0 = time.monotonic()
