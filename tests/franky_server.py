@@ -9,6 +9,7 @@ With `--pushes` it reads lines `PUSH BODY FX FY FZ SECONDS` on stdin and applies
 prefix, e.g. `hand`, `fr3_link5`) for SECONDS of simulated time, through MuJoCo's
 `xfrc_applied`: an external force on the simulated arm that the driver only sees through
 the measured joint state, as a real push. It prints `PUSHED <sim time>` when it starts.
+It then also reports tau_J as a link-side sensor would (`link_side_torques`).
 """
 
 from __future__ import annotations
