@@ -142,3 +142,12 @@ def test_on_the_fr3_the_daemon_detects_and_isolates_a_push():
     assert max(set(isolated), key=isolated.count) == "fr3_link6"
     first = min(c["stamp"] for c in contacts)
     assert 1.0 <= first < 1.3  # detected within 0.3 s of the onset, not before it
+
+
+def test_a_calibrated_config_states_its_robot(tmp_path):
+    from tatic.sim.calibrate import to_toml
+
+    path = tmp_path / "cal.toml"
+    path.write_text(to_toml({"threshold": 7.5, "_calibration": {"robot": "fr3"}}))
+    robot, cfg = load_estimator_config_robot(path)
+    assert robot == "fr3" and cfg == {"threshold": 7.5}
