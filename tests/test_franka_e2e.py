@@ -79,9 +79,9 @@ def _daemon_config(tmp: Path) -> Path:
     # The shipped estimator values, stated for the FR3 (franky-sim's FR3 shares the Panda's
     # kinematics; its own calibration would have its own numbers: docs/real-arms.md).
     # The shipped (simulated-Panda) values, stated for franky-sim's FR3, with one value
-    # recalibrated as docs/real-arms.md says: `threshold` just above the largest free-motion
-    # eta_bar, which on franky-sim's FR3 was 7.8 (at rest 4-5: the shipped 5.5 merged the two
-    # taps' ring-down into one long excursion, which is a push, not a tap).
+    # recalibrated as docs/real-arms.md says: `threshold` above the largest free-motion
+    # eta_bar on franky-sim's FR3 (with the shipped 5.5 the daemon commits a phantom Guide
+    # 0.4 s into the first motion).
     est = ESTIMATOR_CONFIG.read_text().replace('robot = "panda"', 'robot = "fr3"')
     est = re.sub(r"(?m)^threshold = .*$", "threshold = 10.0", est)
     assert 'robot = "fr3"' in est and "threshold = 10.0" in est
@@ -97,13 +97,8 @@ def _driver_config(tmp: Path) -> Path:
     # The same load: the daemon's heartbeats (20 Hz) can be late by more than the shipped
     # 150 ms here without anything being wrong; the watchdog itself is tested in
     # test_franka_driver.py and, below, by killing the daemon.
-    # Half the shipped stiffness: with three processes on two busy cores the client's 1 kHz
-    # loop runs late, and franky-sim (which has no timing reflex) then let the stiff joint 4
-    # loop oscillate with growing amplitude in 3 of 7 runs (qd > 6 rad/s); a real FR3 stops
-    # on such timing (libfranka's communication reflex). Half the stiffness has the margin.
     path = tmp / "driver.toml"
-    path.write_text("watchdog_ms = 1000.0\n"
-                    "stiffness = [300.0, 300.0, 300.0, 300.0, 125.0, 75.0, 25.0]\n")
+    path.write_text("watchdog_ms = 1000.0\n")
     return path
 
 
