@@ -69,7 +69,8 @@ def test_revise_rule_moves_a_slow_to_a_stop_with_hysteresis():
     from tatic.intent.decision import ReviseParams, ReviseRule
 
     ops = ("guide", "yield", "slow", "stop", "switch")
-    r = ReviseRule(ReviseParams(threshold=0.75, margin=0.3, steps=5), ops, 2, _p(2, 0.8))
+    r = ReviseRule(ReviseParams(enabled=True, threshold=0.75, margin=0.3, steps=5), ops, 2,
+                   _p(2, 0.8))
     # A brief excursion toward Stop (3 steps) is not enough ...
     assert [r.step(_p(3, 0.95)) for _ in range(3)] == [None] * 3
     assert [r.step(_p(2, 0.9)) for _ in range(6)] == [None] * 6
@@ -85,9 +86,9 @@ def test_revise_rule_never_leaves_a_stop_or_a_switch_and_respects_its_budget():
 
     ops = ("guide", "yield", "slow", "stop", "switch")
     for final in (3, 4):
-        r = ReviseRule(ReviseParams(steps=2), ops, final, _p(final, 0.8))
+        r = ReviseRule(ReviseParams(enabled=True, steps=2), ops, final, _p(final, 0.8))
         assert all(r.step(_p(0, 0.99)) is None for _ in range(30))
-    r = ReviseRule(ReviseParams(steps=2, max_revisions=1), ops, 0, _p(0, 0.8))
+    r = ReviseRule(ReviseParams(enabled=True, steps=2, max_revisions=1), ops, 0, _p(0, 0.8))
     assert any(r.step(_p(1, 0.99)) == 1 for _ in range(10))
     assert all(r.step(_p(2, 0.99)) is None for _ in range(30))  # budget spent
     off = ReviseRule(ReviseParams(enabled=False, steps=1), ops, 0, _p(0, 0.8))

@@ -93,7 +93,7 @@ class CommitRule:
 class ReviseParams:
     """When a committed decision may change while the same push lasts (DESIGN: `revise`)."""
 
-    enabled: bool = True
+    enabled: bool = False  # measured to break more than it fixes with the rule engine
     threshold: float = 0.75  # the new operator's smoothed posterior must reach this ...
     margin: float = 0.3  # ... and exceed the committed operator's by this much ...
     steps: int = 5  # ... for this many consecutive semantic steps (100 ms at 50 Hz)
