@@ -12,6 +12,8 @@ import pytest
 from tatic.daemon import wire
 from tatic.sim.robot.scenario import load_scenario
 
+from rest_push import pulse, rest_push_stream
+
 torch = pytest.importorskip("torch")
 SCHEMA = json.loads((Path(wire.__file__).parent / "schemas" / "intent.schema.json").read_text())
 
@@ -43,27 +45,9 @@ def _write_model(base: Path) -> None:
     cpath.write_text(json.dumps(card, default=float))
 
 
-Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
-
-
 def push_stream(robot) -> list[bytes]:
     """3 s of lockstep state of an arm at rest with a 20 N push on link 6 from 1 to 1.8 s."""
-    from tatic.daemon.service import FLAG_LOCKSTEP
-
-    tau0 = robot.gravity_torque(Q0)
-    push = robot.point_jacobian(Q0, 5, [0.0, 0.0, 0.0]).T @ np.array([0.0, 20.0, 0.0])
-    out = []
-    for k in range(150):
-        rec = wire.empty_states(20)
-        rec["seq"] = 20 * k + np.arange(20)
-        rec["stamp"] = 1e-3 * rec["seq"]
-        rec["flags"] = FLAG_LOCKSTEP
-        rec["q"] = Q0
-        rec["tau"] = tau0 - push if 50 <= k < 90 else tau0  # M qdd + h = tau + J^T f
-        rec["x_ref"] = [0.3, -0.4, 0.15]
-        rec["quat_ee"] = [0.0, 1.0, 0.0, 0.0]
-        out.append(wire.encode_state(rec))
-    return out
+    return rest_push_stream(robot, pulse(150, 50, 90, np.array([0.0, 20.0, 0.0])), 5)
 
 
 def test_daemon_runs_a_model_artifact(tmp_path):

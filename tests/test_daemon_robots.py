@@ -11,14 +11,13 @@ import numpy as np
 import pytest
 
 from tatic import models
-from tatic.daemon import wire
 from tatic.daemon.config import load_config
-from tatic.daemon.service import FLAG_LOCKSTEP, Daemon
+from tatic.daemon.service import Daemon
 from tatic.errors import TaticError
 from tatic.estimation import load_estimator_config
 from tatic.estimation.config import load_estimator_config_robot
 
-Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+from rest_push import pulse, rest_push_stream
 
 
 def _daemon(**service):
@@ -106,20 +105,8 @@ def test_a_missing_urdf_is_one_clear_error(tmp_path):
 
 def _push_stream(robot, link: int) -> list[bytes]:
     """3 s of lockstep state at rest, a 20 N push on `link` from 1 to 1.8 s."""
-    tau0 = robot.gravity_torque(Q0)
-    push = robot.point_jacobian(Q0, link, [0.088, 0.0, 0.0]).T @ np.array([0.0, 20.0, 0.0])
-    out = []
-    for k in range(150):
-        rec = wire.empty_states(20)
-        rec["seq"] = 20 * k + np.arange(20)
-        rec["stamp"] = 1e-3 * rec["seq"]
-        rec["flags"] = FLAG_LOCKSTEP
-        rec["q"] = Q0
-        rec["tau"] = tau0 - push if 50 <= k < 90 else tau0
-        rec["x_ref"] = [0.3, -0.4, 0.15]
-        rec["quat_ee"] = [0.0, 1.0, 0.0, 0.0]
-        out.append(wire.encode_state(rec))
-    return out
+    return rest_push_stream(robot, pulse(150, 50, 90, np.array([0.0, 20.0, 0.0])), link,
+                            (0.088, 0.0, 0.0))
 
 
 def test_on_the_fr3_the_daemon_detects_and_isolates_a_push():

@@ -14,33 +14,14 @@ import pytest
 import tatic.daemon
 from tatic.daemon import wire
 from tatic.daemon.config import load_config
-from tatic.daemon.service import FLAG_LOCKSTEP, Daemon
+from tatic.daemon.service import Daemon
 from tatic.planner import Task
 from tatic.sim.robot.scenario import load_scenario
 
-Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+from rest_push import rest_push_stream
+
 SCHEMA = json.loads((Path(tatic.daemon.__file__).parent / "schemas" / "intent.schema.json")
                     .read_text())
-
-
-def _stream(robot, phases: list[tuple[int, float]]) -> list[bytes]:
-    """Lockstep state of an arm at rest; a push on link 6 against the canonical forward axis
-    with the magnitude of each (semantic steps, N) phase in turn."""
-    tau0 = robot.gravity_torque(Q0)
-    jt = robot.point_jacobian(Q0, 5, [0.0, 0.0, 0.0]).T
-    mags = [m for n, m in phases for _ in range(n)]
-    out = []
-    for k, mag in enumerate(mags):
-        rec = wire.empty_states(20)
-        rec["seq"] = 20 * k + np.arange(20)
-        rec["stamp"] = 1e-3 * rec["seq"]
-        rec["flags"] = FLAG_LOCKSTEP
-        rec["q"] = Q0
-        rec["tau"] = tau0 - jt @ np.array([-mag, 0.0, 0.0])  # M qdd + h = tau + J^T f
-        rec["x_ref"] = [0.3, -0.4, 0.15]
-        rec["quat_ee"] = [0.0, 1.0, 0.0, 0.0]
-        out.append(wire.encode_state(rec))
-    return out
 
 
 def _run(revise: bool) -> tuple[list[dict], list[dict]]:
@@ -56,7 +37,9 @@ def _run(revise: bool) -> tuple[list[dict], list[dict]]:
     emit = d.emit
     d.emit = lambda *a, **k: events.append(emit(*a, **k))
     robot = tc.Robot.from_urdf(models.urdf_path("panda"))
-    for p in _stream(robot, [(50, 0.0), (25, 12.0), (25, 26.0), (50, 0.0)]):
+    # Against the canonical forward axis: 12 N (a Slow) firming up to 26 N (a Stop).
+    mags = [m for n, m in ((50, 0.0), (25, 12.0), (25, 26.0), (50, 0.0)) for _ in range(n)]
+    for p in rest_push_stream(robot, [np.array([-m, 0.0, 0.0]) for m in mags], 5):
         d._message(0.0, p)
     return events, sent
 
