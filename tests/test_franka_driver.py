@@ -111,7 +111,7 @@ def finish(side: Daemonside, segment: int, timeout: float = 90.0) -> int:
             return extra
         if int(r["flags"]) & wire.FLAG_WATCHDOG:
             extra += 1
-            side.send("resume")
+            side.send("resume", explicit=True)  # the operator's resume
             time.sleep(0.3)
         time.sleep(0.02)
     raise AssertionError(f"segment {segment} did not finish")
@@ -250,10 +250,13 @@ def test_watchdog_holds_and_only_resume_releases_it(rig):
     assert int(hit["flags"]) & wire.FLAG_HOLD  # latched as a hold
     side.beating.set()  # commands are fresh again: still held until an explicit resume
     side.wait_robot_time(1.0)
+    # The daemon's own automatic resume (after its stale hold) is not explicit: still held.
+    side.send("resume")
+    side.wait_robot_time(0.5)
     after = assert_held_since(side, float(hit["stamp"]))
     assert np.all(after["flags"] & wire.FLAG_WATCHDOG)
     frozen = float(side.latest()["sigma"])
-    side.send("resume")
+    side.send("resume", explicit=True)  # a person's tap gesture, as the daemon reads it
     side.wait(lambda r: r["sigma"] > frozen + 0.01, 30.0, "progress after resume")
     finish(side, 2)
 
@@ -267,7 +270,7 @@ def test_losing_the_daemons_token_holds(rig):
     side.token = side.z.liveliness().declare_token(f"{PREFIX}/alive/daemon")
     time.sleep(0.3)
     frozen = float(side.latest()["sigma"])
-    side.send("resume")
+    side.send("resume", explicit=True)
     side.wait(lambda r: r["sigma"] > frozen + 0.01, 30.0, "progress after resume")
     finish(side, 3)
 
@@ -421,3 +424,77 @@ def test_after_a_stall_the_reference_does_not_jump_ahead():
     assert np.all(recs["sigma"][50:] == recs["sigma"][49])  # the reference waits, then goes on
     drv._records(batch(range(1310, 1320)))
     np.testing.assert_allclose(ex.tau - tau0, 0.060, atol=1e-9)
+
+
+def test_the_watchdog_latch_ends_only_on_an_explicit_resume():
+    """The real driver's command and watchdog logic, on the real executor (the simulated
+    Panda's kinematics), its clock driven by the test. After a watchdog hold, fresh commands
+    and the daemon's automatic `resume` (not explicit) leave the arm held at a standstill;
+    only `resume` with `explicit: true` releases it. A plain hold/resume without a watchdog
+    hold works as before."""
+    from tatic.drivers.franka import FrankaConfig, FrankaDriver
+    from tatic.sim.config import load_config
+    from tatic.sim.robot.executor import Executor, ExecutorConfig
+    from tatic.sim.scene import READY_Q, build_scene
+
+    drv = FrankaDriver(FrankaConfig(robot_ip="127.0.0.1"), progress=False)
+    drv.ex = ex = Executor(build_scene(load_config()), READY_Q, 1e-3, ExecutorConfig())
+    t_ee = np.eye(4)
+    seq = iter(range(10**6))
+    tick = iter(range(1000, 10**6))
+
+    def receive(now: float, kind: str, **body) -> None:
+        # what _on_command does with a sample, at a test-chosen wall time
+        msg = wire.parse_command(wire.dumps(wire.command(kind, next(seq), now, "arm0", **body)))
+        assert msg is not None
+        drv.last_cmd_wall = now
+        if kind != "heartbeat":
+            drv.cmds.append(msg)
+
+    def run(now: float, ms: int) -> np.ndarray:
+        """`ms` robot ticks at wall time `now`, heartbeats keeping the link fresh."""
+        receive(now, "heartbeat")
+        drv._apply_commands(now)
+        drv._watchdog(now)
+        return drv._records([(next(tick), READY_Q, np.zeros(7), np.zeros(7), t_ee)
+                             for _ in range(ms)])
+
+    drv.daemon_alive = True
+    p0 = ex.x_ref.copy()
+    receive(0.0, "path", **line_path(p0, p0 + np.array([0.0, 0.1, 0.0]),
+                                     np.array([0.0, 1.0, 0.0, 0.0]), 2.0, 0))
+    assert run(0.0, 300)["sigma"][-1] > 0.0
+
+    # A plain hold and plain resume (no watchdog hold): the resume releases it.
+    receive(0.3, "hold")
+    held = run(0.3, 100)
+    assert held["speed"][-1] == 0.0
+    receive(0.4, "resume")
+    assert run(0.4, 300)["speed"][-1] > 0.0
+
+    # Silence beyond watchdog_ms: the watchdog latches a hold.
+    drv._watchdog(0.4 + 0.2)
+    assert ex.watchdog and ex.hold and drv.counts["watchdog_holds"] == 1
+    recs = run(0.6, 100)
+    assert np.all(recs["flags"] & wire.FLAG_WATCHDOG) and recs["speed"][-1] == 0.0
+
+    # Commands return, then the daemon's own (not explicit) resume: the latch stays.
+    frozen = float(recs["sigma"][-1])
+    receive(0.7, "resume")
+    recs = run(0.7, 500)
+    assert np.all(recs["flags"] & wire.FLAG_WATCHDOG) and np.all(recs["flags"] & wire.FLAG_HOLD)
+    assert np.all(recs["speed"] == 0.0) and np.all(recs["sigma"] == frozen)
+    assert drv.counts["resume_not_explicit"] == 1
+
+    # An explicit resume while the link is down is refused too (the daemon is gone).
+    drv.daemon_alive = False
+    receive(1.2, "resume", explicit=True)
+    recs = run(1.2, 100)
+    assert np.all(recs["flags"] & wire.FLAG_WATCHDOG) and drv.counts["resume_refused"] == 1
+    drv.daemon_alive = True
+
+    # The person's gesture (or an operator's command): the explicit resume releases it.
+    receive(1.3, "resume", explicit=True)
+    recs = run(1.3, 300)
+    assert not np.any(recs["flags"] & (wire.FLAG_WATCHDOG | wire.FLAG_HOLD))
+    assert recs["speed"][-1] > 0.0 and recs["sigma"][-1] > frozen

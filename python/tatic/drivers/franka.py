@@ -19,7 +19,9 @@ with the controller active.
 
 Watchdog: no valid command (heartbeats included) for `watchdog_ms`, or the daemon's liveliness
 token gone, latches a hold (the executor ramps to a standstill in `executor.stop_ramp_s`). Only
-an explicit `resume`, once commands are fresh again, releases it. After a stall of this
+a `resume` with `"explicit": true` (a person's tap gesture as the daemon reads it, or an
+operator's command), once commands are fresh again, releases it; a plain `resume` (the daemon's
+own, after its stale hold) leaves the latch in place. After a stall of this
 process, the executor advances at most `max_catchup_ms` of robot time per wake-up, so the
 reference never jumps ahead to catch up: the path takes that much longer instead.
 
@@ -187,7 +189,8 @@ class FrankaDriver:
         self.last_cmd_wall: float | None = None  # None: no valid command yet
         self.daemon_alive = False
         self.counts = {"commands": 0, "rejected": 0, "watchdog_holds": 0, "states": 0,
-                       "robot_gaps": 0, "stalled_ticks": 0, "resume_refused": 0}
+                       "robot_gaps": 0, "stalled_ticks": 0, "resume_refused": 0,
+                       "resume_not_explicit": 0}
         self.tick: int | None = None  # last robot tick the executor has reached
         self.robot: Any = None
         self.motion: Any = None
@@ -277,7 +280,15 @@ class FrankaDriver:
                 if not self._link_ok(now):
                     self.counts["resume_refused"] += 1
                     continue
-                ex.watchdog = False
+                if ex.watchdog:
+                    if msg.get("explicit") is not True:
+                        # The daemon's automatic resume after its own stale hold ("fresh
+                        # state") is not a person's decision: the arm stays latched. Only a
+                        # person's gesture or an operator's command (explicit) releases it,
+                        # the same rule as `tatic sim` (docs/reliability.md).
+                        self.counts["resume_not_explicit"] += 1
+                        continue
+                    ex.watchdog = False
             ex.apply(msg)
 
     def _watchdog(self, now: float) -> None:
