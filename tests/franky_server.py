@@ -9,7 +9,8 @@ With `--pushes` it reads lines `PUSH BODY FX FY FZ SECONDS` on stdin and applies
 prefix, e.g. `hand`, `fr3_link5`) for SECONDS of simulated time, through MuJoCo's
 `xfrc_applied`: an external force on the simulated arm that the driver only sees through
 the measured joint state, as a real push. It prints `PUSHED <sim time>` when it starts.
-It then also reports tau_J as a link-side sensor would (`link_side_torques`).
+It then also reports tau_J as a link-side sensor would (`link_side_torques`):
+without the motors' reflected inertia and the joint friction.
 """
 
 from __future__ import annotations
@@ -62,18 +63,33 @@ class PushingSimulator(MujocoSimulator):
 
 def link_side_torques(robot) -> None:
     """Make franky-sim's tau_J what an FR3's link-side torque sensors measure. franky-sim
-    reports the torque it applies, but its MuJoCo joints carry the motors' reflected inertia
-    (armature, 0.07-0.2 kg m^2), which a link-side sensor does not see and the arm's own
-    dynamics model (and tatic's, from franka_description) does not hold: without this, every
-    joint acceleration reads as an external torque of armature x qdd."""
+    reports the torque it applies (the motor side), but its MuJoCo joints carry what sits
+    between the motor and a link-side sensor, which that sensor does not see:
+    - the motors' reflected inertia (armature, 0.07-0.2 kg m^2), which the arm's own dynamics
+      model (and tatic's, from franka_description) does not hold: without it, every joint
+      acceleration reads as an external torque of armature x qdd;
+    - the joint friction (damping and frictionloss, up to 1.14 N m). Its static part cannot be
+      modelled from qd: while a joint sticks (a slow start, a reversal) the torque the
+      controller builds up against it, up to the breakaway torque, read as an external
+      torque. At start-up the daemon's first segment creeps for 0.4 s; joints 1 and 3 stuck,
+      eta_bar rose to 7.6 (the shipped threshold is 5.5) and the daemon committed a phantom
+      Guide on fr3_link3 (docs/franka.md). The estimator then models no joint friction."""
     orig = robot._get_state
 
     def state() -> InnerRobotState:
         st = orig()
-        if robot.data is None:
+        d, m = robot.data, robot.model
+        if d is None:
             return st
-        dofs = robot._dof_addrs
-        tau = np.asarray(st.tau_j) - robot.model.dof_armature[dofs] * robot.data.qacc[dofs]
+        dofs = np.asarray(robot._dof_addrs)
+        # Friction as MuJoCo applied it in the last step: frictionloss is a constraint force
+        # on its own dof (one row per dof, unit Jacobian), damping a passive force.
+        rows = np.flatnonzero(d.efc_type[:d.nefc] == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
+        friction = np.zeros(m.nv)
+        np.add.at(friction, d.efc_id[rows], d.efc_force[rows])
+        friction -= m.dof_damping * d.qvel
+        tau = (np.asarray(st.tau_j) - m.dof_armature[dofs] * d.qacc[dofs]
+               + friction[dofs])
         return replace(st, tau_j=tuple(float(t) for t in tau))
 
     robot._get_state = state

@@ -9,7 +9,6 @@ watchdog)."""
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 import sys
 import threading
@@ -76,15 +75,16 @@ class Watcher:
 def _daemon_config(tmp: Path) -> Path:
     from tatic.estimation import ESTIMATOR_CONFIG
 
-    # The shipped estimator values, stated for the FR3 (franky-sim's FR3 shares the Panda's
-    # kinematics; its own calibration would have its own numbers: docs/real-arms.md).
-    # The shipped (simulated-Panda) values, stated for franky-sim's FR3, with one value
-    # recalibrated as docs/real-arms.md says: `threshold` above the largest free-motion
-    # eta_bar on franky-sim's FR3 (with the shipped 5.5 the daemon commits a phantom Guide
-    # 0.4 s into the first motion).
+    # The shipped (simulated-Panda) estimator values, stated for franky-sim's FR3 (the same
+    # kinematics; a real FR3 has its own calibration: docs/real-arms.md), with no joint
+    # friction modelled: franky_server.py --pushes reports tau_J link-side, as the FR3's
+    # sensors, and a link-side sensor does not see the joint friction. (Before, tau_J carried
+    # franky-sim's joint stiction, which no friction model of qd represents: the slow start
+    # of the first segment read as a contact, and `threshold` had to be raised to 10.)
     est = ESTIMATOR_CONFIG.read_text().replace('robot = "panda"', 'robot = "fr3"')
-    est = re.sub(r"(?m)^threshold = .*$", "threshold = 10.0", est)
-    assert 'robot = "fr3"' in est and "threshold = 10.0" in est
+    est += ("friction = { viscous = [0, 0, 0, 0, 0, 0, 0], coulomb = [0, 0, 0, 0, 0, 0, 0], "
+            "coulomb_velocity = 0.02 }\n")
+    assert 'robot = "fr3"' in est
     path = tmp / "cell.toml"
     # stale_ms: this test shares 2 cores with franky-sim and the driver; a real cell keeps
     # the default (50 ms).
@@ -138,16 +138,16 @@ def test_a_push_in_franky_sim_is_detected_a_stop_holds_taps_resume_losing_the_da
         w = watcher
         w.wait(lambda w: w.recs and np.linalg.norm(w.recs[-1][-1]["v_ref"]) > 0.03, 120.0,
                "the arm moving on the daemon's path")
-        # Start-up: while the torque loop takes over and the estimator's free-motion bias
-        # settles (bias_time 1 s) the daemon can see a phantom contact (seen here: one at
-        # 0.3 s on fr3_link3, committed as a bounded Guide). Push only once the robot has run
-        # 2 s and been free of contact for 1 s, while it moves.
-        def quiet(w):
+        # Start-up and the first motion, nobody touching the arm: no contact at all. (The
+        # phantom seen here before, at 0.3 s on fr3_link3 and committed as a Guide, was
+        # franky-sim's joint stiction in tau_J while the first segment crept: franky_server.)
+        def moving_2s(w):
             r = w.recs[-1][-1]
-            last = max((c["stamp"] for c in w.contact), default=-1.0)
-            return (float(r["stamp"]) > 2.0 and float(r["stamp"]) > last + 1.0
-                    and np.linalg.norm(r["v_ref"]) > 0.03 and not int(r["flags"]) & 3)
-        w.wait(quiet, 120.0, "1 s of free motion without contact")
+            return (float(r["stamp"]) > 2.0 and np.linalg.norm(r["v_ref"]) > 0.03
+                    and not int(r["flags"]) & 3)
+        w.wait(moving_2s, 120.0, "2 s of robot time, moving")
+        with w.lock:
+            assert not w.contact and not w.intent, (w.contact[:3], w.intent[:3])
         n_contact, n_intent = len(w.contact), len(w.intent)
         # A firm push on the hand against the motion: a Stop.
         rec = w.latest()
