@@ -70,6 +70,18 @@ def _publish(robot: Robot, acks: Acks, rate: int | None, seconds: float, per: in
     return n * per
 
 
+def _settled(robot: Robot) -> dict:
+    """The counters once nothing more arrives (received + shed stop moving)."""
+    deadline = time.monotonic() + 20
+    prev, c = None, robot.status()["counters"]
+    while prev is None or (c["received"], c["queue_drops"]) != prev:
+        assert time.monotonic() < deadline, c
+        prev = (c["received"], c["queue_drops"])
+        time.sleep(0.3)
+        c = robot.status()["counters"]
+    return c
+
+
 def test_sustained_2x_and_5x_are_shed_counted_and_survived(tmp_path) -> None:
     cfg = tmp_path / "overload.toml"
     cfg.write_text(f"[service]\nqueue_size = {QUEUE}\n")
@@ -85,7 +97,7 @@ def test_sustained_2x_and_5x_are_shed_counted_and_survived(tmp_path) -> None:
         robot.z.put(f"{robot.prefix}/task", json.dumps(load_scenario().task_message()))
         robot.send(robot.records(40))  # lockstep: a baseline, acknowledged (plans the task)
         base = robot.status()["counters"]
-        sent = 0
+        sent = shed = 0  # records
         polls: list[dict] = []
         lags: list[tuple[int, float, int]] = []  # per phase: max lag, records/s, per
         for mult, seconds, per in PHASES:
@@ -108,7 +120,8 @@ def test_sustained_2x_and_5x_are_shed_counted_and_survived(tmp_path) -> None:
                 polls.append(st)
                 assert st["health"] != "failed" and proc.poll() is None, st
             th.join()
-            c1 = robot.status()["counters"]
+            c1 = _settled(robot)  # every message of this phase arrived or was shed
+            shed += (c1["queue_drops"] - c0["queue_drops"]) * per
             sent += box["n"]
             lags.append((acks.max_lag, box["n"] / seconds, per))
             print(f"{mult or 'max'}x: {box['n']} records in {seconds} s ({per} a message): "
@@ -127,8 +140,7 @@ def test_sustained_2x_and_5x_are_shed_counted_and_survived(tmp_path) -> None:
               f"late {c['late']}, step_ms {st['step_ms']}")
         assert st["health"] != "failed" and proc.poll() is None
         # Accounting: each message was received or shed, and counted either way.
-        per_max = PHASES[-1][2]  # only the last phase can shed (checked below)
-        assert c["received"] + c["queue_drops"] * per_max == sent
+        assert c["received"] + shed == sent
         assert c["processed"] == c["received"] - c["duplicate"] - c["out_of_order"]
         assert c["malformed"] == c["nonfinite"] == 0
         # The worker never stopped: processed grew between every two polls under load.
