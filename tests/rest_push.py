@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tatic.daemon import wire
-from tatic.daemon.service import FLAG_LOCKSTEP
+from tatic.protocol import wire
+from tatic.protocol.wire import FLAG_LOCKSTEP
 
 Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 

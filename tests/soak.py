@@ -26,7 +26,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from wire_robot import Robot, start_daemon, wait_alive  # noqa: E402
 
-from tatic.daemon.net import endpoint, free_port  # noqa: E402
+from tatic.protocol.net import endpoint, free_port  # noqa: E402
 
 SIM_START_S = 5.0
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from wire_robot import Q0, Robot
 
-from tatic.daemon import wire
+from tatic.protocol import wire
 
 
 @pytest.fixture

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from wire_robot import PREFIX, Q0, Robot
 
-from tatic.daemon import wire
-from tatic.daemon.net import endpoint, free_port, open_session
+from tatic.protocol import wire
+from tatic.protocol.net import endpoint, free_port, open_session
 from tatic.sim.robot.scenario import load_scenario
 
 

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tatic.daemon import wire
+from tatic.protocol import SCHEMAS, wire
 from tatic.sim.robot.scenario import load_scenario
 
 from rest_push import pulse, rest_push_stream
 
 torch = pytest.importorskip("torch")
-SCHEMA = json.loads((Path(wire.__file__).parent / "schemas" / "intent.schema.json").read_text())
+SCHEMA = json.loads((SCHEMAS / "intent.schema.json").read_text())
 
 
 def _write_model(base: Path) -> None:

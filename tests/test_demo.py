@@ -13,14 +13,13 @@ from pathlib import Path
 
 import pytest
 
-import tatic.daemon
 from tatic.daemon.demo import demo
+from tatic.protocol import SCHEMAS
 from tatic.sim.robot.scenario import default_scenario_path
 
 jsonschema = pytest.importorskip("jsonschema")  # the lead adds it to the test extra
 
-SCHEMA = json.loads((Path(tatic.daemon.__file__).parent / "schemas" / "intent.schema.json")
-                    .read_text())
+SCHEMA = json.loads((SCHEMAS / "intent.schema.json").read_text())
 
 
 @pytest.fixture(scope="module")

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 from wire_robot import Q0, Robot
 
-from tatic.daemon import wire
-from tatic.daemon.net import endpoint, free_port, open_session
-from tatic.daemon.service import FLAG_LOCKSTEP
+from tatic.protocol import wire
+from tatic.protocol.net import endpoint, free_port, open_session
+from tatic.protocol.wire import FLAG_LOCKSTEP
 from tatic.sim.robot.scenario import default_scenario_path, load_scenario
 
 PREFIX = "tatic/arm0"

@@ -12,7 +12,7 @@ import time
 
 from wire_robot import Robot, wait_alive
 
-from tatic.daemon.net import endpoint, free_port
+from tatic.protocol.net import endpoint, free_port
 from tatic.sim.robot.scenario import load_scenario
 
 N = 4

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tatic.daemon import wire
-from tatic.daemon.net import endpoint, free_port, open_session
+from tatic.protocol import wire
+from tatic.protocol.net import endpoint, free_port, open_session
 
 pytest.importorskip("franky", reason="the franka extra is not installed (pip install "
                     "'tatic[franka]')")

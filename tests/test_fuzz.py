@@ -23,9 +23,9 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from tatic.daemon import wire  # noqa: E402
 from tatic.errors import TaticError  # noqa: E402
 from tatic.planner import Task  # noqa: E402
+from tatic.protocol import wire  # noqa: E402
 from tatic.sim.robot.scenario import load_scenario  # noqa: E402
 
 N = int(os.environ.get("TATIC_FUZZ_EXAMPLES", "150"))
@@ -229,7 +229,7 @@ def test_daemon_message_path_never_raises(inproc_daemon, edits, n: int, dseq: in
     """Records with any field values (huge, tiny, non-finite), odd sequence numbers, segments
     and flags go through the whole worker path (checks, estimator, features, engine,
     adaptation) without an exception, and every command it emits parses on the robot."""
-    from tatic.daemon.service import FLAG_LOCKSTEP
+    from tatic.protocol.wire import FLAG_LOCKSTEP
     from tatic_core import Robot
 
     d = inproc_daemon

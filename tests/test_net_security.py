@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from tatic.daemon.config import load_config
-from tatic.daemon.net import (
+from tatic.errors import TaticError
+from tatic.protocol.net import (
     LOOPBACK_ONLY,
     Security,
     TlsConfig,
@@ -18,7 +19,6 @@ from tatic.daemon.net import (
     is_loopback,
     session_config,
 )
-from tatic.errors import TaticError
 
 # Documentation addresses (RFC 5737 / RFC 3849) and names: never dialled by these tests.
 REMOTE = ["tls/192.0.2.10:7447", "tls/[2001:db8::1]:7447", "tls/robot-cell-3.example:7447",

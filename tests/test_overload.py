@@ -12,8 +12,8 @@ import time
 
 from wire_robot import Robot, wait_alive
 
-from tatic.daemon import wire
-from tatic.daemon.net import endpoint, free_port
+from tatic.protocol import wire
+from tatic.protocol.net import endpoint, free_port
 
 
 def test_a_burst_is_shed_counted_and_survived(tmp_path) -> None:

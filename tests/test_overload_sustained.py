@@ -24,8 +24,8 @@ import numpy as np
 import zenoh
 from wire_robot import Robot, start_daemon, wait_alive
 
-from tatic.daemon import wire
-from tatic.daemon.net import endpoint, free_port
+from tatic.protocol import wire
+from tatic.protocol.net import endpoint, free_port
 from tatic.sim.robot.scenario import load_scenario
 
 QUEUE = 256  # messages: small, so that sustained overload overflows it within seconds

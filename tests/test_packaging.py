@@ -26,7 +26,8 @@ def test_shipped_files_are_inside_the_package() -> None:
         pkg / "sim" / "scenarios" / "default.toml",
         pkg / "daemon" / "configs" / "daemon.toml",
         pkg / "drivers" / "franka.toml",
-        pkg / "daemon" / "schemas" / "intent.schema.json",
+        pkg / "protocol" / "schemas" / "intent.schema.json",
+        pkg / "protocol" / "schemas" / "command.schema.json",
     ):
         assert path.is_file(), path
         assert pkg in path.resolve().parents, f"{path} lies outside the package"

@@ -15,8 +15,8 @@ import pytest
 pytest.importorskip("mcap")
 jsonschema = pytest.importorskip("jsonschema")
 
-from tatic.daemon import wire  # noqa: E402
 from tatic.daemon.demo import demo  # noqa: E402
+from tatic.protocol import wire  # noqa: E402
 from tatic.record.mcap_file import RAW_STATE_ENCODING, McapRecorder, read  # noqa: E402
 from tatic.record.replay import compare, replay  # noqa: E402
 from tatic.sim.robot.scenario import default_scenario_path  # noqa: E402
@@ -179,8 +179,8 @@ def test_daemon_ros2_topics_of_a_replayed_demo(short_run) -> None:
 
     pytest.importorskip("rosbags")
     from tatic.daemon.config import load_config
-    from tatic.daemon.net import endpoint, free_port, open_session
     from tatic.daemon.service import Daemon
+    from tatic.protocol.net import endpoint, free_port, open_session
     from tatic.record.mcap_file import read_metadata
     from tatic.ros2 import messages
 
@@ -241,8 +241,8 @@ def test_record_cli_records_a_live_session(short_run, tmp_path) -> None:
     import time
 
     from tatic.daemon.config import load_config
-    from tatic.daemon.net import endpoint, free_port, open_session
     from tatic.daemon.service import Daemon
+    from tatic.protocol.net import endpoint, free_port, open_session
 
     ep_d, ep_r = endpoint(free_port()), endpoint(free_port())
     d = Daemon(load_config(None, {"service": {"engine": "rule"},

@@ -6,22 +6,19 @@ seq) and the robot follows it (a hold)."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import tatic.daemon
-from tatic.daemon import wire
 from tatic.daemon.config import load_config
 from tatic.daemon.service import Daemon
 from tatic.planner import Task
+from tatic.protocol import SCHEMAS, wire
 from tatic.sim.robot.scenario import load_scenario
 
 from rest_push import rest_push_stream
 
-SCHEMA = json.loads((Path(tatic.daemon.__file__).parent / "schemas" / "intent.schema.json")
-                    .read_text())
+SCHEMA = json.loads((SCHEMAS / "intent.schema.json").read_text())
 
 
 def _run(revise: bool) -> tuple[list[dict], list[dict]]:

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from wire_robot import PREFIX, Robot, start_daemon, wait_alive
 
-from tatic.daemon import wire
-from tatic.daemon.net import endpoint, free_port
+from tatic.protocol import wire
+from tatic.protocol.net import endpoint, free_port
 from tatic.sim.robot.scenario import load_scenario
 
 RNG = np.random.default_rng(15)
@@ -168,7 +168,7 @@ def test_a_late_subscriber_fetches_the_recent_events(live):
     the commit (late, or restarted) still gets it, with the same stream id."""
     import zenoh.ext as zext
 
-    from tatic.daemon.net import open_session
+    from tatic.protocol.net import open_session
 
     robot, _ = live
     ev = _push_and_commit(robot)
@@ -209,7 +209,7 @@ def test_sim_robot_side_survives_garbage_commands(tmp_path) -> None:
     import subprocess
     import sys
 
-    from tatic.daemon.net import open_session
+    from tatic.protocol.net import open_session
     from tatic.sim.robot.scenario import default_scenario_path
 
     text = default_scenario_path().read_text()

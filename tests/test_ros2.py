@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("rosbags")
 pytest.importorskip("xxhash")
 
-from tatic.daemon.net import endpoint, free_port, open_session  # noqa: E402
+from tatic.protocol.net import endpoint, free_port, open_session  # noqa: E402
 from tatic.ros2 import keys, messages  # noqa: E402
 from tatic.ros2.attachment import Attachment  # noqa: E402
 from tatic.ros2.config import Ros2Config  # noqa: E402

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from tatic.daemon.config import default_config_path
-from tatic.daemon.net import Security, TlsConfig, endpoint, free_port, open_session
+from tatic.protocol.net import Security, TlsConfig, endpoint, free_port, open_session
 
 ROUTER_ACL = default_config_path().with_name("acl.router.example.json5")
 P = "tatic/arm0"

@@ -56,9 +56,11 @@ def test_the_checker_sees_an_import() -> None:
     assert any(n.startswith("tatic.features.sim") for n in found)
 
 
-# DESIGN.md's layers, lowest first; a module may import its own layer or lower ones only.
-# Tools that drive the whole stack (the CLI switchboard, benchmarks, studies, the simulator)
-# sit above all of them.
+# DESIGN.md's layers, lowest first; a module may import its own layer or lower ones only:
+# taxonomy and protocol -> estimation -> features and planner -> intent -> pipeline -> adapt
+# -> daemon and drivers. The bottom layer also holds the leaf helpers every layer may use
+# (errors, the config loader, shipped model files, the extras message). Tools that drive the
+# whole stack (the CLI switchboard, tatic.bench, the simulator) sit above all of them.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("tatic", "tatic.__version__", "tatic.taxonomy", "tatic.errors", "tatic.config",
      "tatic.protocol", "tatic.models", "tatic.extras"),
@@ -101,3 +103,30 @@ def test_the_layer_checker_ranks_modules() -> None:
     assert _layer("tatic.taxonomy") == 0 and _layer("tatic.features.blocks") == 2
     assert _layer("tatic.intent.decision") == 3 and _layer("tatic.daemon.service") == 6
     assert _layer("tatic.sim.human") == len(LAYERS) and _layer("tatic.cli") == len(LAYERS)
+
+
+# The protocol is what a process needs to speak to tatic; it may use the shared vocabulary
+# and the error type, and nothing else of tatic, so a driver pulls in no runtime layer.
+PROTOCOL_MAY_IMPORT = ("tatic.protocol", "tatic.taxonomy", "tatic.errors")
+
+
+def test_protocol_imports_only_the_vocabulary() -> None:
+    files = list((ROOT / "protocol").rglob("*.py"))
+    assert {p.name for p in files} >= {"__init__.py", "wire.py", "net.py"}
+    offenders = []
+    for path in files:
+        rel = path.relative_to(ROOT.parent).with_suffix("")
+        module = ".".join(p for p in rel.parts if p != "__init__")
+        for name in _imports(ast.parse(path.read_text(), str(path)), module):
+            if (name == "tatic" or name.startswith("tatic.")) and not any(
+                    name == ok or name.startswith(ok + ".") for ok in PROTOCOL_MAY_IMPORT):
+                offenders.append(f"{module} imports {name}")
+    assert not offenders, "\n".join(sorted(set(offenders)))
+
+
+def test_nothing_is_left_of_the_protocol_in_the_daemon() -> None:
+    # The wire formats moved to tatic.protocol; no alias may keep the old paths alive.
+    daemon = ROOT / "daemon"
+    assert not (daemon / "wire.py").exists() and not (daemon / "net.py").exists()
+    assert not (daemon / "schemas").exists()
+    assert _layer("tatic.protocol.wire") == 0 and _layer("tatic.protocol.net") == 0

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from tatic.cli import main
-from tatic.daemon.net import endpoint, free_port
 from tatic.intent import api
+from tatic.protocol.net import endpoint, free_port
 
 SHIPPED = api.SHIPPED_DIR / api.SHIPPED_NAME
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from wire_robot import PREFIX, Robot, wait_alive
 
-from tatic.daemon.net import endpoint, free_port
 from tatic.daemon.service import EXIT_FAILED
+from tatic.protocol.net import endpoint, free_port
 from tatic.sim.robot.scenario import load_scenario
 
 # Runs the real daemon CLI with its semantic step replaced by one that fails at step AT.

@@ -16,7 +16,7 @@ import pytest
 from wire_robot import PREFIX, Robot
 
 from tatic.daemon.config import default_config_path
-from tatic.daemon.net import Security, TlsConfig, free_port, open_session
+from tatic.protocol.net import Security, TlsConfig, free_port, open_session
 from tatic.sim.robot.scenario import load_scenario
 
 pytest.importorskip("cryptography")

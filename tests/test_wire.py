@@ -3,15 +3,11 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import tatic.daemon
-from tatic.daemon import wire
-
-SCHEMAS = Path(tatic.daemon.__file__).parent / "schemas"
+from tatic.protocol import SCHEMAS, wire
 
 
 def _schema(name: str) -> dict:

@@ -11,9 +11,9 @@ import time
 
 import numpy as np
 
-from tatic.daemon import wire
-from tatic.daemon.net import open_session
-from tatic.daemon.service import FLAG_LOCKSTEP
+from tatic.protocol import wire
+from tatic.protocol.net import open_session
+from tatic.protocol.wire import FLAG_LOCKSTEP
 
 PREFIX = "tatic/arm0"
 Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])

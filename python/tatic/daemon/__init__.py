@@ -1,2 +1,3 @@
-"""The tatic daemon: wire formats (wire), Zenoh I/O (net), the service loop (service),
-the disassembly mission (mission), intent engines (engine), and the demo (demo, report)."""
+"""The tatic daemon: the service loop (service), the disassembly mission (mission), intent
+engines (engine), and the demo (demo, report). The wire formats and Zenoh sessions it speaks
+are `tatic.protocol`."""

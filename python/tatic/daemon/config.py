@@ -9,16 +9,16 @@ from typing import Any
 from tatic import config as tconfig
 from tatic.adapt.config import AdaptConfig
 from tatic.adapt.stop import TapConfig
-from tatic.daemon.net import Security, TlsConfig, check_endpoint
 from tatic.errors import TaticError
 from tatic.intent.decision import ReviseParams
 from tatic.planner import PlannerParams
+from tatic.protocol.net import Security, TlsConfig, check_endpoint
 from tatic.ros2.config import Ros2Config
 
 
 @dataclass(frozen=True)
 class NetworkConfig:
-    """Endpoints, and what may leave loopback (tatic.daemon.net; docs/reliability.md)."""
+    """Endpoints, and what may leave loopback (tatic.protocol.net; docs/reliability.md)."""
 
     listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     connect: tuple[str, ...] = ()

@@ -17,8 +17,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tatic.daemon.net import endpoint, free_port, open_session
 from tatic.errors import TaticError
+from tatic.protocol.net import endpoint, free_port, open_session
 
 
 def _spawn(args: list[str], log: Path) -> subprocess.Popen[str]:

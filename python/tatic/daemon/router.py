@@ -28,8 +28,8 @@ from pathlib import Path
 
 from tatic import config as tconfig
 from tatic.daemon.config import NetworkConfig
-from tatic.daemon.net import check_endpoint, is_loopback, open_session, session_config
 from tatic.errors import TaticError
+from tatic.protocol.net import check_endpoint, is_loopback, open_session, session_config
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,12 +31,10 @@ from typing import Any
 import numpy as np
 
 from tatic.adapt import MotionAdapter, sanitize
-from tatic.daemon import wire
 from tatic.daemon.config import DaemonConfig
 from tatic.daemon.engine import make_engine, model_estimator_config
 from tatic.daemon.guard import DropLog
 from tatic.daemon.mission import Mission
-from tatic.daemon.net import open_session
 from tatic.daemon.robots import check_robots, model_robot
 from tatic.errors import TaticError
 from tatic.estimation.config import load_estimator_config_robot, split_robot
@@ -51,9 +49,10 @@ from tatic.intent.decision import (
     ReviseRule,
 )
 from tatic.planner import Task
+from tatic.protocol import wire
+from tatic.protocol.net import open_session
 from tatic.taxonomy import OPERATORS, SWITCH
 
-FLAG_LOCKSTEP = 8  # state flag: the robot runs on a virtual clock (no wall-clock watchdog)
 MAX_TASK_BYTES = 1 << 20  # a task of a dozen components is ~3 kB
 TASK_QUEUE = 16  # task messages buffered for the worker (each one is parsed and counted)
 EXIT_FAILED = 3  # `tatic daemon` exit code when its own threads failed (a supervisor restarts)
@@ -560,7 +559,7 @@ class Daemon:
                         gap_ms = 1e3 * (stamp - self.last_stamp)
                         self._enter_stale(f"state stream gap of {gap_ms:.0f} ms")
             flags = int(rec["flags"])
-            self.lockstep = bool(flags & FLAG_LOCKSTEP)
+            self.lockstep = bool(flags & wire.FLAG_LOCKSTEP)
             self.last_seq, self.last_stamp, self.last_rec = seq, stamp, rec
             self.last_valid_wall = time.monotonic()
             if flags & wire.FLAG_WATCHDOG:

@@ -128,7 +128,7 @@ class Executor:
 
     # ------------------------------------------------------------------ commands
     def set_path(self, msg: dict[str, Any]) -> None:
-        """A parsed `path` command (tatic.daemon.wire.parse_command)."""
+        """A parsed `path` command (tatic.protocol.wire.parse_command)."""
         seg = int(msg["segment"])
         sig, t, p = msg["sigma"], msg["t"], msg["p"]
         if seg == self.segment:

@@ -42,11 +42,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tatic.daemon import wire
-from tatic.daemon.net import Security, TlsConfig, check_endpoint, open_session
 from tatic.drivers.executor import Executor, ExecutorConfig, mat_to_quat
 from tatic.drivers.fr3 import FR3_Q_MAX, FR3_Q_MIN, FR3_READY_Q, FrankyKinematics
 from tatic.errors import TaticError
+from tatic.protocol import wire
+from tatic.protocol.net import Security, TlsConfig, check_endpoint, open_session
 
 Array = NDArray[np.float64]
 

@@ -11,7 +11,7 @@ from typing import Any
 
 
 def run_record(args: argparse.Namespace) -> int:
-    from tatic.daemon.net import open_session
+    from tatic.protocol.net import open_session
     from tatic.record.recorder import Recorder
 
     prefix = args.prefix or f"tatic/{args.robot}"

@@ -42,7 +42,7 @@ def _require_mcap() -> None:
 
 def state_records_json(payload: bytes) -> list[bytes]:
     """The JSON display copy of a tatic.state/1 message: one document per record."""
-    from tatic.daemon import wire
+    from tatic.protocol import wire
 
     recs = wire.decode_state(payload)
     out = []
@@ -107,7 +107,7 @@ class McapRecorder:
             now = max(time.time_ns(), self._last_ns + 1)
             self._last_ns = now
             if kind == "state":
-                from tatic.daemon import wire
+                from tatic.protocol import wire
 
                 try:
                     docs = state_records_json(payload)

@@ -64,9 +64,9 @@ def _robot_overrides(prefix: str) -> dict[str, Any]:
 
 def replay(path: str | Path, config: str | None = None, engine: str | None = None,
            model: str | None = None) -> ReplayResult:
-    from tatic.daemon import wire
     from tatic.daemon.config import load_config
     from tatic.daemon.service import Daemon
+    from tatic.protocol import wire
 
     meta = read_metadata(path)
     prefix = meta.get("prefix", "tatic/arm0")

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 from functools import cache
-from pathlib import Path
 from typing import Any
 
 _NUM = {"type": "number"}
@@ -72,9 +71,9 @@ GENERIC = {"$schema": "https://json-schema.org/draft/2020-12/schema", "type": "o
 
 @cache
 def shipped(name: str) -> dict[str, Any]:
-    import tatic.daemon
+    from tatic.protocol import SCHEMAS
 
-    path = Path(tatic.daemon.__file__).parent / "schemas" / f"{name}.schema.json"
+    path = SCHEMAS / f"{name}.schema.json"
     return dict(json.loads(path.read_text()))
 
 

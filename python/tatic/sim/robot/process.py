@@ -1,6 +1,6 @@
 """`tatic sim`: the MuJoCo arm as a robot process on Zenoh (the default robot of tatic).
 
-It publishes `{prefix}/state` (tatic.state/1, tatic.daemon.wire) and the cell's task, consumes
+It publishes `{prefix}/state` (tatic.state/1, tatic.protocol.wire) and the cell's task, consumes
 `{prefix}/command`, and plays a scenario's simulated person. Two clocks:
 - realtime: 1 kHz paced to the wall clock, one state record per message; the tick jitter is
   measured and reported. A watchdog holds the arm when commands (heartbeats included) stop
@@ -26,10 +26,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from tatic.daemon import wire
 from tatic.daemon.guard import DropLog
-from tatic.daemon.net import open_session
 from tatic.errors import TaticError
+from tatic.protocol import wire
+from tatic.protocol.net import open_session
 from tatic.sim.config import load_config as load_generator_config
 from tatic.sim.robot.executor import CONTROL_POINTS, Executor, ExecutorConfig
 from tatic.sim.robot.human import ScenarioHuman
@@ -37,8 +37,6 @@ from tatic.sim.robot.scenario import Scenario
 from tatic.sim.robot.sensors import StreamingSensors
 from tatic.sim.scene import MAX_COMPONENTS, READY_Q, build_scene
 from tatic.sim.trajectory import IKSolver
-
-FLAG_LOCKSTEP = 8
 
 
 @dataclass(frozen=True)
@@ -209,7 +207,7 @@ class RobotProcess:
         r = rec[0]
         r["seq"] = self.seq
         r["stamp"] = t
-        flags = FLAG_LOCKSTEP if self.cfg.mode == "lockstep" else 0
+        flags = wire.FLAG_LOCKSTEP if self.cfg.mode == "lockstep" else 0
         flags |= wire.FLAG_HOLD if ex.hold else 0
         flags |= wire.FLAG_WATCHDOG if ex.watchdog else 0
         flags |= wire.FLAG_MOVING if ex.moving() else 0

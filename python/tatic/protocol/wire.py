@@ -10,7 +10,8 @@ lockstep simulator sends a semantic step's worth at once). Each record, for n = 
     6      2    u16      ndof = 7
     8      8    u64      seq: +1 per sample, never repeats (a restart starts a new stream)
     16     8    f64      stamp: robot clock, s, strictly increasing
-    24     4    u32      flags: bit0 holding, bit1 watchdog hold, bit2 moving
+    24     4    u32      flags: bit0 holding, bit1 watchdog hold, bit2 moving,
+                               bit3 lockstep (virtual clock)
     28     4    i32      segment: id of the path segment being executed (-1: none)
     32     56   f64[7]   q         measured joint positions, rad
     88     56   f64[7]   qd        joint velocities (the robot's own filtered estimate), rad/s
@@ -50,6 +51,7 @@ PHASES = ("commit", "revise", "update", "release", "uncertain", "resume")
 FLAG_HOLD = 1
 FLAG_WATCHDOG = 2
 FLAG_MOVING = 4
+FLAG_LOCKSTEP = 8  # the robot runs on a virtual clock: no wall-clock watchdog applies
 
 
 def state_dtype(ndof: int = NDOF) -> np.dtype:
