@@ -132,7 +132,6 @@ class Daemon:
                                      s.allow_robot_mismatch).items():
             self.degraded[key] = why
             print(f"tatic daemon: warning: {why}", file=sys.stderr, flush=True)
-        self._stamped = True
         spec = self.engine.spec
         self.stride = spec.semantic_stride
         self.sampler = SemanticSampler(self.robot_model, self.est_cfg, self.stride)
@@ -609,14 +608,6 @@ class Daemon:
                                            "resume")
         self.send({"kind": "hold", "reason": "robot watchdog"})
 
-    def _est_step(self, q: Any, qd: Any, tau: Any, stamp: float) -> Any:
-        if self._stamped:
-            try:
-                return self.est.step(q, qd, tau, t=stamp)
-            except TypeError:  # an older tatic_core without timestamps
-                self._stamped = False
-        return self.est.step(q, qd, tau)
-
     def _sample(self, rec: Any, t_in: float) -> None:
         self.c.processed += 1
         if self.stale_hold:
@@ -631,7 +622,7 @@ class Daemon:
         stamp = float(rec["stamp"])
         # Stamped: the estimator integrates each sample over its real period and restarts
         # itself across a gap (tatic_core's streaming API).
-        r = self._est_step(rec["q"], rec["qd"], rec["tau"], stamp)
+        r = self.est.step(rec["q"], rec["qd"], rec["tau"], t=stamp)
         for cmd in self.adapter.sample(stamp, float(r.eta_bar)):
             self._resumed_at = stamp
             # The person's gesture: an explicit resume, the one kind that also ends the
