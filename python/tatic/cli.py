@@ -12,7 +12,7 @@ Handler = Callable[[argparse.Namespace], int]
 
 # Each module owns its subcommands and exposes `register(subparsers)`.
 _SUBCOMMAND_MODULES = (
-    "tatic.bench_cli",  # bench
+    "tatic.bench.cli",  # bench
     "tatic.sim.cli",  # dataset generate / evaluate / calibrate / audit, sim
     "tatic.intent.cli",  # train / evaluate / reproduce
     "tatic.daemon.cli",  # daemon / demo

@@ -1,6 +1,6 @@
 """Accuracy of link isolation and the force / position fit under sensor noise, per link.
 
-    python -m tatic.estimator_study [--trials 200] [--sigma 0.1] [--out FILE.json]
+    python -m tatic.bench.estimator_study [--trials 200] [--sigma 0.1] [--out FILE.json]
 
 Synthetic: tau_ext = J_c(q, s)^T f on the shipped Panda over 20-sample windows of a smooth
 random motion, plus i.i.d. Gaussian noise of `sigma` Nm per joint and sample (the level of
@@ -95,7 +95,7 @@ def render(result: dict[str, object]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tatic.estimator_study", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m tatic.bench.estimator_study", description=__doc__)
     p.add_argument("--trials", type=int, default=200)
     p.add_argument("--sigma", type=float, default=0.1, help="noise on tau_ext, Nm")
     p.add_argument("--seed", type=int, default=0)

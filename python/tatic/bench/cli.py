@@ -13,6 +13,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _run(args: argparse.Namespace) -> int:
-    from tatic.bench import run_suite
+    from tatic.bench.suite import run_suite
 
     return run_suite(out=args.out, quick=args.quick)
