@@ -10,16 +10,26 @@ from tatic.errors import TaticError
 
 Handler = Callable[[argparse.Namespace], int]
 
-# Each module owns its subcommands and exposes `register(subparsers)`.
-_SUBCOMMAND_MODULES = (
-    "tatic.bench.cli",  # bench
-    "tatic.sim.cli",  # dataset generate / evaluate / calibrate / audit, sim
-    "tatic.intent.cli",  # train / evaluate / reproduce
-    "tatic.daemon.cli",  # daemon / demo
-    "tatic.record.cli",  # record / replay
-    "tatic.sim.robot.cli",  # sim (the MuJoCo robot process)
-    "tatic.drivers.cli",  # driver franka (a real arm)
+# Each module owns its subcommands and exposes `register(subparsers)`; the names it registers
+# are stated here too, so that a module that cannot be imported still shows its subcommands
+# (and says why they cannot run) instead of vanishing from `tatic --help`.
+SUBCOMMANDS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("tatic.bench.cli", ("bench",)),
+    ("tatic.sim.cli", ("dataset",)),  # dataset generate / evaluate / calibrate / audit
+    ("tatic.intent.cli", ("train", "evaluate", "reproduce")),
+    ("tatic.daemon.cli", ("daemon", "demo")),
+    ("tatic.record.cli", ("record", "replay")),
+    ("tatic.sim.robot.cli", ("sim",)),  # the MuJoCo robot process
+    ("tatic.drivers.cli", ("driver",)),  # driver franka (a real arm)
 )
+
+
+def _unavailable(line: str) -> Handler:
+    def run(args: argparse.Namespace) -> int:
+        print(f"tatic {args.command}: error: {line}", file=sys.stderr)
+        return 2
+
+    return run
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -31,25 +41,39 @@ def _build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"tatic {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    # Each owning module registers its own subcommands, so this file stays a switchboard.
     import importlib
 
-    for name in _SUBCOMMAND_MODULES:
+    from tatic.extras import explain
+
+    for name, commands in SUBCOMMANDS:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
-            # An area still being built (or an optional extra not installed) must not take the
-            # whole CLI down; anything else is a real bug and should surface.
-            if exc.name is not None and (exc.name == name or name.startswith(exc.name + ".")):
-                continue
-            raise
+            # Only a missing optional extra (tatic.extras) is expected here: its subcommands
+            # stay listed and fail, when used, with the one line naming the extra. Any other
+            # missing module is a broken install or a bug, and surfaces.
+            lines = {c: explain(exc, c) for c in commands}
+            if any(line is None for line in lines.values()):
+                raise
+            for command, line in lines.items():
+                p = sub.add_parser(command, add_help=False, help=f"unavailable: {line}")
+                p.set_defaults(handler=_unavailable(str(line)), any_args=True)
+            continue
+        before = set(sub.choices)
         module.register(sub)
+        added = set(sub.choices) - before
+        if added != set(commands):
+            raise RuntimeError(f"{name} registered {sorted(added)}, the switchboard lists "
+                               f"{sorted(commands)}: update tatic.cli.SUBCOMMANDS")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    args, rest = parser.parse_known_args(argv)
+    # An unavailable subcommand takes any arguments (even --help) and says what it needs.
+    if rest and not getattr(args, "any_args", False):
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     handler: Handler | None = getattr(args, "handler", None)
     if handler is None:
         parser.print_help()
