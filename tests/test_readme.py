@@ -27,5 +27,14 @@ def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     assert code is not None
     exec(compile(code.group(1), str(README), "exec"), {})
     out = capsys.readouterr().out
-    assert "contact at" in out and "truth" in out
+    # What the prose under the example says it gets right: the true link, confidently.
+    m = re.search(r"contact at (\d+) ms \(push began at (\d+) ms\); settled at (\d+) ms on "
+                  r"(\w+) \(posterior ([\d.]+); truth (\w+)\)\n"
+                  r"contact point ([\d.]+) cm from the truth", out)
+    assert m, out
+    detect, onset, settled = int(m[1]), int(m[2]), int(m[3])
+    assert onset < detect < onset + 300 and detect < settled, out
+    assert m[4] == m[6] == "panda_link7", out
+    assert float(m[5]) >= 0.9, out  # settle_prob of the shipped config
+    assert float(m[7]) < 3.0, out
     assert os.path.isdir("tatic-out/id/episodes")
