@@ -196,3 +196,50 @@ def test_an_abstained_decision_keeps_nominal_behaviour():
     assert not kinds & {"hold", "speed"} or all(c.get("scale", 1.0) == 1.0 for c in sent
                                                 if c["kind"] == "speed")
     assert sum(c["kind"] == "path" for c in sent) == 1  # the nominal segment only
+
+
+def test_a_second_sim_on_a_running_daemon_runs_its_own_task(tmp_path):
+    """Two `tatic sim` runs one after the other on one daemon (issue 17): the second is a
+    restarted robot stream with a task of its own. It used to stop at start with "the daemon
+    answered but sent no path": it took the first sim's task in the status for its own, and
+    the daemon's old mission waited for a segment the new robot never ran."""
+    from tatic.sim.robot.scenario import default_scenario_path
+
+    text = default_scenario_path().read_text()
+    short = text[:text.index("[[correction]]")].replace("max_time_s = 80.0", "max_time_s = 2.0")
+    first, second = tmp_path / "first.toml", tmp_path / "second.toml"
+    first.write_text(short)
+    old = ('goals = ["fan", "ram_module"]\nhistory = ["side_panel_screw"]\n'
+           'current = "side_panel_screw"')
+    assert old in short
+    second.write_text(short.replace(old, 'goals = ["ram_module", "gpu"]\nhistory = '
+                                         '["side_panel_screw", "fan"]\ncurrent = "fan"'))
+    ep = endpoint(free_port())
+    daemon = subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep,
+                               "--engine", "rule"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert "tatic daemon" in daemon.stdout.readline()
+        paths = []
+        for n, scen in enumerate((first, second)):
+            out = tmp_path / f"sim{n}"
+            r = subprocess.run([sys.executable, "-m", "tatic", "sim", "--connect", ep,
+                                "--scenario", str(scen), "--out", str(out), "--quiet"],
+                               capture_output=True, text=True, timeout=120)
+            assert r.returncode == 0, r.stderr
+            cmds = json.loads((out / "sim.json").read_text())["commands"]
+            paths.append([c for c in cmds if c["kind"] == "path"])
+        z = open_session(connect=[ep])
+        try:
+            st = next(json.loads(r.ok.payload.to_bytes())
+                      for r in z.get(f"{PREFIX}/status", timeout=5.0) if r.ok is not None)
+        finally:
+            z.close()
+    finally:
+        daemon.kill()
+        daemon.wait(timeout=15)
+    # Each sim's first segment goes to a goal of its own task: fan (1), then ram_module (2),
+    # which the first task cannot plan (the fan is still in).
+    assert paths[0] and paths[0][0]["goal"] == 1 and paths[0][0]["segment"] == 1
+    assert paths[1] and paths[1][0]["goal"] == 2 and paths[1][0]["segment"] == 1
+    assert st["counters"]["stream_restarts"] == 1
+    assert st["task_id"] == wire.task_id(json.dumps(load_scenario(str(second)).task_message()))

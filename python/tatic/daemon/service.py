@@ -142,12 +142,15 @@ class Daemon:
                                      float(self.est_cfg.get("threshold", 1.5)))
         self.mission: Mission | None = None
         self.task: Task | None = None
+        self.task_id: str | None = None  # wire.task_id of the task message held
         self._tasks: deque[bytes] = deque()  # task messages not yet read by the worker
         if s.task_file:
             from pathlib import Path
 
             try:
-                self.task = Task.from_json(Path(s.task_file).read_bytes())
+                raw = Path(s.task_file).read_bytes()
+                self.task = Task.from_json(raw)
+                self.task_id = wire.task_id(raw)
             except OSError as exc:
                 raise TaticError(f"cannot read task file {s.task_file}: {exc.strerror}") \
                     from None
@@ -360,6 +363,7 @@ class Daemon:
             "hold": bool(self.adapter.hold.active or self.stale_hold
                          or self.failure is not None),
             "task": self.task is not None,
+            "task_id": self.task_id,
             "mission": None if self.mission is None else {
                 "phase": self.mission.phase, "segment": self.mission.segment,
                 "history": list(self.mission.task.history)},
@@ -491,8 +495,11 @@ class Daemon:
             self.degraded["task"] = f"bad task message: {why}"
             return
         self.degraded.pop("task", None)
+        # The latest task is the one held; a mission under way goes on with the task it
+        # started from (its robot is executing it), and the next mission plans from this one:
+        # at once if none is under way, else once the robot's stream restarts (_new_stream).
+        self.task, self.task_id = task, wire.task_id(payload)
         if self.mission is None or self.mission.phase in ("idle", "done"):
-            self.task = task
             self.mission = None
             if self.last_rec is not None:
                 self._start_mission(self.last_rec)
@@ -505,7 +512,7 @@ class Daemon:
             # malformed one; the robot gets no path and stays where it is.
             self.drops.drop("task", f"cannot plan it ({type(exc).__name__}: {exc})")
             self.degraded["task"] = f"task rejected by the planner: {exc}"
-            self.task = None
+            self.task = self.task_id = None
             self.mission = None
 
     def _plan_mission(self, rec: Any) -> None:
@@ -592,6 +599,10 @@ class Daemon:
         self.est.reset()
         self.sampler.reset()
         self.episode = None
+        # A restarted robot has lost its path and counts segments afresh: the old mission
+        # cannot advance on its state, so the next semantic step plans the held task anew
+        # from where the robot is now (a second `tatic sim` on a running daemon).
+        self.mission = None
         self._resumed_at = -math.inf
         self.last_seq = self.last_stamp = None
         if not self.stale_hold:

@@ -29,6 +29,7 @@ lockstep simulator sends a semantic step's worth at once). Each record, for n = 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from typing import Any
@@ -134,6 +135,14 @@ def _clean(x: Any) -> Any:
     if isinstance(x, np.bool_):
         return bool(x)
     return x
+
+
+def task_id(payload: bytes | str) -> str:
+    """The id of a `tatic.task/1` message as sent: the status reports the id of the task the
+    daemon holds, so that a robot process can tell its own task from one a previous process
+    left there."""
+    raw = payload.encode() if isinstance(payload, str) else bytes(payload)
+    return hashlib.sha256(raw).hexdigest()[:16]
 
 
 def dumps(msg: dict[str, Any]) -> bytes:

@@ -280,10 +280,13 @@ class RobotProcess:
                 self.ack_cv.wait(left)
         return True
 
-    def _daemon_has_task(self, z: Any) -> bool:
+    def _daemon_has_task(self, z: Any, task_id: str) -> bool:
+        """The daemon holds this process's task: the same id, not merely a task (a previous
+        process's task stays on a running daemon)."""
         try:
             for r in z.get(f"{self.cfg.key_prefix}/status", timeout=1.0):
-                if r.ok is not None and json.loads(r.ok.payload.to_bytes()).get("task"):
+                if r.ok is not None and \
+                        json.loads(r.ok.payload.to_bytes()).get("task_id") == task_id:
                     return True
         except Exception:  # no daemon yet: zenoh raises or returns nothing
             return False
@@ -294,12 +297,15 @@ class RobotProcess:
         # Start: the task, confirmed by the daemon's status, before the clock starts, so the
         # run does not depend on how fast the daemon came up (same inputs, same run).
         deadline = time.monotonic() + c.ack_timeout_s
-        while not self._daemon_has_task(z):
+        task_id = wire.task_id(task_json)
+        while True:
+            z.put(f"{c.key_prefix}/task", task_json)
+            time.sleep(0.1)
+            if self._daemon_has_task(z, task_id):
+                break
             if time.monotonic() > deadline:
                 raise TaticError(f"no daemon on {c.key_prefix} took the task within "
                                  f"{c.ack_timeout_s:.0f} s (is `tatic daemon` running?)")
-            z.put(f"{c.key_prefix}/task", task_json)
-            time.sleep(0.1)
         # Then one step at rest; the daemon answers it with the first path.
         while True:
             recs = np.concatenate([self._tick() for _ in range(c.stride)])
