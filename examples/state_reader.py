@@ -1,11 +1,15 @@
 """Read a robot's `tatic.state/1` stream with plain eclipse-zenoh and `struct`: no tatic import.
 
-    python examples/state_reader.py [tcp/127.0.0.1:7447] [arm0]
+    python examples/state_reader.py [tcp/127.0.0.1:7448] [arm0]
+    tatic sim --connect tcp/127.0.0.1:7447 --connect tcp/127.0.0.1:7448   # the robot, linked
 
-Prints one line a second for `tatic/<robot>/state`: samples received, the last `seq`, `stamp`,
-flags, joint positions and measured torques. A driver written in C, C++ or Rust writes the same
-records; this file is the layout in a form such a driver can copy (docs/daemon.md, "Wire
-formats"). tests/test_examples.py checks this copy against `tatic.protocol.wire`.
+It listens on the endpoint, and the robot process connects to it beside the daemon: Zenoh
+peers do not forward for each other, so a reader of the state needs its own link to the robot
+(as `tatic record` does, docs/daemon.md). Prints one line a second for `tatic/<robot>/state`:
+samples received, the last `seq`, `stamp`, flags, joint positions and measured torques. A
+driver written in C, C++ or Rust writes the same records; this file is the layout in a form
+such a driver can copy (docs/daemon.md, "Wire formats"). tests/test_examples.py checks this
+copy against `tatic.protocol.wire`.
 """
 
 import json
@@ -41,7 +45,8 @@ FLAG_NAMES = ((1, "hold"), (2, "watchdog"), (4, "moving"), (8, "lockstep"))
 def decode(payload: bytes) -> list[dict]:
     """Split a state message into records, each a dict of field -> number or tuple."""
     if len(payload) == 0 or len(payload) % RECORD.size:
-        raise ValueError(f"{len(payload)} bytes is not a whole number of {RECORD.size}-byte records")
+        raise ValueError(f"{len(payload)} bytes: not a whole number of {RECORD.size}-byte "
+                         "records")
     out = []
     for values in RECORD.iter_unpack(payload):
         rec, i = {}, 0
@@ -55,17 +60,17 @@ def decode(payload: bytes) -> list[dict]:
 
 
 def main() -> None:
-    endpoint = sys.argv[1] if len(sys.argv) > 1 else "tcp/127.0.0.1:7447"
+    endpoint = sys.argv[1] if len(sys.argv) > 1 else "tcp/127.0.0.1:7448"
     robot = sys.argv[2] if len(sys.argv) > 2 else "arm0"
     if not endpoint.startswith("tcp/127."):
-        sys.exit("use a loopback endpoint, e.g. tcp/127.0.0.1:7447")
+        sys.exit("use a loopback endpoint, e.g. tcp/127.0.0.1:7448")
     import zenoh
 
     cfg = zenoh.Config()
     cfg.insert_json5("mode", '"peer"')
     cfg.insert_json5("scouting/multicast/enabled", "false")
-    cfg.insert_json5("listen/endpoints", "[]")
-    cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    cfg.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    cfg.insert_json5("connect/endpoints", "[]")
     seen = {"n": 0, "last": None}
 
     def take(sample: "zenoh.Sample") -> None:
@@ -79,7 +84,7 @@ def main() -> None:
 
     with zenoh.open(cfg) as session:
         session.declare_subscriber(f"tatic/{robot}/state", take)
-        print(f"listening on tatic/{robot}/state via {endpoint} (Ctrl-C to stop)", flush=True)
+        print(f"listening for tatic/{robot}/state on {endpoint} (Ctrl-C to stop)", flush=True)
         try:
             while True:
                 time.sleep(1.0)

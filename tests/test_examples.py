@@ -6,6 +6,7 @@ from __future__ import annotations
 import ast
 import importlib.util
 import json
+import re
 from pathlib import Path
 from types import ModuleType
 
@@ -96,3 +97,49 @@ def test_intent_subscriber_reads_only_required_fields() -> None:
     assert {"seq", "stamp", "phase", "operator"} <= keys
     assert keys <= set(schema["required"]), keys - set(schema["required"])
     assert "tatic/{robot}/intent" in (EXAMPLES / "intent_subscriber.py").read_text()
+
+
+def test_state_reader_receives_a_robots_stream_over_zenoh(rng: np.random.Generator) -> None:
+    # The example as a user runs it: it listens, a robot connects and publishes tatic.state/1.
+    import subprocess
+    import sys
+    import threading
+
+    from tatic.protocol.net import endpoint, free_port, open_session
+
+    ep = endpoint(free_port())
+    proc = subprocess.Popen([sys.executable, str(EXAMPLES / "state_reader.py"), ep, "arm7"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    killer = threading.Timer(30.0, proc.kill)  # a reader that never prints fails, not hangs
+    killer.start()
+    stop = threading.Event()
+    rec = _records(20, rng)
+    rec["flags"] = wire.FLAG_HOLD | wire.FLAG_LOCKSTEP
+    try:
+        assert proc.stdout is not None
+        assert "listening for tatic/arm7/state" in proc.stdout.readline()
+        z = open_session(connect=[ep])
+
+        def robot() -> None:
+            pub = z.declare_publisher("tatic/arm7/state")
+            block = rec.copy()
+            while not stop.wait(0.02):  # one lockstep message every 20 ms
+                pub.put(wire.encode_state(block))
+                block["seq"] += 20
+                block["stamp"] += 0.02
+
+        th = threading.Thread(target=robot, daemon=True)
+        th.start()
+        line = proc.stdout.readline()
+        stop.set()
+        th.join(timeout=5)
+        z.close()
+    finally:
+        killer.cancel()
+        proc.kill()
+        proc.wait(timeout=10)
+    m = re.search(r"(\d+) samples  seq=(\d+) t=([\d.]+)s flags=(\S+) q=\[(.*?)\]", line)
+    assert m, line
+    assert int(m[1]) % 20 == 0 and (int(m[2]) - int(rec["seq"][-1])) % 20 == 0, line
+    assert m[4] == "hold,lockstep", line
+    assert m[5] == " ".join(f"{x:+.3f}" for x in rec["q"][-1]), line
