@@ -38,14 +38,6 @@ def _horizontal(v: np.ndarray) -> np.ndarray:
     return h / np.linalg.norm(h)
 
 
-def _point_world(scene, p: HumanPlan, q: np.ndarray) -> np.ndarray:
-    d = mujoco.MjData(scene.model)
-    d.qpos[:7] = q
-    mujoco.mj_kinematics(scene.model, d)
-    b = scene.link_body[p.link]
-    return d.xpos[b] + d.xmat[b].reshape(3, 3) @ p.point_local
-
-
 def test_durations_within_bounds(plans: list) -> None:
     lo, hi = CFG.human.contact_duration
     dur = np.array([(p.k_off - p.k_on) * 1e-3 for p, _, _ in plans])
@@ -68,16 +60,17 @@ def test_yield_pushes_away_from_the_operation_space(plans: list) -> None:
 
 
 def test_switch_pushes_toward_its_own_goal(plans: list) -> None:
-    scene, _ = _worker_state(CFG, "id")
     sw = [(p, lay, ref) for p, lay, ref in plans if p.operator == "switch"]
     assert sw and {p.target for p, _, _ in sw} == {0, 1}
     for p, lay, ref in sw:
         assert lay.state.admissible[p.target] and lay.state.query_raw == 1
-        pc = _point_world(scene, p, ref.q_ref[p.k_on])
-        to_own = _horizontal(lay.goals()[p.target] - pc)
-        to_other = _horizontal(lay.goals()[1 - p.target] - pc)
+        # v3: the person pushes toward the goal as seen from the tool (where the arm is to
+        # go, the rays of a0 and a1), mostly its sideways part (the arm already moves ahead).
+        tool = ref.x_ref[p.k_on]
+        to_own = _horizontal(lay.goals()[p.target] - tool)
+        to_other = _horizontal(lay.goals()[1 - p.target] - tool)
         d = _horizontal(p.direction)
-        assert d @ to_own > 0.5 and d @ to_own > d @ to_other + 0.05
+        assert d @ to_own > 0.4 and d @ to_own > d @ to_other + 0.05
 
 
 def test_stop_holds_after_release_and_taps_follow(plans: list) -> None:

@@ -170,7 +170,11 @@ class OperatorProfile:
     escape_blend: Range = (0.0, 0.3)  # "escape": weight of u_esc vs. straight sideways-away
     azimuth_spread_deg: float = 25.0  # "escape": spread of the sideways-away direction
     min_escape: float = 0.2  # "escape": least cosine of the push with u_esc
-    escape_3d: bool = False  # "escape": u_esc in 3-D (Eq. 16; v3), else its horizontal part (v2)
+    # "away from O_hw" measured with u_esc in 3-D (Eq. 16), else with its horizontal part: the
+    # escape push itself and the exclusivity checks of "guide" and "goal" pushes near O_hw.
+    escape_3d: bool = False
+    goal_from_tool: bool = False  # "goal": the goal ray from the tool (as a0, a1), else the hand
+    rise_level: float = 0.0  # share of the rise draw that follows the force level (0: independent)
     link_bias: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)  # x person preference, per link
     # "guide" (v3): a path-shaping push that the context tells apart from the other lateral
     # operators: never toward a candidate goal while the planner is undecided, never away
@@ -190,7 +194,7 @@ class OperatorProfile:
         for name in ("force", "duration", "rise", "release", "onset", "azimuth_deg",
                      "forward_drop", "escape_blend"):
             _check_range(where, name, getattr(self, name), 0.0)
-        for name in ("near_hw", "toward_goal"):
+        for name in ("near_hw", "toward_goal", "rise_level"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise TaticError(f"config: {where}.{name} must be in [0, 1]")
         if self.onset[1] > 1.0:
@@ -262,20 +266,24 @@ class HumanConfig:
     hold: HoldConfig = field(default_factory=HoldConfig)
     # v3's per-operator table (the v2 table is the profile configs/profiles/v2.toml).
     guide: OperatorProfile = _op(direction="guide", near_hw=0.3, toward_goal=0.1,
-                                 azimuth_deg=(20.0, 130.0), elevation_deg=(-25.0, 40.0),
-                                 max_goal_cos=0.35, max_escape_cos=-0.05)
+                                 azimuth_deg=(20.0, 110.0), elevation_deg=(-25.0, 40.0),
+                                 max_goal_cos=0.35, max_escape_cos=-0.05, escape_3d=True,
+                                 goal_from_tool=True)
     yield_: OperatorProfile = _op(direction="escape", near_hw=1.0, cone_deg=15.0,
-                                  min_escape=0.4, escape_blend=(0.1, 0.5), escape_3d=True,
+                                  min_escape=0.25, escape_blend=(0.0, 0.35), escape_3d=True,
                                   exclusive=True, max_goal_cos=0.35)
     slow: OperatorProfile = _op(direction="oppose", force=(6.0, 17.0), duration=(0.9, 1.98),
-                                rise=(0.16, 0.55), release=(0.15, 0.45), near_hw=0.3,
+                                rise=(0.13, 0.5), rise_level=0.5, release=(0.15, 0.45),
+                                near_hw=0.3,
                                 cone_deg=18.0, link_bias=(1.0, 1.0, 1.2, 1.2, 1.2))
     stop: OperatorProfile = _op(direction="oppose", force=(11.0, 28.0), duration=(0.53, 1.5),
-                                rise=(0.05, 0.27), release=(0.06, 0.30), near_hw=0.45,
+                                rise=(0.06, 0.32), rise_level=0.5, release=(0.06, 0.30),
+                                near_hw=0.45,
                                 cone_deg=18.0, onset=(0.08, 0.6),
                                 link_bias=(0.8, 0.8, 1.2, 1.3, 1.4))
-    switch: OperatorProfile = _op(direction="goal", near_hw=0.3, cone_deg=0.0,
-                                  forward_drop=(0.2, 0.6), elevation_deg=(-15.0, 30.0),
+    switch: OperatorProfile = _op(direction="goal", near_hw=0.3,
+                                  forward_drop=(0.6, 1.0), elevation_deg=(-15.0, 30.0),
+                                  cone_deg=6.0, goal_from_tool=True, escape_3d=True,
                                   exclusive=True, max_escape_cos=0.1)
 
     def validate(self, where: str) -> None:

@@ -255,7 +255,8 @@ class Human:
             adm = [i for i in range(2) if lay.state.admissible[i]] or [0, 1]
             target = int(adm[int(rng.integers(len(adm)))])
         d = intent_direction(prof, e_on, centre, lay.goals(), lay.hw_centre, target, rng,
-                             near=near, undecided=lay.state.query_raw == 1)
+                             near=near, undecided=lay.state.query_raw == 1,
+                             tool=ref.x_ref[k_on])
         # The applied direction is the intent seen through a person (aim, vertical habit),
         # then slow wander during the contact.
         hand = applied(d, person, rng)

@@ -152,7 +152,10 @@ def draw_timing(prof: OperatorProfile, cfg: HumanConfig, person: Person, level: 
     dur = float(np.clip(dur, *cfg.contact_duration))
     mag = (prof.force[0] + (prof.force[1] - prof.force[0]) * level) * person.strength
     mag *= rng.uniform(0.85, 1.15)
-    rise = rng.uniform(*prof.rise) * person.abruptness
+    # rise_level > 0: a firmer push of the same intent also builds up more slowly, so a Stop
+    # is either hard or sharp (force and rise each overlap Slow's; together they do less).
+    u_rise = prof.rise_level * level + (1.0 - prof.rise_level) * float(rng.uniform())
+    rise = (prof.rise[0] + (prof.rise[1] - prof.rise[0]) * u_rise) * person.abruptness
     release = rng.uniform(*prof.release) * person.abruptness
     squeeze = min(1.0, 0.85 * dur / (rise + release))
     return Timing(n=round(dur / dt), magnitude=float(mag), rise=max(rise * squeeze, 0.03),
@@ -161,25 +164,31 @@ def draw_timing(prof: OperatorProfile, cfg: HumanConfig, person: Person, level: 
 
 def intent_direction(prof: OperatorProfile, e_on: Array, centre: Array, goals: Array,
                      hw_centre: Array, target: int | None, rng: np.random.Generator,
-                     near: bool = False, undecided: bool = False) -> Array:
+                     near: bool = False, undecided: bool = False,
+                     tool: Array | None = None) -> Array:
     """The direction (world, unit) a person with this intent means, given the task context:
     the canonical frame at onset `e_on`, where the hand is (`centre`), the candidate goals,
-    O_hw, whether the arm skirts O_hw (`near`) and whether the planner is undecided."""
+    O_hw, whether the arm skirts O_hw (`near`), whether the planner is undecided, and where
+    the tool is (`tool`; a Switch with `goal_from_tool` pushes toward the goal as seen from
+    the tool, where the arm is to go)."""
     h1 = unit(e_on[:, 0] - (e_on[:, 0] @ Z) * Z)
     h2 = np.cross(Z, h1)
     kind = prof.direction
     if kind == "guide":
-        return _guide_direction(prof, h1, h2, centre, goals, hw_centre, rng, near, undecided)
+        return _guide_direction(prof, h1, h2, centre, goals, hw_centre, rng, near, undecided,
+                                tool)
     if kind == "oppose":
         return rotate_random(-e_on[:, 0], prof.cone_deg, rng)
     if kind == "goal" or (kind == "lateral" and rng.uniform() < prof.toward_goal):
-        d = _goal_direction(prof, kind, h1, centre, goals, target, rng)
+        origin = tool if (prof.goal_from_tool and tool is not None) else centre
+        d = _goal_direction(prof, kind, h1, origin, goals, target, rng)
         # v3 (exclusive): a Switch where the arm skirts O_hw does not lead away from it; that
         # push would mean a Yield.
+        esc = _away(prof, centre, hw_centre)
         for _ in range(30 if prof.exclusive and near else 0):
-            if d @ unit(centre - hw_centre) <= prof.max_escape_cos:
+            if d @ esc <= prof.max_escape_cos:
                 break
-            d = _goal_direction(prof, kind, h1, centre, goals, target, rng)
+            d = _goal_direction(prof, kind, h1, origin, goals, target, rng)
         return d
     if kind == "escape":
         d = _escape_direction(prof, h2, centre, hw_centre, rng)
@@ -196,11 +205,20 @@ def intent_direction(prof: OperatorProfile, e_on: Array, centre: Array, goals: A
     return rotate_random(d, prof.cone_deg, rng)
 
 
-def _goal_rays(goals: Array, centre: Array) -> list[Array]:
+def _away(prof: OperatorProfile, centre: Array, hw_centre: Array) -> Array:
+    """"Away from O_hw" as this operator's table measures it: u_esc (Eq. 16) in 3-D, or its
+    horizontal part (v3's default: the arm passes above the person's space, so the 3-D u_esc
+    mostly points up, and a person moves an intruding arm off their space sideways)."""
+    raw = centre - hw_centre
+    return unit(raw) if prof.escape_3d else unit(np.array([raw[0], raw[1], 0.0]))
+
+
+def _goal_rays(goals: Array, centre: Array, flat: bool = True) -> list[Array]:
     rays = []
     for g in goals:
         r = np.asarray(g, float) - centre
-        r[2] = 0.0
+        if flat:
+            r[2] = 0.0
         rays.append(unit(r))
     return rays
 
@@ -226,8 +244,7 @@ def _goal_direction(prof: OperatorProfile, kind: str, h1: Array, centre: Array, 
 def _escape_direction(prof: OperatorProfile, h2: Array, centre: Array, hw_centre: Array,
                       rng: np.random.Generator) -> Array:
     """Away from O_hw: sideways off the path on the far side, partly along the escape
-    direction itself. v3 (escape_3d) measures "away" by Eq. 16's u_esc itself, out of the
-    hemisphere; v2 by its horizontal part."""
+    direction itself, "away" measured as `_away` does (3-D with escape_3d, else horizontal)."""
     raw = centre - hw_centre
     esc = unit(raw)
     flat = unit(np.array([raw[0], raw[1], 0.0]))
@@ -246,19 +263,22 @@ def _escape_direction(prof: OperatorProfile, h2: Array, centre: Array, hw_centre
 
 def _guide_direction(prof: OperatorProfile, h1: Array, h2: Array, centre: Array,
                      goals: Array, hw_centre: Array, rng: np.random.Generator, near: bool,
-                     undecided: bool) -> Array:
+                     undecided: bool, tool: Array | None = None) -> Array:
     """A path-shaping push that means neither of the other lateral operators: while the
     planner is undecided it does not lead toward either candidate goal (that would be a
     Switch), and where the arm skirts O_hw it does not lead away from it (a Yield)."""
-    esc = unit(centre - hw_centre)  # u_esc (Eq. 16)
-    rays = _goal_rays(goals, centre)
+    esc = _away(prof, centre, hw_centre)
+    # With goal_from_tool the rays are a0's and a1's own: from the tool, in 3-D (the goals lie
+    # on the table, below the tool, so a push down would lead toward both).
+    from_tool = prof.goal_from_tool and tool is not None
+    rays = _goal_rays(goals, tool if from_tool else centre, flat=not from_tool)
     d = h2
     for _ in range(60):
         az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
         el = np.deg2rad(rng.uniform(*prof.elevation_deg))
         d = np.cos(el) * (np.cos(az) * h1 + np.sin(az) * h2) + np.sin(el) * Z
         d = rotate_random(d, prof.cone_deg, rng)
-        flat = unit(np.array([d[0], d[1], 0.0]))
+        flat = d if from_tool else unit(np.array([d[0], d[1], 0.0]))
         if near and d @ esc > prof.max_escape_cos:
             continue
         if undecided and max(flat @ r for r in rays) > prof.max_goal_cos:

@@ -178,7 +178,8 @@ class ScenarioHuman:
         goal = (self.sc.component_position(c.target) if c.target else centre)
         goals = np.stack([goal, goal])
         d_int = intent_direction(prof, self.E, centre, goals, self.hw, 0 if c.target else None,
-                                 rng, near=near, undecided=bool(c.target))
+                                 rng, near=near, undecided=bool(c.target),
+                                 tool=np.array(ex.x_ref, float))
         hand = applied(d_int, person, rng)
         noise = draw_noise(timing.n, person, rng, self.dt)
         p_local = self._surface(link, rot, hand, rng, c.s)
