@@ -189,6 +189,59 @@ def load_table(data: str | Path, spec: FeatureSpec, est_config: dict[str, Any],
     return _with_acc(tab, spec)
 
 
+def select(tab: Table, idx: NDArray[np.int64], part: str | None = None) -> Table:
+    """The episodes `idx` of `tab`, in that order; `part` relabels them all (train/val/test)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    rows = [np.arange(tab.start[i], tab.start[i + 1]) for i in idx]
+    r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+    lengths = np.array([x.size for x in rows], dtype=np.int64)
+    per_ep = {k: getattr(tab, k)[idx] for k in (
+        "part", "trajectory", "person", "op", "onset_step", "offset_step", "cut_step",
+        "direction", "magnitude", "speed", "safety", "target")}
+    if part is not None:
+        per_ep["part"] = np.full(idx.size, part)
+    return Table(names=list(tab.names), start=np.concatenate([[0], np.cumsum(lengths)]),
+                 x_all=tab.x_all[r], E=tab.E[r], contact=tab.contact[r],
+                 meta={**tab.meta, "episodes": int(idx.size)}, **per_ep)
+
+
+def concat(tables: list[Table]) -> Table:
+    """Episodes of several tables as one (e.g. a `--split train` set and another seed's val).
+    Trajectory ids are offset per table so that grouping by trajectory never merges layouts
+    of different datasets."""
+    if not tables:
+        raise TaticError("concat: no tables")
+    names = tables[0].names
+    for t in tables[1:]:
+        if t.names != names:
+            raise TaticError("concat: tables with different feature columns")
+    traj, off = [], 0
+    for t in tables:
+        traj.append(t.trajectory + off)
+        off += int(t.trajectory.max(initial=-1)) + 1
+    starts, base = [np.zeros(1, np.int64)], 0
+    for t in tables:
+        starts.append(t.start[1:] + base)
+        base += int(t.start[-1])
+    cat = np.concatenate
+    return Table(
+        names=list(names), part=cat([t.part for t in tables]), trajectory=cat(traj),
+        person=cat([t.person for t in tables]), op=cat([t.op for t in tables]),
+        onset_step=cat([t.onset_step for t in tables]),
+        offset_step=cat([t.offset_step for t in tables]),
+        cut_step=cat([t.cut_step for t in tables]),
+        direction=cat([t.direction for t in tables]),
+        magnitude=cat([t.magnitude for t in tables]), speed=cat([t.speed for t in tables]),
+        safety=cat([t.safety for t in tables]), target=cat([t.target for t in tables]),
+        start=cat(starts), x_all=cat([t.x_all for t in tables]), E=cat([t.E for t in tables]),
+        contact=cat([t.contact for t in tables]),
+        meta={"data": [t.meta.get("data") for t in tables],
+              "fingerprint": "+".join(str(t.meta.get("fingerprint")) for t in tables),
+              **{k: tables[0].meta.get(k) for k in ("representation", "feature_version",
+                                                    "estimator_fingerprint")},
+              "episodes": int(sum(len(t) for t in tables))})
+
+
 def _with_acc(tab: Table, spec: FeatureSpec) -> Table:
     """Append the acc block (a causal function of the cached blocks and the detector flag)."""
     from dataclasses import replace

@@ -1,0 +1,263 @@
+"""The model study on benchmark v3: the TCN against tuned gradient-boosted trees, on the same
+estimated features, at the same decision deadline, with a learning curve.
+
+    python -m tatic.intent.study --train DIR --val DIR --test NAME=DIR ... --out DIR
+
+- **Data.** `--train` is a `tatic dataset generate --split train` directory (every episode is
+  training data; `--sizes` takes its first N episodes), `--val` a fresh-seed ID split used
+  whole for early stopping, temperature scaling, the abstain threshold and the trees'
+  hyper-parameters. Each `--test` is scored whole; none is seen before scoring.
+- **TCN.** `tatic train`'s sequence training (`tatic.intent.train`), scored end to end by the
+  streaming decision rule (`tatic.intent.evaluate`): one decision per contact episode;
+  misses, early commits and abstentions are errors.
+- **Trees, tuned.** `tatic.intent.baselines` (per-episode summaries of the first h steps of
+  the detected contact, h and the trees' depth and rate picked on val): what a non-temporal
+  learner gets when it may wait up to 1 s.
+- **Trees at the TCN's deadline.** The same summaries, but each test episode's horizon is the
+  step at which the TCN committed on it (the TCN's own deadline, episode by episode), and
+  the trees are trained on summaries at every horizon from 2 to 25 steps, so they know how
+  much they have seen (the summary holds its step count).
+- **Paired bootstrap** over trajectories of macro-F1(TCN) - macro-F1(trees): its 95 % interval.
+
+Simulated data (tatic's MuJoCo benchmark): say so wherever a figure from here appears.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tatic.errors import TaticError
+from tatic.features.spec import FeatureSpec
+from tatic.intent.data import Table, concat, load_table, select
+from tatic.taxonomy import OPERATORS
+
+DEADLINE_HORIZONS = tuple(range(2, 26))  # steps of 20 ms the deadline-matched trees train on
+BOOT = 1000
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def macro_f1(pred: np.ndarray, true: np.ndarray) -> float:
+    from tatic.intent.evaluate import macro_f1 as mf
+
+    return float(mf(pred, true))
+
+
+def paired_bootstrap(p_a: np.ndarray, p_b: np.ndarray, true: np.ndarray, groups: np.ndarray,
+                     n: int = BOOT, seed: int = 0) -> dict[str, float]:
+    """macro-F1(a) - macro-F1(b) and its 95 % interval, resampling whole trajectories (the
+    episodes of one layout are not independent)."""
+    rng = np.random.default_rng(seed)
+    g = np.unique(groups)
+    members = [np.flatnonzero(groups == x) for x in g]
+    diffs = np.empty(n)
+    for k in range(n):
+        idx = np.concatenate([members[j] for j in rng.integers(0, g.size, g.size)])
+        diffs[k] = macro_f1(p_a[idx], true[idx]) - macro_f1(p_b[idx], true[idx])
+    return {"diff": macro_f1(p_a, true) - macro_f1(p_b, true),
+            "lo": float(np.percentile(diffs, 2.5)), "hi": float(np.percentile(diffs, 97.5))}
+
+
+def per_class(pred: np.ndarray, true: np.ndarray) -> list[float]:
+    from tatic.intent.evaluate import per_class as pc
+
+    rows = pc(pred, true)["per_class"]
+    return [float(rows[o]["f1"]) for o in OPERATORS]
+
+
+def tcn_decisions(model: Any, tab: Table) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per episode: the committed operator (ERROR otherwise), the steps from the detected
+    onset to the decision (the TCN's deadline; -1 without one) and the latency (ms)."""
+    from tatic.intent.evaluate import decide, stream_episodes
+
+    idx = np.arange(len(tab))
+    streams = stream_episodes(model, tab, idx)
+    decs = [decide(tab, s, model.temperature, model.decision, model.spec.semantic_stride)
+            for s in streams]
+    pred = np.array([d.pred for d in decs])
+    steps = np.array([d.step + 1 if d.seg >= 0 else -1 for d in decs])
+    lat = np.array([d.latency_ms for d in decs])
+    return pred, steps, lat
+
+
+def _stack(tab: Table, idx: np.ndarray, spec: FeatureSpec, horizons: tuple[int, ...]
+           ) -> tuple[np.ndarray, np.ndarray]:
+    from tatic.intent.baselines import summaries
+
+    xs, ys = [], []
+    for h in horizons:
+        s = summaries(tab, idx, spec, h)
+        xs.append(s.X[s.ok])
+        ys.append(tab.op[idx][s.ok])
+    return np.concatenate(xs), np.concatenate(ys)
+
+
+def trees_at_deadline(tab: Table, spec: FeatureSpec, test: Table, steps: np.ndarray,
+                      seed: int = 0) -> tuple[np.ndarray, dict[str, Any]]:
+    """Trees trained on summaries at every horizon in DEADLINE_HORIZONS (hyper-parameters on
+    val at the val episodes' median horizon), then each test episode summarised up to the
+    step the TCN decided at (its median where the TCN made no decision)."""
+    from tatic.intent.baselines import TREE_GRID, _classifier, summaries
+    from tatic.intent.evaluate import ERROR
+
+    tr, va = np.flatnonzero(tab.part == "train"), np.flatnonzero(tab.part == "val")
+    x_tr, y_tr = _stack(tab, tr, spec, DEADLINE_HORIZONS)
+    med = int(np.median(steps[steps > 0])) if (steps > 0).any() else 10
+    s_va = summaries(tab, va, spec, med)
+    best: tuple[float, Any, dict[str, Any]] = (-1.0, None, {})
+    for hp in TREE_GRID:
+        m = _classifier("trees", seed, **hp).fit(x_tr, y_tr)
+        f1 = macro_f1(np.where(s_va.ok, m.predict(s_va.X), ERROR), tab.op[va])
+        if f1 > best[0]:
+            best = (f1, m, hp)
+    model = best[1]
+    pred = np.full(len(test), ERROR)
+    for h in np.unique(np.where(steps > 0, steps, med)):
+        sel = np.flatnonzero(np.where(steps > 0, steps, med) == h)
+        s = summaries(test, sel, spec, int(h))
+        pred[sel] = np.where(s.ok, model.predict(s.X), ERROR)
+    return pred, {"val_macro_f1_at_median": best[0], "median_steps": med, **best[2]}
+
+
+def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
+        sizes: tuple[int, ...], cfg: Any, est_config: dict[str, Any]) -> dict[str, Any]:
+    from tatic.intent import api
+    from tatic.intent.baselines import classify, fit_classifier
+    from tatic.intent.train import train
+
+    out.mkdir(parents=True, exist_ok=True)
+    spec = FeatureSpec(representation=cfg.representation, blocks=tuple(cfg.blocks))
+    t0 = time.time()
+    big = load_table(train_dir, spec, est_config)
+    val_full = load_table(val_dir, spec, est_config)
+    val = select(val_full, np.arange(len(val_full)), "val")
+    test_tabs = {k: load_table(p, spec, est_config) for k, p in tests.items()}
+    _log(f"study: features ready in {time.time() - t0:.0f} s "
+         f"({len(big)} train, {len(val)} val, "
+         + ", ".join(f"{k} {len(t)}" for k, t in test_tabs.items()) + ")")
+    res: dict[str, Any] = {
+        "schema": "tatic.study/1", "simulated": True,
+        "train": str(train_dir), "val": str(val_dir),
+        "tests": {k: str(p) for k, p in tests.items()}, "rows": []}
+    for n in sizes:
+        n_eff = min(n, len(big))
+        tab = concat([select(big, np.arange(n_eff), "train"), val])
+        row: dict[str, Any] = {"train_episodes": n_eff}
+        t1 = time.time()
+        path = out / f"tcn_{n_eff}"
+        card = train(None, path, cfg, est_config=est_config, tab=tab,
+                     log=lambda m, n=n_eff: _log(f"  [n={n}] {m}"))
+        row["tcn_train_s"] = time.time() - t1
+        row["tcn_card"] = {k: card.get(k) for k in ("epochs_run", "best_epoch", "temperature")
+                           if k in card}
+        model = api.load(path, estimator_config=est_config)
+        t2 = time.time()
+        trees, horizon, info = fit_classifier(tab, spec, "trees", seed=cfg.seed)
+        row["trees_fit_s"] = time.time() - t2
+        row["trees"] = {"horizon_steps": int(horizon), **{k: v for k, v in info.items()
+                                                           if k != "horizon"}}
+        row["scores"] = {}
+        for name, tt in test_tabs.items():
+            true = tt.op
+            p_tcn, steps, lat = tcn_decisions(model, tt)
+            p_trees = classify(tt, np.arange(len(tt)), spec, trees, horizon)
+            p_dl, dl_info = trees_at_deadline(tab, spec, tt, steps, seed=cfg.seed)
+            fin = lat[np.isfinite(lat)]
+            row["scores"][name] = {
+                "episodes": len(tt),
+                "tcn": {"macro_f1": macro_f1(p_tcn, true), "per_class": per_class(p_tcn, true),
+                        "latency_ms_p50": float(np.median(fin)) if fin.size else None,
+                        "latency_ms_p95": float(np.percentile(fin, 95)) if fin.size else None,
+                        "committed": float(np.mean(steps > 0))},
+                "trees_tuned": {"macro_f1": macro_f1(p_trees, true),
+                                "per_class": per_class(p_trees, true)},
+                "trees_at_tcn_deadline": {"macro_f1": macro_f1(p_dl, true),
+                                          "per_class": per_class(p_dl, true), **dl_info},
+                "tcn_minus_trees_at_deadline": paired_bootstrap(p_tcn, p_dl, true,
+                                                                tt.trajectory),
+                "tcn_minus_trees_tuned": paired_bootstrap(p_tcn, p_trees, true, tt.trajectory),
+            }
+            s = row["scores"][name]
+            _log(f"  [n={n_eff}] {name}: TCN {s['tcn']['macro_f1']:.3f}  trees@deadline "
+                 f"{s['trees_at_tcn_deadline']['macro_f1']:.3f}  trees tuned "
+                 f"{s['trees_tuned']['macro_f1']:.3f} (h={horizon})")
+        res["rows"].append(row)
+        (out / "study.json").write_text(json.dumps(res, indent=1))
+        (out / "study.md").write_text(markdown(res))
+    return res
+
+
+def markdown(res: dict[str, Any]) -> str:
+    lines = ["Simulated data (tatic's MuJoCo benchmark v3); estimated features; one decision per "
+             "contact episode (misses, early commits and abstentions are errors). Macro-F1; "
+             "Δ = TCN − trees with its 95 % paired-bootstrap interval over trajectories.", "",
+             "| train episodes | test | TCN | trees at the TCN's deadline | Δ [95 % CI] | "
+             "trees, tuned horizon | TCN p95 latency (ms) |", "|---|---|---|---|---|---|---|"]
+    for row in res["rows"]:
+        for name, s in row["scores"].items():
+            d = s["tcn_minus_trees_at_deadline"]
+            lines.append(
+                f"| {row['train_episodes']} | {name} | {s['tcn']['macro_f1']:.3f} | "
+                f"{s['trees_at_tcn_deadline']['macro_f1']:.3f} | {d['diff']:+.3f} "
+                f"[{d['lo']:+.3f}, {d['hi']:+.3f}] | {s['trees_tuned']['macro_f1']:.3f} "
+                f"(h = {row['trees']['horizon_steps']}) | "
+                f"{s['tcn']['latency_ms_p95'] or float('nan'):.0f} |")
+    lines += ["", "Per class (guide / yield / slow / stop / switch), largest training set:", ""]
+    if res["rows"]:
+        last = res["rows"][-1]
+        lines += ["| test | TCN | trees at deadline |", "|---|---|---|"]
+        for name, s in last["scores"].items():
+            lines.append(f"| {name} | " + ", ".join(f"{x:.2f}" for x in s["tcn"]["per_class"])
+                         + " | " + ", ".join(f"{x:.2f}"
+                                             for x in s["trees_at_tcn_deadline"]["per_class"])
+                         + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    from tatic.intent.cli import _est_config
+    from tatic.intent.train import load_config
+
+    p = argparse.ArgumentParser(prog="python -m tatic.intent.study", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--train", required=True, type=Path, help="a --split train directory")
+    p.add_argument("--val", required=True, type=Path, help="a fresh-seed ID split (whole)")
+    p.add_argument("--test", action="append", default=[], metavar="NAME=DIR",
+                   help="a split scored whole (repeat)")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--sizes", default="350,1400,all",
+                   help="training-set sizes of the learning curve (comma list; 'all')")
+    p.add_argument("--config", help="TOML with a [train] table for the TCN")
+    p.add_argument("--epochs", type=int)
+    p.add_argument("--estimator-config")
+    a = p.parse_args(argv)
+    tests = {}
+    for t in a.test:
+        name, _, d = t.partition("=")
+        if not d:
+            raise TaticError(f"--test wants NAME=DIR, got {t!r}")
+        tests[name] = Path(d)
+    if not tests:
+        raise TaticError("give at least one --test NAME=DIR")
+    sizes = tuple(10**9 if s.strip() == "all" else int(s) for s in a.sizes.split(","))
+    cfg = load_config(a.config, {"epochs": a.epochs} if a.epochs else None)
+    res = run(a.train, a.val, tests, a.out, sizes, cfg, _est_config(a.estimator_config))
+    print(markdown(res))
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        raise SystemExit(main())
+    except TaticError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
