@@ -1,4 +1,5 @@
-"""Features: online (step by step, as the daemon) == offline (whole episode), on real episodes.
+"""Features: online (tatic.pipeline streaming, step_block per semantic step, as the daemon) ==
+offline (the pipeline's batch path, whole episode), on real episodes.
 
 Also: the canonical frame's streaming and batch forms agree from the first step, the features
 are invariant to a yaw + shift of the whole scene in the canonical representation (and not in
@@ -16,16 +17,12 @@ import pytest
 from tatic.cli import main
 from tatic.errors import TaticError
 from tatic.features import canonical
-from tatic.features.dataset import (
-    episode_features,
-    episode_features_online,
-    features_from_inputs,
-    read_recording,
-)
+from tatic.features.dataset import features_from_inputs
 from tatic.features.estimated import default_estimator_config, default_robot
 from tatic.features.online import SemanticInput, TaskContext
 from tatic.features.query import QueryMonitor, raw_query
 from tatic.features.spec import FeatureSpec, QueryParams
+from tatic.pipeline import Pipeline, episode_features, read_recording
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +33,25 @@ def episodes(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     return sorted((out / "episodes").glob("*.h5"))
 
 
+def _online(rec, pipe: Pipeline):  # noqa: ANN202 - a test helper
+    """The daemon's path: sample by sample into the pipeline, one semantic step per block."""
+    xs, es, qs, cs, ls = [], [], [], [], []
+    for k in range(rec.q.shape[0]):
+        blk = pipe.push(float(rec.t[k]), rec.q[k], rec.qd[k], rec.tau[k], rec.v_ref[k])
+        if blk is None:
+            continue
+        fs = pipe.semantic(blk.inp, rec.ctx).fs
+        xs.append(fs.x_all)
+        es.append(fs.E)
+        qs.append(fs.q)
+        cs.append(blk.inp.contact)
+        ls.append(blk.inp.link if blk.inp.contact else -1)
+    from types import SimpleNamespace
+
+    return SimpleNamespace(x_all=np.array(xs), E=np.array(es), q=np.array(qs),
+                           contact=np.array(cs), link=np.array(ls))
+
+
 @pytest.mark.parametrize("representation", ["canonical", "world"])
 def test_online_equals_offline_on_whole_episodes(episodes: list[Path],
                                                  representation: str) -> None:
@@ -44,7 +60,7 @@ def test_online_equals_offline_on_whole_episodes(episodes: list[Path],
     for path in episodes:
         rec = read_recording(path)
         off = episode_features(rec, spec, robot, cfg)
-        on = episode_features_online(rec, spec, robot, cfg)
+        on = _online(rec, Pipeline.from_config(robot, cfg, spec))
         assert off.x_all.shape == on.x_all.shape == (rec.q.shape[0] // 20, len(spec.all_names))
         np.testing.assert_allclose(off.x_all, on.x_all, atol=1e-9, rtol=0)
         np.testing.assert_allclose(off.E, on.E, atol=1e-12, rtol=0)

@@ -67,7 +67,12 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("tatic.estimation",),
     ("tatic.features", "tatic.planner", "tatic.monitor"),
     ("tatic.intent",),
-    ("tatic.pipeline",),
+    # The pipeline, and intent's offline tools that build datasets' features and decide
+    # episodes through it (training, evaluation, reproduction, baselines, their CLI): above
+    # the runtime model they train and score.
+    ("tatic.pipeline", "tatic.intent.data", "tatic.intent.train", "tatic.intent.evaluate",
+     "tatic.intent.reproduce", "tatic.intent.baselines", "tatic.intent.cli",
+     "tatic.intent.bench"),
     ("tatic.adapt",),
     ("tatic.daemon", "tatic.drivers", "tatic.ros2", "tatic.record"),
 )
@@ -102,6 +107,8 @@ def test_no_lower_layer_imports_a_higher_one() -> None:
 def test_the_layer_checker_ranks_modules() -> None:
     assert _layer("tatic.taxonomy") == 0 and _layer("tatic.features.blocks") == 2
     assert _layer("tatic.intent.decision") == 3 and _layer("tatic.daemon.service") == 6
+    assert _layer("tatic.pipeline.core") == 4 and _layer("tatic.intent.evaluate") == 4
+    assert _layer("tatic.intent.api") == 3 and _layer("tatic.adapt.layer") == 5
     assert _layer("tatic.sim.human") == len(LAYERS) and _layer("tatic.cli") == len(LAYERS)
 
 

@@ -1,9 +1,11 @@
 """The daemon: robot state in, intent events and bounded commands out, over Zenoh.
 
 Threads: Zenoh's own callback threads only enqueue (a bounded queue; what does not fit is
-dropped and counted); one worker runs everything else in order: the 1 kHz estimator per
-sample, and per semantic step the features and query monitor, the intent engine, the commit
-rule and the adaptation layer; a timer thread publishes heartbeats and watches for stale
+dropped and counted); one worker runs everything else in order: the per-sample checks, and
+per semantic step `tatic.pipeline` (the estimator over the step's samples in one
+`step_block`, the window's estimate, the features and query monitor, the contact segmenter,
+the intent engine and the commit rule: the same object datasets and evaluation run in batch)
+and the adaptation layer; a timer thread publishes heartbeats and watches for stale
 state. Nothing here imports the simulator.
 
 Bad input on any key is dropped, counted per kind (`drops` in the status) and logged with a
@@ -38,16 +40,10 @@ from tatic.daemon.mission import Mission
 from tatic.daemon.robots import check_robots, model_robot
 from tatic.errors import TaticError
 from tatic.estimation.config import load_estimator_config_robot, split_robot
-from tatic.features.estimated import SemanticSampler, load_robot
-from tatic.features.online import OnlineFeatures, SemanticInput
-from tatic.intent.decision import (
-    COMMIT,
-    ONSET,
-    RELEASE,
-    CommitRule,
-    ContactSegmenter,
-    ReviseRule,
-)
+from tatic.features.estimated import load_robot
+from tatic.features.online import SemanticInput
+from tatic.intent.decision import COMMIT, ONSET, RELEASE, ReviseRule
+from tatic.pipeline import Block, Pipeline
 from tatic.planner import Task
 from tatic.protocol import wire
 from tatic.protocol.net import open_session
@@ -134,10 +130,10 @@ class Daemon:
             print(f"tatic daemon: warning: {why}", file=sys.stderr, flush=True)
         spec = self.engine.spec
         self.stride = spec.semantic_stride
-        self.sampler = SemanticSampler(self.robot_model, self.est_cfg, self.stride)
-        self.features = OnlineFeatures(spec)
-        self.segmenter = ContactSegmenter(spec.release_steps)
-        self.rule = CommitRule(self.engine.decision)
+        # Estimator -> windows -> features -> segmenter -> engine -> commit rule: one object,
+        # the one `tatic.pipeline` runs in batch for datasets and evaluation.
+        self.pipe = Pipeline(self.robot_model, self.est, spec, self.engine,
+                             self.engine.decision, sanitize=sanitize)
         self.adapter = MotionAdapter(cfg.adapt, cfg.tap,
                                      float(self.est_cfg.get("threshold", 1.5)))
         self.mission: Mission | None = None
@@ -190,6 +186,17 @@ class Daemon:
         self.events_log = open(s.log_events, "a") if s.log_events else None  # noqa: SIM115
         self.last_out: Any = None
         self.ros2: Any = None  # tatic.ros2.outputs.Ros2Outputs when [ros2] is enabled
+
+    @property
+    def engine(self) -> Any:
+        return self._engine
+
+    @engine.setter
+    def engine(self, engine: Any) -> None:
+        # The pipeline runs the engine: replacing it (a test's scripted engine) replaces it there.
+        self._engine = engine
+        if hasattr(self, "pipe"):
+            self.pipe.set_engine(engine)
 
     # ------------------------------------------------------------------ Zenoh side
     def start(self) -> None:
@@ -559,8 +566,7 @@ class Daemon:
                     # A hole in the stream: the observer's integration and the window are no
                     # longer valid, so start them afresh, and hold until data is fresh again.
                     self.c.gaps += 1
-                    self.est.reset()
-                    self.sampler.reset()
+                    self.pipe.restart_stream()
                     if not self.stale_hold:
                         gap_ms = 1e3 * (stamp - self.last_stamp)
                         self._enter_stale(f"state stream gap of {gap_ms:.0f} ms")
@@ -596,8 +602,8 @@ class Daemon:
             return False
         self._candidate = None
         self.c.stream_restarts += 1
-        self.est.reset()
-        self.sampler.reset()
+        self.pipe.restart_stream()
+        self.pipe.end_episode()
         self.episode = None
         # A restarted robot has lost its path and counts segments afresh: the old mission
         # cannot advance on its state, so the next semantic step plans the held task anew
@@ -630,28 +636,33 @@ class Daemon:
                 self.degraded.pop("stale", None)
                 if not self.adapter.hold.active:
                     self.send({"kind": "resume", "reason": "fresh state"})
-        stamp = float(rec["stamp"])
-        # Stamped: the estimator integrates each sample over its real period and restarts
-        # itself across a gap (tatic_core's streaming API).
-        r = self.est.step(rec["q"], rec["qd"], rec["tau"], t=stamp)
-        for cmd in self.adapter.sample(stamp, float(r.eta_bar)):
-            self._resumed_at = stamp
-            # The person's gesture: an explicit resume, the one kind that also ends the
-            # robot's latched watchdog hold (an automatic "fresh state" resume does not).
-            self.send({**cmd, "explicit": True})
-            self.c.resumes += 1
-            self.emit("resume", "stop", np.eye(len(OPERATORS))[3], {}, None, 0,
-                      1e3 * (time.monotonic() - t_in))
-        inp = self.sampler.push(stamp, np.asarray(rec["q"]), np.asarray(r.tau_ext),
-                                bool(r.contact), int(r.link), np.asarray(rec["v_ref"]),
-                                # read only for isolated samples: no copy in free motion
-                                np.asarray(r.posterior) if r.contact and r.link >= 0 else None)
-        if inp is not None:
-            if time.monotonic() - t_in > self.stride / 1000.0 and not self.lockstep:
-                self.c.late += 1
-            t0 = time.perf_counter()
-            self._semantic(inp, rec, t_in)
-            self.step_ms.append(1e3 * (time.perf_counter() - t0))
+        # The pipeline buffers the samples of a semantic step and runs the estimator over
+        # them in one step_block (stamped: each sample integrated over its real period, and
+        # the estimator restarts itself across a gap). While a Stop hold waits for its taps,
+        # the block also gives the per-sample detector statistic the tap detector reads.
+        blk = self.pipe.push(float(rec["stamp"]), rec["q"], rec["qd"], rec["tau"],
+                             rec["v_ref"], per_sample=self.adapter.hold.active)
+        if blk is None:
+            return
+        self._taps(blk, t_in)
+        if time.monotonic() - t_in > self.stride / 1000.0 and not self.lockstep:
+            self.c.late += 1
+        t0 = time.perf_counter()
+        self._semantic(blk.inp, rec, t_in)
+        self.step_ms.append(1e3 * (time.perf_counter() - t0))
+
+    def _taps(self, blk: Block, t_in: float) -> None:
+        if blk.eta_bars is None or blk.stamps is None:
+            return  # no hold when the block ran: nothing to resume
+        for stamp, eta_bar in zip(blk.stamps.tolist(), blk.eta_bars.tolist(), strict=True):
+            for cmd in self.adapter.sample(stamp, eta_bar):
+                self._resumed_at = stamp
+                # The person's gesture: an explicit resume, the one kind that also ends the
+                # robot's latched watchdog hold (an automatic "fresh state" resume does not).
+                self.send({**cmd, "explicit": True})
+                self.c.resumes += 1
+                self.emit("resume", "stop", np.eye(len(OPERATORS))[3], {}, None, 0,
+                          1e3 * (time.monotonic() - t_in))
 
     # ------------------------------------------------------------------ semantic step
     def _contact_json(self, inp: SemanticInput) -> dict[str, Any]:
@@ -678,21 +689,19 @@ class Daemon:
         ctx = m.context()
         if ctx is None:
             return
-        fs = self.features.step(inp, ctx)
-        ev = self.segmenter.step(inp.contact)
+        st = self.pipe.semantic(inp, ctx)
+        fs, ev = st.fs, st.event
         contact = live = self._contact_json(inp)
-        if ev == ONSET:
-            self.engine.reset()
-            self.rule.reset()
+        if ev == ONSET:  # the pipeline has reset the engine and the commit rule
             self.episode = Episode(float(rec["stamp"]), t_in)
         ep = self.episode
-        if ep is not None:
+        if ep is not None and st.out is not None:
             ep.steps += 1
             if inp.link >= 0:
                 ep.contact = contact
             elif ep.contact is not None:
                 contact = ep.contact  # events after the push name where it was
-            out = sanitize(self.engine.step(fs))
+            out = st.out
             self.last_out = out
             lat = 1e3 * (time.monotonic() - t_in)
             if self.session is not None:
@@ -711,7 +720,8 @@ class Daemon:
                 # the tap detector owns it; no new decision is made on it.
                 ep.decided = True
             elif not ep.decided:
-                d = self.rule.step(out.probs) if out.valid else None
+                # The commit rule's decision (at the release, "uncertain" if none came).
+                d = st.decision
                 if d is not None:
                     self._decide(d, out, fs, rec, ep, contact, lat)
             elif ep.operator is not None and inp.contact:
@@ -729,10 +739,6 @@ class Daemon:
                     self.emit("update", ep.operator, out.probs, eff.params, contact, fs.q, lat,
                               onset_stamp=ep.onset_stamp)
             if ev == RELEASE:
-                if not ep.decided:
-                    d = self.rule.finish()
-                    if d is not None:
-                        self._decide(d, out, fs, rec, ep, contact, lat)
                 if ep.operator is not None:
                     self.emit("release", ep.operator, out.probs, ep.params, contact, fs.q, lat,
                               onset_stamp=ep.onset_stamp)

@@ -1,41 +1,24 @@
-"""Features of recorded episodes (HDF5, docs/dataset.md), offline and, for tests, online.
+"""Batch features of a whole sequence of semantic inputs (the vectorised form of OnlineFeatures).
 
-`episode_features` is the offline form: `ContactEstimator.process` over the whole recording,
-the batch semantic windows, the batch canonical frame and the vectorised blocks.
-`episode_features_online` replays the same recording sample by sample through
-`ContactEstimator.step`, `SemanticSampler` and `OnlineFeatures`, as the daemon does. The two
-must agree (tests/test_features_online.py).
+`tatic.pipeline` turns a recorded episode into semantic inputs (tatic_core's estimates) and
+calls `features_from_inputs`; the daemon runs `OnlineFeatures` one step at a time on the same
+inputs. The two agree to float rounding (tests/test_pipeline.py, tests/test_features_online.py).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tatic.features import accumulate, blocks
 from tatic.features.canonical import frames
-from tatic.features.estimated import SemanticSampler, batch_inputs
-from tatic.features.online import OnlineFeatures, SemanticInput, TaskContext
+from tatic.features.online import SemanticInput, TaskContext
 from tatic.features.query import QueryMonitor
 from tatic.features.spec import FeatureSpec
 
 Array = NDArray[np.float64]
-
-
-@dataclass
-class Recording:
-    """The signals the daemon would receive, plus the task context, of one episode."""
-
-    t: Array
-    q: Array
-    qd: Array
-    tau: Array
-    v_ref: Array
-    ctx: TaskContext
 
 
 @dataclass
@@ -46,21 +29,6 @@ class EpisodeFeatures:
     contact: NDArray[np.bool_]  # (T,) detector flag per semantic window
     link: NDArray[np.int64]  # (T,) isolated link, -1 none
     stamp: Array  # (T,) time of each window's last sample
-
-
-def read_recording(path: str | Path) -> Recording:
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        lay, pl = f["layout"], f["planner"]
-        ctx = TaskContext(
-            hw_centre=lay["hw_centre"][:].astype(float), hw_radius=float(lay.attrs["hw_radius"]),
-            hw_pole=lay["hw_pole"][:].astype(float), goals=lay["goals"][:].astype(float),
-            admissible=np.asarray(pl.attrs["admissible"]).astype(bool),
-            costs=np.asarray(pl.attrs["costs"], dtype=float))
-        return Recording(t=f["t"][:].astype(float), q=f["signals/q"][:],
-                         qd=f["signals/qd"][:], tau=f["signals/tau_meas"][:],
-                         v_ref=f["reference/v_ref"][:].astype(float), ctx=ctx)
 
 
 def _stack(inputs: list[SemanticInput], n_links: int) -> dict[str, Array]:
@@ -99,41 +67,3 @@ def with_acc(spec: FeatureSpec, x_base: Array, contact: NDArray[np.bool_]) -> Ar
     acc = accumulate.batch(x_base, contact, spec.base_names, spec.representation,
                            spec.n_links, spec.release_steps)
     return np.concatenate([x_base, acc], axis=1)
-
-
-def episode_features(rec: Recording, spec: FeatureSpec, robot: Any,
-                     est_config: dict[str, Any]) -> EpisodeFeatures:
-    import tatic_core as tc
-
-    est = tc.ContactEstimator(robot, est_config)
-    out = est.process(rec.q, rec.qd, rec.tau)
-    inputs = batch_inputs(robot, est_config, rec.t, rec.q, out, rec.v_ref, spec.semantic_stride)
-    return features_from_inputs(spec, inputs, rec.ctx)
-
-
-def episode_features_online(rec: Recording, spec: FeatureSpec, robot: Any,
-                            est_config: dict[str, Any]) -> EpisodeFeatures:
-    """The daemon's path, sample by sample: the reference for the offline form."""
-    import tatic_core as tc
-
-    est = tc.ContactEstimator(robot, est_config)
-    sampler = SemanticSampler(robot, est_config, spec.semantic_stride)
-    feats = OnlineFeatures(spec)
-    xs, es, qs, cs, ls, st = [], [], [], [], [], []
-    for k in range(rec.q.shape[0]):
-        r = est.step(rec.q[k], rec.qd[k], rec.tau[k])
-        inp = sampler.push(float(rec.t[k]), rec.q[k], np.asarray(r.tau_ext), bool(r.contact),
-                           int(r.link), rec.v_ref[k],
-                           np.asarray(r.posterior) if r.contact and r.link >= 0 else None)
-        if inp is None:
-            continue
-        fs = feats.step(inp, rec.ctx)
-        xs.append(fs.x_all)
-        es.append(fs.E)
-        qs.append(fs.q)
-        cs.append(inp.contact)
-        ls.append(inp.link if inp.contact else -1)
-        st.append(inp.stamp)
-    return EpisodeFeatures(x_all=np.array(xs), E=np.array(es), q=np.array(qs, dtype=np.int64),
-                           contact=np.array(cs, dtype=bool), link=np.array(ls, dtype=np.int64),
-                           stamp=np.array(st))

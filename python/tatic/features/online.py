@@ -5,9 +5,9 @@
     st = feats.step(inp, ctx)           # every semantic step (spec.semantic_stride samples)
     st.x  (D,) model input  st.E  (3,3) canonical frame  st.q  query bit
 
-The offline dataset pipeline (`tatic.features.dataset`) computes the same numbers for a
-whole episode at once with the batch canonical frame and the same block math; the two are
-tested equal on whole episodes.
+`tatic.features.dataset` computes the same numbers for a whole sequence at once with the
+batch canonical frame and the same block math; `tatic.pipeline` runs one or the other (the
+daemon streaming, datasets in batch) and tests them equal on whole episodes.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Datasets -> cached estimated features + labels -> contact-episode sequences.
 
 Cache: one .npz per (dataset, representation, estimator config, feature code version) under
-$TATIC_CACHE (default ~/.cache/tatic/features). Features come from tatic_core's estimates;
+$TATIC_CACHE (default ~/.cache/tatic/features). Features come from tatic.pipeline's batch path
+(tatic_core's estimates, the daemon's own code);
 ground truth is read only for labels and for scoring.
 
 Labels (T = spec.window, the receptive field). The sequence of a contact episode starts at
@@ -35,7 +36,7 @@ from tatic.features.spec import FeatureSpec
 from tatic.intent.decision import segments
 from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
 
-FEATURE_VERSION = 4  # bump when feature or label code changes what it computes
+FEATURE_VERSION = 5  # bump when feature or label code changes what it computes
 WARMUP_STEPS = 10  # the estimator's filters start from rest: detections in the first 0.2 s
 #                    are ignored, as `tatic dataset evaluate` does
 
@@ -94,8 +95,8 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
           progress: bool = True) -> Table:
     import h5py
 
-    from tatic.features.dataset import episode_features, read_recording
     from tatic.features.estimated import config_fingerprint
+    from tatic.pipeline import episode_features, read_recording
 
     m = _manifest(data)
     entries = [e for e in m["episodes"] if (data / e["file"]).is_file()]

@@ -2,7 +2,8 @@
 
     tatic evaluate --model FILE --data DIR --out DIR [--subset test]
 
-The model sees only estimated features on the *detected* contact stream. Per episode, every
+The model sees only estimated features on the *detected* contact stream: the features of
+`tatic.pipeline`'s batch path (the daemon's own code) and its commit rule. Per episode, every
 detected contact episode that starts before the true offset is streamed through the model and
 the commit rule (`tatic.intent.decision`); the first commit is the episode's decision.
 Outcomes: correct; wrong (another operator); early (committed before the true onset: an
@@ -24,7 +25,8 @@ import numpy as np
 
 from tatic.intent.api import IntentModel
 from tatic.intent.data import Table, contact_sequence, load_table
-from tatic.intent.decision import COMMIT, CommitRule, DecisionParams
+from tatic.intent.decision import COMMIT, DecisionParams
+from tatic.pipeline import decide_sequence
 from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
 
 ECE_BINS = 15
@@ -77,14 +79,8 @@ def decide(tab: Table, s: Streamed, temperature: float, params: DecisionParams,
     onset_sample = int(tab.onset_step[i]) * stride  # onset within this step's window
     last: tuple[int, Any] | None = None
     for k, ((a, _), out) in enumerate(zip(s.segs, s.outs, strict=True)):
-        rule = CommitRule(params)
-        probs = softmax(out["op"] / temperature)
-        d = None
-        for p in probs:
-            d = rule.step(p)
-            if d is not None:
-                break
-        d = d or rule.finish()
+        # The daemon's commit rule (tatic.pipeline), on this segment's calibrated posteriors.
+        d = decide_sequence(softmax(out["op"] / temperature), params)
         if d is None:
             continue
         if d.kind == COMMIT:
