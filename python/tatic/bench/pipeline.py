@@ -1,6 +1,6 @@
 """The daemon's streaming cost per semantic step: 20 samples in, one Step out.
 
-    python3 -m tatic.pipeline.bench [EPISODE.h5] [--engine rule|model]
+    python3 -m tatic.bench.pipeline [EPISODE.h5] [--engine rule|model]
 
 Times `Pipeline.push` for a step's 20 samples (the estimator's step_block on the last one)
 plus `Pipeline.semantic` (features, segmenter, engine, commit rule) on a recorded episode,
@@ -49,7 +49,7 @@ def run(path: str, engine: str = "rule", repeat: int = 3) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python3 -m tatic.pipeline.bench")
+    p = argparse.ArgumentParser(prog="python3 -m tatic.bench.pipeline")
     p.add_argument("episode", help="a recorded episode (.h5) of `tatic dataset generate`")
     p.add_argument("--engine", choices=("rule", "model"), default="rule")
     p.add_argument("--repeat", type=int, default=3)
