@@ -24,3 +24,22 @@ def panda(panda_urdf: Path) -> tc.Robot:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def short_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real, short `tatic demo` (its report and demo.mcap): the default scenario's first two
+    corrections (Guide, Yield), rule engine. Shared by the recording and import tests."""
+    pytest.importorskip("mcap")
+    pytest.importorskip("mujoco")
+    from tatic.daemon.demo import demo
+    from tatic.sim.robot.scenario import default_scenario_path
+
+    tmp = tmp_path_factory.mktemp("rec")
+    text = default_scenario_path().read_text()
+    cut = text.index('[[correction]]\noperator = "slow"')
+    scen = tmp / "short.toml"
+    scen.write_text(text[:cut])
+    out = tmp / "demo"
+    assert demo(str(scen), None, str(out), quiet=True, engine="rule") == 0
+    return out

@@ -15,26 +15,11 @@ import pytest
 pytest.importorskip("mcap")
 jsonschema = pytest.importorskip("jsonschema")
 
-from tatic.daemon.demo import demo  # noqa: E402
 from tatic.protocol import wire  # noqa: E402
 from tatic.record.mcap_file import RAW_STATE_ENCODING, McapRecorder, read  # noqa: E402
 from tatic.record.replay import compare, replay  # noqa: E402
-from tatic.sim.robot.scenario import default_scenario_path  # noqa: E402
 
 P = "tatic/arm0"
-
-
-@pytest.fixture(scope="module")
-def short_run(tmp_path_factory):
-    """A real, short demo: the scenario's first two corrections (Guide, Yield)."""
-    tmp = tmp_path_factory.mktemp("rec")
-    text = default_scenario_path().read_text()
-    cut = text.index('[[correction]]\noperator = "slow"')
-    scen = tmp / "short.toml"
-    scen.write_text(text[:cut])
-    out = tmp / "demo"
-    assert demo(str(scen), None, str(out), quiet=True, engine="rule") == 0
-    return out
 
 
 def test_demo_recording_has_every_channel_with_schemas(short_run) -> None:

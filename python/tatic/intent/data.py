@@ -118,13 +118,16 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
             tr = f["truth"].attrs
             on, off = int(tr["onset"]), int(tr["offset"])
             hold = int(tr.get("hold_start", -1))
-            cols["person"].append(int(tr["person"]))
+            cols["person"].append(int(tr.get("person", -1)))
             cols["op"].append(int(tr["operator_index"]))
-            cols["direction"].append(f["truth/direction"][:].astype(float))
-            cols["magnitude"].append(float(tr["magnitude"]))
-            cols["speed"].append(float(tr["speed_scale"]))
-            cols["safety"].append(float(tr["safety_margin"]))
-            cols["target"].append(int(tr["target"]))
+            # An imported recording has labels but no true direction or parameters: NaN
+            # (absent), which scoring skips (tatic.record.importer).
+            cols["direction"].append(f["truth/direction"][:].astype(float)
+                                     if "direction" in f["truth"] else np.full(3, np.nan))
+            cols["magnitude"].append(float(tr.get("magnitude", np.nan)))
+            cols["speed"].append(float(tr.get("speed_scale", np.nan)))
+            cols["safety"].append(float(tr.get("safety_margin", np.nan)))
+            cols["target"].append(int(tr.get("target", -1)))
         cols["part"].append(_part_of(m, e))
         cols["trajectory"].append(int(e["trajectory"]))
         # Step t covers samples [t S, (t+1) S).
@@ -146,7 +149,12 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
     meta = {"data": str(data), "fingerprint": dataset_fingerprint(data),
             "representation": spec.representation, "feature_version": FEATURE_VERSION,
             "estimator_fingerprint": config_fingerprint(est_config),
-            "split": m.get("split"), "episodes": len(entries)}
+            "split": m.get("split"), "episodes": len(entries),
+            # Where the labels come from: the simulator's truth, or (an imported recording)
+            # a person's annotations or the daemon's own decisions.
+            "ground_truth": bool(m.get("ground_truth", True)),
+            "simulated": bool(m.get("simulated", True)),
+            "label_source": str(m.get("label_source", "simulation"))}
     return Table(
         names=list(spec.base_names), part=np.array(cols["part"]),
         trajectory=np.array(cols["trajectory"], dtype=np.int64),
@@ -309,7 +317,8 @@ def targets(tab: Table, seq: Sequence, representation: str) -> dict[str, np.ndar
     return {
         "op": np.full(n, op), "op_mask": lab,
         "tgt": np.full(n, max(int(tab.target[i]), 0)), "tgt_mask": lab & (op == SWITCH),
-        "dir": d_seq, "dir_mask": lab & (op == GUIDE),
+        "dir": np.nan_to_num(d_seq),
+        "dir_mask": lab & (op == GUIDE) & bool(np.isfinite(d).all()),  # absent: imported
         "mag": np.full(n, np.nan_to_num(tab.magnitude[i])),
         "mag_mask": mask(op == GUIDE, tab.magnitude[i]),
         "spd": np.full(n, np.nan_to_num(tab.speed[i])),

@@ -267,6 +267,14 @@ def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, 
                    "risk": 1 - ok / len(com) if com else None,
                    "macro_f1": macro_f1(np.array([d.pred for d in ds]), true)})
     ep = per_class(pred, true)
+    truth = bool(tab.meta.get("ground_truth", True))
+    label_source = str(tab.meta.get("label_source", "simulation"))
+    notes = [] if truth else [
+        f"labels from {label_source} (an imported recording), not ground truth"
+        + (": the daemon's own decisions, so this measures agreement with that daemon"
+           if label_source == "daemon" else ""),
+        "skipped (need ground truth): parameter accuracy (params), per-person accuracy; "
+        "the CI resamples contacts (one episode each)"]
     res = {
         "schema": "tatic.intent-metrics/1",
         "model_id": model.model_id,
@@ -274,7 +282,10 @@ def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, 
         "data_fingerprint": tab.meta.get("fingerprint"),
         "subset": subset,
         "episodes": int(idx.size),
-        "simulated": True,
+        "simulated": bool(tab.meta.get("simulated", True)),
+        "ground_truth": truth,
+        "label_source": label_source,
+        "notes": notes,
         "representation": model.spec.representation,
         "episode": {
             **ep,
@@ -296,9 +307,11 @@ def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, 
         "params": {"gt_filtered": params_metrics(tab, streams, decs, model.spec.representation,
                                                  e2e=False),
                    "e2e": params_metrics(tab, streams, decs, model.spec.representation,
-                                         e2e=True)},
+                                         e2e=True)} if truth else
+        {"skipped": "no ground-truth parameters in an imported recording"},
         "risk_coverage": rc,
-        "per_person": _per_person(tab, idx, pred, true),
+        "per_person": _per_person(tab, idx, pred, true) if truth else
+        {"skipped": "no persons in an imported recording"},
     }
     res["calibration"]["ece_before"] = res["window"].get("ece_before")
     res["calibration"]["ece_after"] = res["window"].get("ece_after")
@@ -320,9 +333,15 @@ def _per_person(tab: Table, idx: np.ndarray, pred: np.ndarray, true: np.ndarray
 def summary_text(res: dict[str, Any]) -> str:
     e, w = res["episode"], res["window"]
     lo, hi = e["macro_f1_ci95"]
+    if res.get("ground_truth", True):
+        what = "simulated benchmark"
+    else:
+        what = (f"imported recording, labels: {res.get('label_source')}"
+                + (" = the daemon's own decisions, not ground truth"
+                   if res.get("label_source") == "daemon" else ", not ground truth"))
     lines = [
         f"tatic evaluate on {res['episodes']} episodes of {res['data']} ({res['subset']}; "
-        "simulated benchmark)",
+        f"{what})",
         f"  episode macro-F1 {e['macro_f1']:.3f} [95% CI {lo:.3f}, {hi:.3f}]  "
         f"accuracy {e['accuracy']:.3f}  coverage {e['coverage']:.3f}",
         f"  outcomes {e['outcomes']}",
@@ -333,9 +352,12 @@ def summary_text(res: dict[str, Any]) -> str:
         f" (T = {res['calibration']['temperature']:.2f})",
     ]
     for k in ("gt_filtered", "e2e"):
+        if k not in res["params"]:
+            continue
         p = res["params"][k]
         lines.append(f"  params ({k}): " + ", ".join(
             f"{n} {v:.3f}" for n, v in p.items() if isinstance(v, float)))
+    lines += [f"  note: {n}" for n in res.get("notes", [])]
     lines.append("  | operator | precision | recall | F1 | support |")
     for op, r in e["per_class"].items():
         lines.append(f"  | {op} | {r['precision']:.3f} | {r['recall']:.3f} | {r['f1']:.3f} "
@@ -348,6 +370,13 @@ def write_outputs(res: dict[str, Any], out: Path) -> None:
     (out / "metrics.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
     plot_confusion(res, out / "confusion.png")
     plot_reliability(res, out / "reliability.png")
+
+
+def _tag(res: dict[str, Any]) -> str:
+    """What the labels are, for plot titles."""
+    if res.get("ground_truth", True):
+        return "simulated"
+    return f"recording, {res.get('label_source')} labels"
 
 
 def plot_confusion(res: dict[str, Any], path: Path) -> None:
@@ -366,7 +395,7 @@ def plot_confusion(res: dict[str, Any], path: Path) -> None:
     ax.set_yticks(range(cm.shape[0]), OPERATORS)
     ax.set_xlabel("committed decision ('error': early / uncertain / missed)")
     ax.set_ylabel("true operator")
-    ax.set_title(f"episode level, macro-F1 {res['episode']['macro_f1']:.3f} (simulated)")
+    ax.set_title(f"episode level, macro-F1 {res['episode']['macro_f1']:.3f} ({_tag(res)})")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -389,7 +418,7 @@ def plot_reliability(res: dict[str, Any], path: Path) -> None:
             ax.plot([r[4] for r in rows], [r[3] for r in rows], "o-", label=label)
     ax.set_xlabel("confidence")
     ax.set_ylabel("accuracy")
-    ax.set_title("window-level reliability (simulated)")
+    ax.set_title(f"window-level reliability ({_tag(res)})")
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -62,11 +62,14 @@ def _robot_overrides(prefix: str) -> dict[str, Any]:
     return {"prefix": prefix}
 
 
-def replay(path: str | Path, config: str | None = None, engine: str | None = None,
-           model: str | None = None) -> ReplayResult:
+def offline_daemon(path: str | Path, config: str | None = None, engine: str | None = None,
+                   model: str | None = None, base: type | None = None) -> tuple[Any, str]:
+    """A daemon configured as the recording's was (its engine and model, from the metadata,
+    unless overridden), with no network: feed it with `feed_state` / `feed_task`. `base`: a
+    subclass of `Daemon` to build (it may hook `emit` or `_semantic`). Returns it and the
+    recording's prefix."""
     from tatic.daemon.config import load_config
     from tatic.daemon.service import Daemon
-    from tatic.protocol import wire
 
     meta = read_metadata(path)
     prefix = meta.get("prefix", "tatic/arm0")
@@ -79,15 +82,12 @@ def replay(path: str | Path, config: str | None = None, engine: str | None = Non
     if mdl:
         svc["model"] = mdl
     cfg = load_config(config, {"service": svc, "ros2": {"enabled": False}})
-    replayed: list[dict[str, Any]] = []
+    return (base or Daemon)(cfg), prefix
 
-    class Offline(Daemon):
-        def emit(self, *args: Any, **kw: Any) -> dict[str, Any]:
-            ev = super().emit(*args, **kw)
-            replayed.append(json.loads(wire.dumps(ev)))
-            return ev
 
-    d = Offline(cfg)
+def feed(d: Any, path: str | Path, prefix: str) -> tuple[int, list[dict[str, Any]]]:
+    """The recording's task and raw state messages through `d`, in arrival order; returns the
+    number of state messages and the recorded intent events."""
     states = 0
     recorded: list[dict[str, Any]] = []
     state_key, task_key, intent_key = (f"{prefix}/{k}" for k in ("state", "task", "intent"))
@@ -104,5 +104,23 @@ def replay(path: str | Path, config: str | None = None, engine: str | None = Non
                 raise TaticError(f"{path}: a recorded intent event is not JSON") from None
     if states == 0:
         raise TaticError(f"{path} holds no {state_key} messages to replay")
+    return states, recorded
+
+
+def replay(path: str | Path, config: str | None = None, engine: str | None = None,
+           model: str | None = None) -> ReplayResult:
+    from tatic.daemon.service import Daemon
+    from tatic.protocol import wire
+
+    replayed: list[dict[str, Any]] = []
+
+    class Offline(Daemon):
+        def emit(self, *args: Any, **kw: Any) -> dict[str, Any]:
+            ev = super().emit(*args, **kw)
+            replayed.append(json.loads(wire.dumps(ev)))
+            return ev
+
+    d, prefix = offline_daemon(path, config, engine, model, Offline)
+    states, recorded = feed(d, path, prefix)
     return ReplayResult(prefix, d.engine.model_id, states, recorded, replayed,
                         compare(recorded, replayed))

@@ -1,4 +1,4 @@
-"""`tatic dataset generate` (and room for `tatic sim`)."""
+"""`tatic dataset generate / evaluate / calibrate / audit / import`."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from tatic.sim.config import load_config
 
 
 def register(sub: Any) -> None:
-    ds = sub.add_parser("dataset", help="simulated pHRI datasets")
+    ds = sub.add_parser("dataset", help="simulated pHRI datasets, and recordings as datasets",
+                        description="Generate, score and audit simulated pHRI datasets; "
+                        "import a recorded session as one.")
     ds_sub = ds.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
     gen = ds_sub.add_parser("generate", help="generate the ID, OOD or new-persons split (MuJoCo "
                             "+ simulated human), HDF5 episodes + manifest.json")
@@ -86,7 +88,72 @@ def register(sub: Any) -> None:
     au.add_argument("--folds", type=_positive, default=5, help="trajectory-grouped CV folds")
     au.add_argument("--seed", type=int, default=0, help="the learner's seed")
     au.set_defaults(handler=_audit)
+    im = ds_sub.add_parser(
+        "import", help="turn a recording (tatic record / tatic demo .mcap) into episodes of "
+        "the dataset format, labelled from an annotations file or the daemon's decisions",
+        description="One episode per labelled contact: the recorded state from --pre-roll "
+        "before the contact to --post-roll after it, as recorded. A session has no ground "
+        "truth: the labels come from --labels (see docs/recording.md, 'Import'); what only a "
+        "simulator knows (the force, point, link, parameters) is absent, not filled in.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    im.add_argument("recording", type=Path, help="an .mcap file from `tatic record` or "
+                    "`tatic demo`")
+    im.add_argument("--out", required=True, type=Path, help="output dataset directory")
+    im.add_argument("--labels", required=True, metavar="FILE.csv|daemon",
+                    help="an annotations CSV (header t_start,t_end,operator[,target]; times "
+                    "on the robot's clock, the state's stamp), or 'daemon': the recorded "
+                    "daemon's own commits, marked label_source = daemon (not ground truth)")
+    im.add_argument("--pre-roll", type=float, default=1.0, metavar="S",
+                    help="seconds of state before each contact (the estimator settles there)")
+    im.add_argument("--post-roll", type=float, default=0.5, metavar="S",
+                    help="seconds of state after each contact")
+    im.add_argument("--config", default=None, help="the recorded daemon's TOML config, for "
+                    "the task context at each contact (replayed as `tatic replay` does)")
+    im.add_argument("--engine", choices=("auto", "model", "rule"), default=None,
+                    help="the recorded daemon's engine (default: the recording's metadata)")
+    im.add_argument("--model", default=None, help="the recorded daemon's model (default: the "
+                    "recording's metadata, else the shipped one)")
+    im.add_argument("--force", action="store_true",
+                    help="write into a non-empty directory that holds no tatic dataset")
+    im.set_defaults(handler=_import)
     ds.set_defaults(handler=lambda a: (ds.print_help(), 2)[1])
+
+
+def _import(args: argparse.Namespace) -> int:
+    from tatic.extras import require
+    from tatic.record.importer import import_recording
+
+    require("dataset", "h5py")
+    man = import_recording(args.recording, args.out, args.labels, args.pre_roll,
+                           args.post_roll, args.config, args.engine, args.model, args.force)
+    ops = ", ".join(e["operator"] for e in man["episodes"])
+    ctx = man["task_context"]
+    print(f"wrote {len(man['episodes'])} episodes to {args.out} (labels: "
+          f"{man['label_source']}; {ops})" + (f"; {len(man['skipped'])} daemon episode(s) "
+                                             "without a commit left out"
+                                             if man["skipped"] else ""))
+    if not ctx["replay_identical"]:
+        print("  note: replaying the recording did not reproduce its intent stream (another "
+              "config, engine or model?); the task contexts are the replay's", file=sys.stderr)
+    return 0
+
+
+def _simulated_only(data: Path, command: str) -> None:
+    """Estimator scoring and audits compare with the simulator's truth (force, point, link,
+    parameters): an imported recording has none of it."""
+    import json
+
+    from tatic.errors import TaticError
+
+    try:
+        man = json.loads((data / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return  # the command's own checks say what is wrong
+    if isinstance(man, dict) and man.get("ground_truth") is False:
+        raise TaticError(f"{data} is an imported recording (labels: "
+                         f"{man.get('label_source')}), with no ground-truth force, point or "
+                         f"link: `tatic dataset {command}` needs a generated split; "
+                         "`tatic evaluate --data` scores a model on it")
 
 
 def _positive(text: str) -> int:
@@ -105,6 +172,8 @@ def _audit(args: argparse.Namespace) -> int:
     from tatic.errors import TaticError
     from tatic.sim import audit
 
+    for d in [*args.data, *(args.ood or []), *(args.persons or [])]:
+        _simulated_only(d, "audit")
     oods = args.ood or [None] * len(args.data)
     if len(oods) != len(args.data):
         raise TaticError(f"--ood needs one directory per DATA ({len(args.data)}), "
@@ -146,6 +215,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from tatic.estimation import load_estimator_config
     from tatic.sim import benchmark
 
+    _simulated_only(args.data, "evaluate")
     cfg = load_estimator_config(args.config)
     res = benchmark.evaluate(args.data, cfg, args.max, subset=args.subset, progress=True)
     # The full 22-column table wraps in a terminal: a short summary here, the table in a file.
@@ -191,6 +261,7 @@ def evaluate_summary(res: dict[str, Any], table: Path) -> str:
 def _calibrate(args: argparse.Namespace) -> int:
     from tatic.sim.calibrate import calibrate, to_toml
 
+    _simulated_only(args.data, "calibrate")
     cfg = calibrate(args.data, observer=args.observer, subset=args.subset,
                     max_episodes=args.max, k_tau=args.k_tau, margin=args.margin)
     text = to_toml(cfg)
