@@ -46,6 +46,9 @@ def test_shipped_files_are_inside_the_package() -> None:
 # Every subcommand of `tatic`, by name: adding or losing one must show up here.
 SUBCOMMANDS = ("bench", "dataset", "train", "evaluate", "reproduce", "daemon", "demo", "record",
                "replay", "sim", "driver")
+# ... and their own subcommands.
+NESTED = {"dataset": ("generate", "evaluate", "calibrate", "audit", "import"),
+          "driver": ("franka",)}
 
 
 def test_cli_runs_from_another_directory(tmp_path: Path) -> None:
@@ -120,9 +123,41 @@ def test_every_subcommand_stays_listed_without_the_extras(tmp_path: Path) -> Non
 
 
 def test_switchboard_lists_the_same_subcommands() -> None:
+    from tatic.cli import NESTED as BOARD_NESTED
     from tatic.cli import SUBCOMMANDS as BOARD
 
     assert sorted(c for _, cs in BOARD for c in cs) == sorted(SUBCOMMANDS)
+    assert BOARD_NESTED == NESTED
+
+
+def test_every_nested_subcommand_is_listed_with_help(tmp_path: Path) -> None:
+    for sub, names in NESTED.items():
+        r = subprocess.run([sys.executable, "-m", "tatic", sub, "--help"], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        listed = re.findall(r"^    ([a-z]+)\b", r.stdout, re.M)
+        assert sorted(listed) == sorted(names), (sub, r.stdout)
+    # Each one's own --help (in one child Python: the imports are paid once).
+    code = ("import contextlib, io, sys\nfrom tatic.cli import main\nfor a in sys.argv[1:]:\n"
+            "    o = io.StringIO()\n    with contextlib.redirect_stdout(o):\n        try:\n"
+            "            main([*a.split(), '--help'])\n        except SystemExit as e:\n"
+            "            assert e.code == 0, (a, e.code)\n"
+            "    assert o.getvalue().startswith('usage: tatic ' + a), (a, o.getvalue())\n")
+    args = [f"{s} {n}" for s, names in NESTED.items() for n in names]
+    r = subprocess.run([sys.executable, "-c", code, *args], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+
+
+def test_a_module_registering_other_nested_names_than_listed_is_an_error(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from tatic.cli import main
+
+    body = ("def register(sub):\n    p = sub.add_parser('dataset')\n"
+            "    p.add_subparsers().add_parser('generate')\n")
+    _fake_cli(tmp_path, monkeypatch, "fake_nested_cli", body, ("dataset",))
+    with pytest.raises(RuntimeError, match="tatic.cli.NESTED"):
+        main(["--help"])
 
 
 def _fake_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str, body: str,

@@ -15,13 +15,26 @@ Handler = Callable[[argparse.Namespace], int]
 # (and says why they cannot run) instead of vanishing from `tatic --help`.
 SUBCOMMANDS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("tatic.bench.cli", ("bench",)),
-    ("tatic.sim.cli", ("dataset",)),  # dataset generate / evaluate / calibrate / audit
+    ("tatic.sim.cli", ("dataset",)),  # dataset generate / evaluate / calibrate / audit / import
     ("tatic.intent.cli", ("train", "evaluate", "reproduce")),
     ("tatic.daemon.cli", ("daemon", "demo")),
     ("tatic.record.cli", ("record", "replay")),
     ("tatic.sim.robot.cli", ("sim",)),  # the MuJoCo robot process
     ("tatic.drivers.cli", ("driver",)),  # driver franka (a real arm)
 )
+
+# The second-level subcommands, by name (`tatic dataset import`, `tatic driver franka`): the
+# module that registers the first level must register exactly these below it.
+NESTED: dict[str, tuple[str, ...]] = {
+    "dataset": ("generate", "evaluate", "calibrate", "audit", "import"),
+    "driver": ("franka",),
+}
+
+
+def nested(parser: argparse.ArgumentParser) -> set[str]:
+    """The names of a (sub)parser's own subcommands."""
+    return {name for a in parser._actions if isinstance(a, argparse._SubParsersAction)
+            for name in a.choices}
 
 
 def _unavailable(line: str) -> Handler:
@@ -65,6 +78,12 @@ def _build_parser() -> argparse.ArgumentParser:
         if added != set(commands):
             raise RuntimeError(f"{name} registered {sorted(added)}, the switchboard lists "
                                f"{sorted(commands)}: update tatic.cli.SUBCOMMANDS")
+        for command in commands:
+            below = nested(sub.choices[command])
+            if below != set(NESTED.get(command, ())):
+                raise RuntimeError(f"{name} registered {command} {sorted(below)}, the "
+                                   f"switchboard lists {sorted(NESTED.get(command, ()))}: "
+                                   "update tatic.cli.NESTED")
     return parser
 
 
