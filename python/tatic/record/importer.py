@@ -216,9 +216,9 @@ def import_recording(recording: str | Path, out: str | Path, labels: str,
                                  "robot's clock)")
     if not contacts:
         raise TaticError(f"no labelled contacts in {labels}: nothing to import")
-    _prepare_out(out, force)
-    names = list(daemon.robot_model.link_names)
-    entries = []
+    # Every contact's range and context first: a label that cannot be imported fails
+    # before anything is written.
+    cuts = []
     for k, c in enumerate(contacts):
         prev_end = contacts[k - 1].t_end if k > 0 else -math.inf
         next_start = contacts[k + 1].t_start if k + 1 < len(contacts) else math.inf
@@ -228,13 +228,18 @@ def import_recording(recording: str | Path, out: str | Path, labels: str,
         i1 = int(np.searchsorted(st, b + STAMP_TOL, side="right"))
         onset = int(np.searchsorted(st, c.t_start - STAMP_TOL, side="left")) - i0
         offset = int(np.searchsorted(st, c.t_end - STAMP_TOL, side="left")) - i0
+        if offset <= onset:
+            raise TaticError(f"{c.where}: no state record within [{c.t_start}, {c.t_end})")
         ctx = ctxs.at(c.t_start)
         if ctx is None:
             raise TaticError(f"{c.where}: no task context before t = {c.t_start:.3f} s (the "
                              "daemon had no task or had not started its mission): the "
                              "candidate goals and O_hw at that contact are unknown")
-        if offset <= onset:
-            raise TaticError(f"{c.where}: no state record within [{c.t_start}, {c.t_end})")
+        cuts.append((i0, i1, onset, offset, ctx))
+    _prepare_out(out, force)
+    names = list(daemon.robot_model.link_names)
+    entries = []
+    for k, (c, (i0, i1, onset, offset, ctx)) in enumerate(zip(contacts, cuts, strict=True)):
         name = f"{SPLIT}_c{k:03d}"
         file = f"episodes/{name}.h5"
         _write_episode(out / file, name, k, stream.rec[i0:i1], onset, offset, c, ctx, source,
