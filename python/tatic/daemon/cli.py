@@ -84,7 +84,8 @@ def run_demo(args: argparse.Namespace) -> int:
         print("tatic demo: error: --model needs --engine model or auto", file=sys.stderr)
         return 2
     return demo(args.scenario, args.seed, out, quiet=args.quiet,
-                ignore_commands=args.ignore_commands, engine=engine, model=args.model)
+                ignore_commands=args.ignore_commands, engine=engine, model=args.model,
+                video=args.video)
 
 
 _DAEMON_DESC = """the tatic service: state in, intent and commands out, over Zenoh.
@@ -128,6 +129,11 @@ def register(subparsers: Any) -> None:
                    help="the robot ignores adaptation commands (a control run)")
     d.add_argument("--quiet", action="store_true",
                    help="print only errors (not the daemon's and sim's lines, nor the summary)")
+    d.add_argument("--video", action="store_true",
+                   help="also render the run offscreen (MuJoCo, MUJOCO_GL=egl or osmesa) to "
+                   "video.webp, shown in index.html: the push as an arrow, the committed "
+                   "operator as a caption (about 30 s more; skipped with a note where there "
+                   "is no OpenGL)")
     d.set_defaults(handler=run_demo)
 
 

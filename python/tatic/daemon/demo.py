@@ -76,6 +76,20 @@ def _check_scenario(scenario: str) -> None:
                          f"scenario {scenario}: the check failed (code {r.returncode})")
 
 
+def _video(out_dir: Path, say: Any) -> None:
+    """Render video.webp in a child process (MUJOCO_GL is read when MuJoCo is imported; a
+    missing GL backend must not fail the demo): the report embeds it when it is there."""
+    env = dict(os.environ)
+    env.setdefault("MUJOCO_GL", "egl")
+    r = subprocess.run([sys.executable, "-m", "tatic.sim.video", str(out_dir)], env=env,
+                       capture_output=True, text=True, timeout=900)
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or [f"exit code {r.returncode}"])[-1]
+        print(f"tatic demo: no video: {last}", file=sys.stderr, flush=True)
+    else:
+        say(f"tatic demo: video in {out_dir / 'video.webp'}")
+
+
 def default_out(scenario: str | None, seed: int | None) -> str:
     """The report directory of a run: each scenario and seed its own, so that a second run
     does not overwrite the first one's report (`tatic demo` alone keeps tatic-out/demo)."""
@@ -89,7 +103,7 @@ def default_out(scenario: str | None, seed: int | None) -> str:
 
 def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
          ignore_commands: bool = False, engine: str = "rule", model: str | None = None,
-         sim_timeout_s: float = 400.0) -> int:
+         sim_timeout_s: float = 400.0, video: bool = False) -> int:
     t0 = time.monotonic()
     from tatic.extras import require
 
@@ -98,7 +112,8 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
         _check_scenario(scenario)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("events.jsonl", "contact.jsonl", "summary.json", "status.json", "demo.mcap"):
+    for name in ("events.jsonl", "contact.jsonl", "summary.json", "status.json", "demo.mcap",
+                 "video.webp"):
         (out_dir / name).unlink(missing_ok=True)
     ep = endpoint(free_port())
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
@@ -169,6 +184,8 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
             p.join(timeout=2.0)
     (out_dir / "events.jsonl").write_bytes(b"".join(e + b"\n" for e in events))
     (out_dir / "contact.jsonl").write_bytes(b"".join(c + b"\n" for c in contacts))
+    if video:
+        _video(out_dir, say)
     from tatic.daemon.report import build, detail_text
 
     summary = build(out_dir, {"wall_s": round(time.monotonic() - t0, 1),

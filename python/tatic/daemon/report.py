@@ -194,7 +194,7 @@ def build(out_dir: str | Path, extra: dict[str, Any] | None = None) -> dict[str,
     except ImportError:
         figs = False
     (out / "summary.md").write_text(_markdown(summary))
-    (out / "index.html").write_text(_html(summary, figs))
+    (out / "index.html").write_text(_html(summary, figs, (out / "video.webp").is_file()))
     return summary
 
 
@@ -301,7 +301,7 @@ def _f(x: Any) -> str:
     return "-" if x is None else f"{x:.2f}"
 
 
-def _html(s: dict[str, Any], figs: bool) -> str:
+def _html(s: dict[str, Any], figs: bool, video: bool = False) -> str:
     e = html.escape
     head = "".join(f"<th>{e(c)}</th>" for c in _COLS)
     rows = "".join(
@@ -311,6 +311,11 @@ def _html(s: dict[str, Any], figs: bool) -> str:
     ctrl = " — <b>robot ignoring commands (control run)</b>" if s["ignore_commands"] else ""
     imgs = ('<h2>Paths</h2><img src="paths.png" style="max-width:100%">'
             '<h2>Timeline</h2><img src="timeline.png" style="max-width:100%">') if figs else ""
+    if video:  # `tatic demo --video` (tatic.sim.video): an animated WebP plays in an <img>
+        imgs = ('<h2>Video</h2><img src="video.webp" alt="the run, re-rendered" '
+                'style="max-width:100%"><p>The simulated run re-rendered offscreen: the '
+                'person\'s force as a red arrow into the contact point (1 cm per N), the '
+                'committed operator as a caption.</p>') + imgs
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>tatic demo</title>"
             f"<style>body{{font-family:sans-serif;max-width:1400px;margin:2em auto}}"
             f"table{{border-collapse:collapse;font-size:0.85em}}"
