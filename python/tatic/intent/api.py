@@ -19,7 +19,7 @@ import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,9 @@ from tatic.errors import TaticError
 from tatic.features.spec import FeatureSpec
 from tatic.intent.decision import DecisionParams
 from tatic.intent.stream import Backend, Kernel, RustStreamState, StreamState
+
+if TYPE_CHECKING:
+    from tatic.intent.trees import TreesModel
 
 CARD_SCHEMA = "tatic.intent-model/1"
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "models" / "intent"
@@ -144,8 +147,12 @@ def paths(path: str | Path | None) -> tuple[Path, Path]:
 
 
 def load(path: str | Path | None = None, estimator_config: dict[str, Any] | None = None
-         ) -> IntentModel:
+         ) -> IntentModel | TreesModel:
     """Load a model (None: the shipped one). Clear TaticError on any mismatch.
+
+    The card's `kind` says what the weights are: "tcn" (the default, `IntentModel`) or
+    "trees" (`tatic.intent.trees.TreesModel`, gradient-boosted trees on running summaries);
+    both stream the same `IntentOutput` and carry spec, decision, temperature and model_id.
 
     With `estimator_config`, warns when it differs from the one the training features came
     from (the model then sees features from a different estimator than it was trained on).
@@ -175,11 +182,21 @@ def load(path: str | Path | None = None, estimator_config: dict[str, Any] | None
     if set(weights) != expected:
         raise TaticError(f"weights {wpath.name} hold tensors {sorted(set(weights) ^ expected)} "
                          "the card does not describe")
-    model = IntentModel(card, weights)
-    d_in = weights["enc1.w"].shape[1]
-    if d_in != model.spec.dim:
-        raise TaticError(f"weights take {d_in} features, the card's feature spec has "
-                         f"{model.spec.dim}")
+    kind = card.get("kind", "tcn")
+    model: IntentModel | TreesModel
+    if kind == "trees":
+        from tatic.intent.trees import TreesModel
+
+        model = TreesModel(card, weights)
+    elif kind == "tcn":
+        model = IntentModel(card, weights)
+        d_in = weights["enc1.w"].shape[1]
+        if d_in != model.spec.dim:
+            raise TaticError(f"weights take {d_in} features, the card's feature spec has "
+                             f"{model.spec.dim}")
+    else:
+        raise TaticError(f"model card {cpath} has kind {kind!r}; this tatic runs 'tcn' and "
+                         "'trees'")
     if estimator_config is not None:
         from tatic.features.estimated import config_fingerprint
 
