@@ -38,9 +38,26 @@ def _check_data(path: str) -> Path:
     return d
 
 
+def _train_trees(args: argparse.Namespace) -> int:
+    from tatic.intent.trees_train import load_trees_config, train_from_data
+
+    if args.epochs is not None:
+        raise TaticError("--epochs is a TCN option; a trees model has no epochs ([trees] "
+                         "max_iter sets its boosting rounds)")
+    cfg = load_trees_config(args.config, {"seed": args.seed} if args.seed is not None else {})
+    card = train_from_data(_check_data(args.data), args.out, cfg,
+                           _est_config(args.estimator_config), progress=not args.quiet)
+    a = card["architecture"]
+    print(f"wrote {card['weights']['file']} + card ({card['model_id']}, {a['trees']:,} trees, "
+          f"{a['nodes']:,} nodes, {card['training']['train_seconds']:.0f} s)")
+    return 0
+
+
 def _train(args: argparse.Namespace) -> int:
     from tatic.intent.train import load_config, train
 
+    if args.kind == "trees":
+        return _train_trees(args)
     overrides = {}
     if args.epochs is not None:
         overrides["epochs"] = args.epochs
@@ -95,10 +112,15 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("train", help="train the intent TCN on a dataset's train split")
+    p = sub.add_parser("train", help="train the intent TCN (or trees) on a dataset's train "
+                       "split")
     p.add_argument("--data", required=True, help="dataset directory (train + val parts)")
     p.add_argument("--out", required=True, help="model path (writes FILE.safetensors + .json)")
-    p.add_argument("--config", help="TOML with a [train] table (tatic/intent/train.toml keys)")
+    p.add_argument("--kind", choices=("tcn", "trees"), default="tcn",
+                   help="tcn (default): the causal TCN; trees: gradient-boosted trees on "
+                   "running summaries (needs scikit-learn to train, numpy to run)")
+    p.add_argument("--config", help="TOML with a [train] table (tatic/intent/train.toml keys), "
+                   "or [trees] with --kind trees (tatic.intent.trees_train.TreesConfig keys)")
     p.add_argument("--estimator-config", help="estimator TOML/JSON (default: shipped)")
     p.add_argument("--epochs", type=int, help="override [train] epochs")
     p.add_argument("--seed", type=int, help="override [train] seed")

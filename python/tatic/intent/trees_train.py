@@ -38,8 +38,16 @@ from tatic.errors import TaticError
 from tatic.features.spec import PAPER_BLOCKS, FeatureSpec
 from tatic.intent.data import Table, contact_sequence, load_table
 from tatic.intent.decision import DecisionParams
-from tatic.intent.trees import (FORMAT, KIND, N_RAW, RAW_COLUMNS, SUMMARY_STATS, TreesModel,
-                                heads, prefix_summaries)
+from tatic.intent.trees import (
+    FORMAT,
+    KIND,
+    N_RAW,
+    RAW_COLUMNS,
+    SUMMARY_STATS,
+    TreesModel,
+    heads,
+    prefix_summaries,
+)
 from tatic.taxonomy import GUIDE, N_OPERATORS, SLOW, SWITCH, YIELD
 
 MIN_ROWS = 3  # a head with fewer training rows is a constant
@@ -60,16 +68,16 @@ class TreesConfig:
     tune_threshold: bool = True
     decision: DecisionParams = field(default_factory=DecisionParams)
 
-    def validate(self) -> None:
+    def validate(self, where: str = "trees") -> None:
         FeatureSpec(representation=self.representation, blocks=tuple(self.blocks))
         lo, hi = self.horizons
         if not 1 <= lo <= hi:
-            raise TaticError(f"trees config: horizons must be 1 <= first <= last, got "
+            raise TaticError(f"config: [{where}] horizons must be 1 <= first <= last, got "
                              f"{list(self.horizons)}")
         if not self.grid:
-            raise TaticError("trees config: grid is empty")
+            raise TaticError(f"config: [{where}] grid is empty")
         if self.max_iter < 1 or self.max_leaf_nodes < 2:
-            raise TaticError("trees config: max_iter >= 1 and max_leaf_nodes >= 2")
+            raise TaticError(f"config: [{where}] needs max_iter >= 1 and max_leaf_nodes >= 2")
 
 
 def load_trees_config(path: str | Path | None, overrides: dict[str, Any] | None = None
@@ -79,9 +87,7 @@ def load_trees_config(path: str | Path | None, overrides: dict[str, Any] | None 
     data: dict[str, Any] = load_toml(path).get("trees", {}) if path else {}
     if path and not data:
         raise TaticError(f"config {path} has no [trees] table")
-    cfg = from_dict(TreesConfig, merge(data, overrides or {}), "trees")
-    cfg.validate()
-    return cfg
+    return from_dict(TreesConfig, merge(data, overrides or {}), "trees")
 
 
 @dataclass
