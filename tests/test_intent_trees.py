@@ -206,9 +206,12 @@ def test_the_stream_at_step_k_equals_the_batch_summary_of_k_steps(world: dict[st
             for a, b in ((out.magnitude, ref.magnitude), (out.speed_scale, ref.speed_scale),
                          (out.safety_margin, ref.safety_margin)):
                 assert abs(a - b) <= 1e-9
-            # forward (evaluation's batch path) is the stream, to the last bit.
-            assert np.array_equal(out.probs, model.output(
-                {key: v[k - 1] for key, v in fwd.items()}).probs)
+            # forward (evaluation's batch path, numpy heads) is the stream (Python floats).
+            b = model.output({key: v[k - 1] for key, v in fwd.items()})
+            for a, c in ((out.probs, b.probs), (out.target_probs, b.target_probs),
+                         (out.direction, b.direction)):
+                np.testing.assert_allclose(a, c, atol=1e-12, rtol=0)
+            assert abs(out.speed_scale - b.speed_scale) <= 1e-12
             checked += 1
         assert stream.steps == min(len(x), 30)
     assert checked >= 60

@@ -56,20 +56,24 @@ class RunningSummary:
     `row()` is [mean, std (population), min, max, last, n]: `baselines.summaries` of the
     first n steps, to float rounding (its two-pass std and pairwise mean differ in the last
     bits, which cannot move a tree split: the trees' thresholds lie between training values).
+    The statistics live in views of one row buffer, so a step allocates almost nothing.
     """
 
     def __init__(self, d: int) -> None:
         self.d = d
+        self._row = np.zeros(summary_dim(d))
+        self.mean, self._std = self._row[0:d], self._row[d:2 * d]
+        self.lo, self.hi = self._row[2 * d:3 * d], self._row[3 * d:4 * d]
+        self.last = self._row[4 * d:5 * d]
+        self.m2 = np.zeros(d)
         self.reset()
 
     def reset(self) -> None:
-        d = self.d
         self.n = 0
-        self.mean = np.zeros(d)
-        self.m2 = np.zeros(d)
-        self.lo = np.full(d, np.inf)
-        self.hi = np.full(d, -np.inf)
-        self.last = np.zeros(d)
+        self._row[:] = 0.0
+        self.m2[:] = 0.0
+        self.lo[:] = np.inf
+        self.hi[:] = -np.inf
 
     def update(self, x: F64) -> None:
         self.n += 1
@@ -78,11 +82,15 @@ class RunningSummary:
         self.m2 += delta * (x - self.mean)
         np.minimum(self.lo, x, out=self.lo)
         np.maximum(self.hi, x, out=self.hi)
-        self.last = x
+        self.last[:] = x
 
     def row(self) -> F64:
-        std = np.sqrt(np.maximum(self.m2 / max(self.n, 1), 0.0))
-        return np.concatenate([self.mean, std, self.lo, self.hi, self.last, [float(self.n)]])
+        """The summary now: a view, valid until the next update or reset."""
+        np.maximum(self.m2, 0.0, out=self._std)  # a rounding below 0 is 0
+        self._std /= max(self.n, 1)
+        np.sqrt(self._std, out=self._std)
+        self._row[-1] = float(self.n)
+        return self._row
 
 
 def prefix_summaries(x: np.ndarray, upto: int | None = None) -> F64:
@@ -99,8 +107,9 @@ def prefix_summaries(x: np.ndarray, upto: int | None = None) -> F64:
 
 
 class Forest:
-    """Flat node arrays of many trees, evaluated together: one pass per tree level, every
-    tree at once. Leaves loop to themselves, so `depth` passes bring every tree to its leaf."""
+    """Flat node arrays of many trees, evaluated together: every split's test in one pass
+    over the nodes, then one gather per tree level for every tree at once. Leaves loop to
+    themselves, so `depth` gathers bring every tree to its leaf."""
 
     def __init__(self, w: dict[str, np.ndarray], n_features: int, n_out: int) -> None:
         missing = sorted(set(TENSORS) - set(w))
@@ -150,12 +159,10 @@ class Forest:
         self.missing_right = np.where(split, ~ml, False)
         g_left = np.where(split, left + base_idx, np.arange(n))
         g_right = np.where(split, right + base_idx, np.arange(n))
-        self.child = np.stack([g_left, g_right], axis=1).reshape(-1)  # [2 i + go_right]
+        self.g_left, self.g_right = g_left, g_right
         self.value = np.where(leaf, value, 0.0)
         self.output = out
         self.baseline = base
-        self.onehot = np.zeros((n_trees, n_out))
-        self.onehot[np.arange(n_trees), out] = 1.0
         # Depth of the deepest leaf, level by level from the roots.
         depth, level = 0, self.roots[split[self.roots]]
         while level.size:
@@ -165,32 +172,29 @@ class Forest:
         self.depth = depth
 
     def raw(self, X: np.ndarray) -> F64:
-        """Raw scores (n, n_out) of the rows of X (n, n_features): baseline + leaf sums."""
+        """Raw scores (n, n_out) of the rows of X (n, n_features): baseline + leaf sums.
+        Row by row through `raw_one`, the streaming step: batch equals streaming exactly,
+        and on a busy 2-core box it beat every (rows x nodes) vectorisation tried (their
+        large temporaries cost more in page faults than the per-row Python loop)."""
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_features:
             raise ValueError(f"X must be (n, {self.n_features}), got {X.shape}")
-        rows = np.arange(X.shape[0])[:, None]
-        idx = np.broadcast_to(self.roots, (X.shape[0], self.n_trees)).copy()
-        nan = bool(np.isnan(X).any())
-        for _ in range(self.depth):
-            v = X[rows, self.feature[idx]]
-            right = v > self.threshold[idx]
-            if nan:
-                right = np.where(np.isnan(v), self.missing_right[idx], right)
-            idx = self.child[2 * idx + right]
-        return self.baseline + self.value[idx] @ self.onehot
+        out = np.empty((X.shape[0], self.n_out))
+        for k in range(X.shape[0]):
+            out[k] = self.raw_one(X[k])
+        return out
 
     def raw_one(self, x: np.ndarray) -> F64:
-        """`raw` of one row x (n_features,): the streaming step, fewer numpy calls."""
+        """`raw` of one row x (n_features,), the streaming step: every split's test at once
+        (one pass over all nodes), then one gather per level over the trees."""
+        v = x[self.feature]
+        go = v > self.threshold
+        if np.isnan(x).any():
+            go = np.where(np.isnan(v), self.missing_right, go)
+        nxt = np.where(go, self.g_right, self.g_left)
         idx = self.roots
-        nan = bool(np.isnan(x).any())
-        feat, thr, child = self.feature, self.threshold, self.child
         for _ in range(self.depth):
-            v = x[feat[idx]]
-            right = v > thr[idx]
-            if nan:
-                right = np.where(np.isnan(v), self.missing_right[idx], right)
-            idx = child[2 * idx + right]
+            idx = nxt[idx]
         return self.baseline + np.bincount(self.output, weights=self.value[idx],
                                            minlength=self.n_out)
 
@@ -234,7 +238,7 @@ class TreesStream:
             raise ValueError(f"feature vector has shape {xv.shape}, model expects "
                              f"({m.spec.dim},)")
         self.summary.update(xv)
-        return m.output(heads(m.forest.raw_one(self.summary.row())))
+        return m.output_one(m.forest.raw_one(self.summary.row()))
 
 
 class TreesModel:
@@ -275,6 +279,25 @@ class TreesModel:
             target_probs=_softmax(np.asarray(raw["tgt"]).tolist()),
             direction=np.asarray(raw["dir"], dtype=float), magnitude=float(raw["mag"]),
             speed_scale=float(raw["spd"]), safety_margin=float(raw["saf"]))
+
+    def output_one(self, raw: F64) -> Any:
+        """`output(heads(raw))` for one step's raw scores (12,), in Python floats: a dozen
+        numpy calls on 5-element arrays cost more than the arithmetic. Equal to the numpy
+        path to float rounding (tests/test_intent_trees.py)."""
+        from tatic.intent.api import IntentOutput, _softmax
+
+        r = raw.tolist()
+        z = r[0:5]
+        top = max(z)
+        lse = top + math.log(sum(math.exp(a - top) for a in z))
+        t = self.temperature
+        d = r[6:9]
+        n = max(math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), 1e-6)
+        return IntentOutput(
+            probs=_softmax([(a - lse) / t for a in z]), target_probs=_softmax([0.0, r[5]]),
+            direction=np.array([d[0] / n, d[1] / n, d[2] / n]),
+            magnitude=min(max(r[9], 0.0), 1.0), speed_scale=min(max(r[10], 0.0), 1.0),
+            safety_margin=min(max(r[11], 0.0), 1.0))
 
     def raw(self, S: np.ndarray) -> F64:
         """Raw scores (n, 12) of summaries S (n, 5D+1)."""
