@@ -238,6 +238,23 @@ def test_the_card_records_what_it_is(world: dict[str, Any]) -> None:
     assert "val_episode_macro_f1" in card["metrics"]
 
 
+def test_tatic_evaluate_scores_a_trees_model(world: dict[str, Any], tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--model", str(world["model"]), "--data", str(world["data"]),
+                 "--out", str(out), "--subset", "all", "--quiet"]) == 0
+    res = json.loads((out / "metrics.json").read_text())
+    card = json.loads(world["model"].with_suffix(".json").read_text())
+    assert res["model_id"] == card["model_id"] and res["episodes"] == 30
+    assert res["calibration"]["temperature"] == card["calibration"]["temperature"]
+    assert sum(res["episode"]["outcomes"].values()) == 30
+    assert res["params"]["gt_filtered"]["counts"]["dir"] > 0
+    capsys.readouterr()
+    assert main(["train", "--kind", "trees", "--data", str(world["data"]), "--out",
+                 str(tmp_path / "x"), "--epochs", "3", "--quiet"]) != 0
+    assert "epochs" in capsys.readouterr().err
+
+
 def test_tampered_weights_or_card_do_not_load(world: dict[str, Any], tmp_path: Path) -> None:
     from tatic.intent import load
 
