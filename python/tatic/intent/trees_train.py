@@ -316,7 +316,7 @@ def train_trees(tab: Table, out: str | Path, cfg: TreesConfig | None = None,
             heads_info[f"{name}[{col}]" if name == "dir" else name] = {"trees": len(tt)}
 
         op = y
-        guide = op == GUIDE
+        guide = (op == GUIDE) & np.isfinite(rows.dl).all(axis=1)  # imported: no direction
         for j in range(3):
             regress("dir", RAW_COLUMNS["dir"][0] + j, guide, rows.dl[:, j], 1.0 if j == 0 else 0)
         for name, opc, values in (("mag", GUIDE, tab.magnitude), ("spd", SLOW, tab.speed),
