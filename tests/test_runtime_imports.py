@@ -72,7 +72,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     # the runtime model they train and score.
     ("tatic.pipeline", "tatic.intent.data", "tatic.intent.train", "tatic.intent.evaluate",
      "tatic.intent.reproduce", "tatic.intent.baselines", "tatic.intent.cli",
-     "tatic.intent.bench", "tatic.intent.trees_train"),
+     "tatic.intent.bench", "tatic.intent.trees_train", "tatic.intent.study"),
     ("tatic.adapt",),
     ("tatic.daemon", "tatic.drivers", "tatic.ros2", "tatic.record"),
 )

@@ -101,17 +101,15 @@ def _stack(tab: Table, idx: np.ndarray, spec: FeatureSpec, horizons: tuple[int, 
     return np.concatenate(xs), np.concatenate(ys)
 
 
-def trees_at_deadline(tab: Table, spec: FeatureSpec, test: Table, steps: np.ndarray,
-                      seed: int = 0) -> tuple[np.ndarray, dict[str, Any]]:
-    """Trees trained on summaries at every horizon in DEADLINE_HORIZONS (hyper-parameters on
-    val at the val episodes' median horizon), then each test episode summarised up to the
-    step the TCN decided at (its median where the TCN made no decision)."""
+def fit_deadline_trees(tab: Table, spec: FeatureSpec, med: int, seed: int = 0
+                       ) -> tuple[Any, dict[str, Any]]:
+    """Trees trained on summaries at every horizon in DEADLINE_HORIZONS, hyper-parameters
+    picked on val at horizon `med` (the TCN's median decision step on val)."""
     from tatic.intent.baselines import TREE_GRID, _classifier, summaries
     from tatic.intent.evaluate import ERROR
 
     tr, va = np.flatnonzero(tab.part == "train"), np.flatnonzero(tab.part == "val")
     x_tr, y_tr = _stack(tab, tr, spec, DEADLINE_HORIZONS)
-    med = int(np.median(steps[steps > 0])) if (steps > 0).any() else 10
     s_va = summaries(tab, va, spec, med)
     best: tuple[float, Any, dict[str, Any]] = (-1.0, None, {})
     for hp in TREE_GRID:
@@ -119,13 +117,23 @@ def trees_at_deadline(tab: Table, spec: FeatureSpec, test: Table, steps: np.ndar
         f1 = macro_f1(np.where(s_va.ok, m.predict(s_va.X), ERROR), tab.op[va])
         if f1 > best[0]:
             best = (f1, m, hp)
-    model = best[1]
+    return best[1], {"val_macro_f1_at_median": best[0], "median_steps": med, **best[2]}
+
+
+def trees_at_deadline(model: Any, info: dict[str, Any], spec: FeatureSpec, test: Table,
+                      steps: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    """Each test episode summarised up to the step the TCN decided at (the val median where
+    the TCN made no decision), classified by `fit_deadline_trees`' model."""
+    from tatic.intent.baselines import summaries
+    from tatic.intent.evaluate import ERROR
+
+    med = int(info["median_steps"])
     pred = np.full(len(test), ERROR)
     for h in np.unique(np.where(steps > 0, steps, med)):
         sel = np.flatnonzero(np.where(steps > 0, steps, med) == h)
         s = summaries(test, sel, spec, int(h))
         pred[sel] = np.where(s.ok, model.predict(s.X), ERROR)
-    return pred, {"val_macro_f1_at_median": best[0], "median_steps": med, **best[2]}
+    return pred, info
 
 
 def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
@@ -166,11 +174,16 @@ def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
         row["trees"] = {"horizon_steps": int(horizon), **{k: v for k, v in info.items()
                                                            if k != "horizon"}}
         row["scores"] = {}
+        _, v_steps, _ = tcn_decisions(model, val)
+        med = int(np.median(v_steps[v_steps > 0])) if (v_steps > 0).any() else 10
+        t3 = time.time()
+        dl_model, dl_fit = fit_deadline_trees(tab, spec, med, seed=cfg.seed)
+        row["deadline_trees_fit_s"] = time.time() - t3
         for name, tt in test_tabs.items():
             true = tt.op
             p_tcn, steps, lat = tcn_decisions(model, tt)
             p_trees = classify(tt, np.arange(len(tt)), spec, trees, horizon)
-            p_dl, dl_info = trees_at_deadline(tab, spec, tt, steps, seed=cfg.seed)
+            p_dl, dl_info = trees_at_deadline(dl_model, dl_fit, spec, tt, steps)
             fin = lat[np.isfinite(lat)]
             row["scores"][name] = {
                 "episodes": len(tt),

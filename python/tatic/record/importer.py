@@ -292,7 +292,7 @@ def _labelled_by(c: Label, source: str) -> str:
 def _write_episode(path: Path, name: str, k: int, r: NDArray[Any], onset: int, offset: int,
                    c: Label, ctx: TaskContext, source: str, link_names: list[str],
                    recording: str) -> None:
-    from tatic.sim.writer import DeterministicWriter
+    from tatic.record.h5writer import DeterministicWriter
 
     n = int(r.shape[0])
     st = r["stamp"]

@@ -21,6 +21,7 @@ import numpy as np
 
 from tatic import monitor
 from tatic.errors import TaticError
+from tatic.record.h5writer import SCHEMA, DeterministicWriter
 from tatic.sim.config import OPERATORS, GeneratorConfig, config_to_dict
 from tatic.sim.episode import measure, simulate
 from tatic.sim.human import Context, Human, HumanPlan, canonical_frames
@@ -28,7 +29,6 @@ from tatic.sim.layout import Layout, place_operation_space, sample_layout
 from tatic.sim.robot_files import ARM_LINKS
 from tatic.sim.scene import Scene, build_scene
 from tatic.sim.trajectory import Reference, plan_reference
-from tatic.sim.writer import SCHEMA, DeterministicWriter
 
 MANIFEST_SCHEMA = "tatic.dataset/1"
 SPLIT_CODE = {"id": 1, "ood": 2, "persons": 3, "train": 4}
