@@ -121,9 +121,10 @@ def register(subparsers: Any) -> None:
     d.add_argument("--engine", choices=("auto", "model", "rule"), default=None,
                    help="the daemon's intent engine: rule (default; model if --model is "
                    "given) = the rule engine fitted "
-                   "on benchmark v3; model = the shipped TCN (trained on benchmark v2's "
-                   "simulated person, it misreads v3's: docs/daemon.md); auto = the model if "
-                   "it loads, else the rule")
+                   "on benchmark v3's estimated features; model = the shipped TCN (trained "
+                   "on benchmark v3; offline 0.75-0.77, but 0 of 5 on the default scenario "
+                   "in closed loop: docs/daemon.md); auto = the model if it loads, else the "
+                   "rule")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
     d.add_argument("--ignore-commands", action="store_true",
                    help="the robot ignores adaptation commands (a control run)")

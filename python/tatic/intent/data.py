@@ -245,6 +245,7 @@ def concat(tables: list[Table]) -> Table:
         start=cat(starts), x_all=cat([t.x_all for t in tables]), E=cat([t.E for t in tables]),
         contact=cat([t.contact for t in tables]),
         meta={"data": [t.meta.get("data") for t in tables],
+              "split": "+".join(str(t.meta.get("split")) for t in tables),
               "fingerprint": "+".join(str(t.meta.get("fingerprint")) for t in tables),
               **{k: tables[0].meta.get(k) for k in ("representation", "feature_version",
                                                     "estimator_fingerprint")},
