@@ -25,8 +25,8 @@ def _run(revise: bool) -> tuple[list[dict], list[dict]]:
     import tatic_core as tc
     from tatic import models
 
-    d = Daemon(load_config(None, {"service": {"engine": "rule"},
-                                  "revise": {"enabled": revise}}))
+    cfg = load_config(None, {"service": {"engine": "rule"}, "revise": {"enabled": revise}})
+    d = Daemon(cfg)
     d.task = Task.from_json(load_scenario().task_message())
     sent: list[dict] = []
     events: list[dict] = []
@@ -34,8 +34,11 @@ def _run(revise: bool) -> tuple[list[dict], list[dict]]:
     emit = d.emit
     d.emit = lambda *a, **k: events.append(emit(*a, **k))
     robot = tc.Robot.from_urdf(models.urdf_path("panda"))
-    # Against the canonical forward axis: 12 N (a Slow) firming up to 26 N (a Stop).
-    mags = [m for n, m in ((50, 0.0), (25, 12.0), (25, 26.0), (50, 0.0)) for _ in range(n)]
+    # Against the canonical forward axis: a Slow (well below the rule engine's Stop force)
+    # firming up to a Stop (well above it), whatever the shipped thresholds are.
+    slow, stop = 0.65 * cfg.rule.stop_force, 2.1 * cfg.rule.stop_force
+    assert slow >= 1.5 * cfg.rule.min_force
+    mags = [m for n, m in ((50, 0.0), (25, slow), (25, stop), (50, 0.0)) for _ in range(n)]
     for p in rest_push_stream(robot, [np.array([-m, 0.0, 0.0]) for m in mags], 5):
         d._message(0.0, p)
     return events, sent
