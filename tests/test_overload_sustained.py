@@ -149,11 +149,10 @@ def test_sustained_2x_and_5x_are_shed_counted_and_survived(tmp_path) -> None:
                                                                    strict=False)), done_counts
         # Bounded: the backlog (sent, not yet acknowledged) never exceeded what the queue
         # holds plus what one heartbeat period and Zenoh's buffers can carry. That carry is
-        # time, so the bound is generous (2 s of input: a full test run on 2 shared cores
-        # once lagged 0.58 s of the unpaced phase); a queue that grew without bound would
-        # exceed it within the phase.
+        # time, so the bound is 1 s of input (a full test run on 2 shared cores once lagged
+        # 0.58 s in the 2 s unpaced phase); a worker that stalled would lag the whole phase.
         for lag, rate, per in lags:
-            assert lag <= QUEUE * per + 2.0 * rate, lags
+            assert lag <= QUEUE * per + 1.0 * rate, lags
         # Shed, not hidden: past its capacity the queue overflows, counted as queue_drops,
         # and the holes that leaves in the stream are gaps (each one a hold until fresh).
         assert c["queue_drops"] > 0 and c["gaps"] > 0, c
