@@ -15,6 +15,7 @@ Commit rule (`CommitRule`), per contact episode, on the calibrated operator post
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -143,3 +144,15 @@ class ReviseRule:
             self.revisions += 1
             return k
         return None
+
+
+def decide_sequence(probs: Iterable[ArrayLike], params: DecisionParams) -> Decision | None:
+    """The commit rule over one contact episode's posteriors, in batch: what
+    `tatic.pipeline.Pipeline` decides step by step on them, with the episode ending after the
+    last one ("uncertain" then if nothing was committed). Evaluation scores this."""
+    rule = CommitRule(params)
+    for p in probs:
+        d = rule.step(p)
+        if d is not None:
+            return d
+    return rule.finish()

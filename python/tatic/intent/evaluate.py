@@ -25,8 +25,7 @@ import numpy as np
 
 from tatic.intent.api import IntentModel
 from tatic.intent.data import Table, contact_sequence, load_table
-from tatic.intent.decision import COMMIT, DecisionParams
-from tatic.pipeline import decide_sequence
+from tatic.intent.decision import COMMIT, DecisionParams, decide_sequence
 from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
 
 ECE_BINS = 15

@@ -5,7 +5,8 @@ this object: streaming (`Pipeline.push` / `step_block` + `semantic`) or in batch
 (`Pipeline.run`), with the same outputs (DESIGN.md, tatic/pipeline).
 """
 
-from tatic.pipeline.core import Block, Pipeline, Run, Step, decide_sequence
+from tatic.intent.decision import decide_sequence
+from tatic.pipeline.core import Block, Pipeline, Run, Step
 from tatic.pipeline.episode import (
     Recording,
     episode_features,

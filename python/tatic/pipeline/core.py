@@ -20,12 +20,12 @@ commit rule (tatic.intent.decision) does. `sanitize` maps an engine output to on
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from tatic.features.dataset import features_from_inputs
 from tatic.features.online import FeatureStep, OnlineFeatures, SemanticInput, TaskContext
@@ -81,18 +81,6 @@ class Run:
     @property
     def stamp(self) -> Array:
         return np.array([i.stamp for i in self.inputs], dtype=float)
-
-
-def decide_sequence(probs: Iterable[ArrayLike], params: DecisionParams) -> Decision | None:
-    """The commit rule over one contact episode's posteriors, in batch: what `Pipeline`
-    decides step by step on them, with the episode ending after the last one ("uncertain"
-    then if nothing was committed). Evaluation scores this."""
-    rule = CommitRule(params)
-    for p in probs:
-        d = rule.step(p)
-        if d is not None:
-            return d
-    return rule.finish()
 
 
 def _pass(out: Any) -> Any:
