@@ -36,6 +36,8 @@ def test_shipped_files_are_inside_the_package() -> None:
         pkg / "drivers" / "franka.toml",
         pkg / "protocol" / "schemas" / "intent.schema.json",
         pkg / "protocol" / "schemas" / "command.schema.json",
+        pkg / "protocol" / "schemas" / "bench.schema.json",
+        pkg / "bench" / "task.json",
     ):
         assert path.is_file(), path
         assert pkg in path.resolve().parents, f"{path} lies outside the package"

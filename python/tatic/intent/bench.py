@@ -46,9 +46,12 @@ def _kernel_and_dim() -> tuple[Any, int, str]:
     return IntentModel(card, w), spec.dim, "untrained (no shipped model)"
 
 
-def _percentiles(ns: list[int]) -> tuple[float, float]:
+def _stats(ns: list[int]) -> dict[str, Any]:
+    """p50 / p99 (the table's), and p95, mean, min, max, n (tatic bench --json), in ms."""
     a = np.asarray(ns, dtype=float) / 1e6
-    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+    p50, p95, p99 = (float(x) for x in np.percentile(a, [50, 95, 99]))
+    return {"p50_ms": p50, "p99_ms": p99, "p95_ms": p95, "mean_ms": float(a.mean()),
+            "min_ms": float(a.min()), "max_ms": float(a.max()), "n": int(a.size)}
 
 
 def _interleaved(calls: list[Callable[[np.ndarray], Any]], inputs: list[np.ndarray]
@@ -66,7 +69,12 @@ def _interleaved(calls: list[Callable[[np.ndarray], Any]], inputs: list[np.ndarr
     return ns
 
 
-def run(steps: int = 3000, windows: int = 50, seed: int = 0) -> list[dict[str, Any]]:
+def run(steps: int = 3000, windows: int = 50, seed: int = 0, torch_forward: bool = True
+        ) -> list[dict[str, Any]]:
+    """One dict per measurement: `id` (stable, tatic bench --json), `name`, the stats of
+    `_stats`, `target`, `met`, `model`; a Rust row also names the numpy row it is compared
+    with (`reference`), timed alternately with it. torch_forward: also time torch's eager
+    full-window forward (imports torch)."""
     from tatic.intent.stream import rust_available
 
     model, dim, mid = _kernel_and_dim()
@@ -89,18 +97,20 @@ def run(steps: int = 3000, windows: int = 50, seed: int = 0) -> list[dict[str, A
     rows = []
     for b, ns in zip(backends, _interleaved([s.step for s in streams], [xs] * len(streams)),
                      strict=True):
-        p50, p99 = _percentiles(ns)
-        rows.append({"name": f"intent stream step ({_LABEL[b]} kernel, batch 1, incl. "
+        st = _stats(ns)
+        rows.append({"id": f"tcn.stream_step.{b}",
+                     "name": f"intent stream step ({_LABEL[b]} kernel, batch 1, incl. "
                              "calibration)",
-                     "p50_ms": p50, "p99_ms": p99, "target": f"p99 <= {TARGET_P99_MS} ms",
-                     "met": p99 <= TARGET_P99_MS, "model": mid})
+                     **st, "target": f"p99 <= {TARGET_P99_MS} ms",
+                     "met": st["p99_ms"] <= TARGET_P99_MS, "model": mid,
+                     "reference": None if b == "numpy" else "tcn.stream_step.numpy"})
     raw_in = [zs.astype(np.float32) if b == "numpy" else zs for b in backends]
     for b, ns in zip(backends, _interleaved(raw_steps, raw_in), strict=True):
-        p50, p99 = _percentiles(ns)
         what = "Kernel stream" if b == "numpy" else "tatic_core.TcnStream, out= buffer"
-        rows.append({"name": f"TCN step alone ({_LABEL[b]}: {what}; standardized input)",
-                     "p50_ms": p50, "p99_ms": p99, "target": "reference", "met": None,
-                     "model": mid})
+        rows.append({"id": f"tcn.step_alone.{b}",
+                     "name": f"TCN step alone ({_LABEL[b]}: {what}; standardized input)",
+                     **_stats(ns), "target": "reference", "met": None, "model": mid,
+                     "reference": None if b == "numpy" else "tcn.step_alone.numpy"})
     t_win = model.spec.window
     win = xs[:t_win]
     ns = []
@@ -108,10 +118,12 @@ def run(steps: int = 3000, windows: int = 50, seed: int = 0) -> list[dict[str, A
         t0 = time.perf_counter_ns()
         model.forward(win)
         ns.append(time.perf_counter_ns() - t0)
-    p50, p99 = _percentiles(ns)
-    rows.append({"name": f"intent full-window forward (numpy, T={t_win})",
-                 "p50_ms": p50, "p99_ms": p99, "target": "reference", "met": None,
-                 "model": mid})
+    rows.append({"id": "tcn.window_forward.numpy",
+                 "name": f"intent full-window forward (numpy, T={t_win})",
+                 **_stats(ns), "target": "reference", "met": None, "model": mid,
+                 "reference": None})
+    if not torch_forward:
+        return rows
     try:
         import torch
     except ImportError:  # pragma: no cover - torch is optional at run time
@@ -127,11 +139,11 @@ def run(steps: int = 3000, windows: int = 50, seed: int = 0) -> list[dict[str, A
             t0 = time.perf_counter_ns()
             net(xt)
             ns.append(time.perf_counter_ns() - t0)
-    p50, p99 = _percentiles(ns)
-    rows.append({"name": f"intent full-window forward (torch eager, T={t_win}, "
+    rows.append({"id": "tcn.window_forward.torch",
+                 "name": f"intent full-window forward (torch eager, T={t_win}, "
                          f"{torch.get_num_threads()} threads)",
-                 "p50_ms": p50, "p99_ms": p99, "target": "reference", "met": None,
-                 "model": "same architecture"})
+                 **_stats(ns), "target": "reference", "met": None,
+                 "model": "same architecture", "reference": "tcn.window_forward.numpy"})
     return rows
 
 
