@@ -174,6 +174,9 @@ class OperatorProfile:
     # escape push itself and the exclusivity checks of "guide" and "goal" pushes near O_hw.
     escape_3d: bool = False
     goal_from_tool: bool = False  # "goal": the goal ray from the tool (as a0, a1), else the hand
+    # "goal": push along the goal ray in 3-D (down toward a goal on the table), else along its
+    # horizontal part; elevation_deg then tilts about the ray itself.
+    goal_3d: bool = False
     rise_level: float = 0.0  # share of the rise draw that follows the force level (0: independent)
     link_bias: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)  # x person preference, per link
     # "guide" (v3): a path-shaping push that the context tells apart from the other lateral
@@ -266,24 +269,26 @@ class HumanConfig:
     hold: HoldConfig = field(default_factory=HoldConfig)
     # v3's per-operator table (the v2 table is the profile configs/profiles/v2.toml).
     guide: OperatorProfile = _op(direction="guide", near_hw=0.3, toward_goal=0.1,
-                                 azimuth_deg=(20.0, 110.0), elevation_deg=(-25.0, 40.0),
-                                 max_goal_cos=0.35, max_escape_cos=-0.05, escape_3d=True,
+                                 azimuth_deg=(20.0, 110.0), elevation_deg=(-50.0, 40.0),
+                                 max_goal_cos=0.25, max_escape_cos=-0.1, escape_3d=True,
                                  goal_from_tool=True)
     yield_: OperatorProfile = _op(direction="escape", near_hw=1.0, cone_deg=15.0,
-                                  min_escape=0.25, escape_blend=(0.0, 0.35), escape_3d=True,
+                                  min_escape=0.2, escape_blend=(0.0, 0.35), escape_3d=True,
+                                  azimuth_spread_deg=35.0,
                                   exclusive=True, max_goal_cos=0.35)
     slow: OperatorProfile = _op(direction="oppose", force=(6.0, 17.0), duration=(0.9, 1.98),
-                                rise=(0.13, 0.5), rise_level=0.5, release=(0.15, 0.45),
+                                rise=(0.14, 0.5), rise_level=0.8, release=(0.15, 0.45),
                                 near_hw=0.3,
                                 cone_deg=18.0, link_bias=(1.0, 1.0, 1.2, 1.2, 1.2))
     stop: OperatorProfile = _op(direction="oppose", force=(11.0, 28.0), duration=(0.53, 1.5),
-                                rise=(0.06, 0.32), rise_level=0.5, release=(0.06, 0.30),
+                                rise=(0.06, 0.28), rise_level=0.8, release=(0.06, 0.28),
                                 near_hw=0.45,
                                 cone_deg=18.0, onset=(0.08, 0.6),
                                 link_bias=(0.8, 0.8, 1.2, 1.3, 1.4))
     switch: OperatorProfile = _op(direction="goal", near_hw=0.3,
-                                  forward_drop=(0.6, 1.0), elevation_deg=(-15.0, 30.0),
-                                  cone_deg=6.0, goal_from_tool=True, escape_3d=True,
+                                  forward_drop=(0.3, 0.9), elevation_deg=(-15.0, 25.0),
+                                  cone_deg=6.0, goal_from_tool=True,
+                                  escape_3d=True,
                                   exclusive=True, max_escape_cos=0.1)
 
     def validate(self, where: str) -> None:

@@ -227,7 +227,8 @@ def _goal_direction(prof: OperatorProfile, kind: str, h1: Array, centre: Array, 
                     target: int | None, rng: np.random.Generator) -> Array:
     k = target if (kind == "goal" and target is not None) else int(rng.integers(2))
     to_goal = np.asarray(goals[k], float) - centre
-    to_goal[2] = 0.0
+    if not prof.goal_3d:
+        to_goal[2] = 0.0
     # The arm already moves forward: a redirecting push mostly carries the sideways part of
     # the goal direction.
     to_goal -= rng.uniform(*prof.forward_drop) * (to_goal @ h1) * h1
@@ -272,19 +273,22 @@ def _guide_direction(prof: OperatorProfile, h1: Array, h2: Array, centre: Array,
     # on the table, below the tool, so a push down would lead toward both).
     from_tool = prof.goal_from_tool and tool is not None
     rays = _goal_rays(goals, tool if from_tool else centre, flat=not from_tool)
-    d = h2
+    best, best_excess = h2, np.inf
     for _ in range(60):
         az = np.deg2rad(rng.uniform(*prof.azimuth_deg)) * rng.choice([-1.0, 1.0])
         el = np.deg2rad(rng.uniform(*prof.elevation_deg))
         d = np.cos(el) * (np.cos(az) * h1 + np.sin(az) * h2) + np.sin(el) * Z
         d = rotate_random(d, prof.cone_deg, rng)
         flat = d if from_tool else unit(np.array([d[0], d[1], 0.0]))
-        if near and d @ esc > prof.max_escape_cos:
-            continue
-        if undecided and max(flat @ r for r in rays) > prof.max_goal_cos:
-            continue
-        return d
-    return d
+        excess = max(float(d @ esc - prof.max_escape_cos) if near else 0.0,
+                     max(flat @ r for r in rays) - prof.max_goal_cos if undecided else 0.0)
+        if excess <= 0.0:
+            return d
+        if excess < best_excess:
+            best, best_excess = d, excess
+    # Where no drawn direction means neither a Switch nor a Yield (both constraints bind), the
+    # person takes the one that comes closest, not the last one drawn.
+    return best
 
 
 def applied(d: Array, person: Person, rng: np.random.Generator) -> Array:
