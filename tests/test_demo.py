@@ -79,7 +79,7 @@ def test_the_loop_adapts_what_the_daemon_commits(default_run):
     rate = sum(r["correct"] and r["adapted"] for r in per.values()) / 5
     assert s["success_rate"] == pytest.approx(rate)
     # The rule engine on the pipeline's estimated features (refitted on benchmark v3 seed 211
-    # by tatic.daemon.rulefit) gets 2 of the default person's 5 (Guide is read as Yield, and
+    # by tatic.training.rulefit) gets 2 of the default person's 5 (Guide is read as Yield, and
     # the Yield as Stop; 0.8 before the pipeline put tatic_core's surface estimate in the
     # features, with seeds 1-3 unchanged: docs/daemon.md). A floor against a broken loop,
     # not a target: the control run below must still score lower.

@@ -143,8 +143,8 @@ def test_no_stream_reaches_past_the_release_or_into_a_stop_hold(trained: dict[st
 
     from tatic.features.estimated import default_estimator_config
     from tatic.features.spec import FeatureSpec
-    from tatic.intent.data import contact_sequence, load_table
     from tatic.taxonomy import STOP
+    from tatic.training.data import contact_sequence, load_table
 
     tab = load_table(trained["data"], FeatureSpec(), default_estimator_config(),
                      progress=False, use_cache=False)

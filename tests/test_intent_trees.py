@@ -36,7 +36,7 @@ grid = [[0.1, 3], [0.1, 0]]
 def world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     from tatic.features.estimated import default_estimator_config
     from tatic.features.spec import FeatureSpec
-    from tatic.intent.data import load_table
+    from tatic.training.data import load_table
 
     root = tmp_path_factory.mktemp("trees")
     mp = pytest.MonkeyPatch()
@@ -55,7 +55,7 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 
 
 def _rows(world: dict[str, Any]) -> Any:
-    from tatic.intent.trees_train import stack
+    from tatic.training.trees_train import stack
 
     tab = world["tab"]
     return stack(tab, np.flatnonzero(tab.part == "train"), world["spec"], tuple(range(2, 26)))
@@ -80,7 +80,7 @@ def fitted(world: dict[str, Any]) -> tuple[Any, Any, Any, Any]:
 
 def _test_rows(world: dict[str, Any], r: Any) -> np.ndarray:
     """Summaries of val/test contacts, plus a copy with 15 % of the entries missing (NaN)."""
-    from tatic.intent.trees_train import stack
+    from tatic.training.trees_train import stack
 
     tab = world["tab"]
     X = stack(tab, np.flatnonzero(tab.part != "train"), world["spec"], (2, 5, 9, 17, 25)).X
@@ -92,7 +92,7 @@ def _test_rows(world: dict[str, Any], r: Any) -> np.ndarray:
 
 def _forest(est: Any, cols: list[int], n_out: int) -> Any:
     from tatic.intent.trees import Forest
-    from tatic.intent.trees_train import export_hgb, pack
+    from tatic.training.trees_train import export_hgb, pack
 
     base, trees = export_hgb(est, cols)
     full = np.zeros(n_out)
@@ -139,7 +139,7 @@ MISREADS = {
 def test_a_misread_node_field_breaks_the_equality(world: dict[str, Any], fitted: Any,
                                                   what: str) -> None:
     from tatic.intent.trees import Forest
-    from tatic.intent.trees_train import export_hgb, pack
+    from tatic.training.trees_train import export_hgb, pack
 
     r, clf, _, _ = fitted
     X = _test_rows(world, r)
@@ -165,7 +165,7 @@ def test_categorical_splits_are_refused() -> None:
     from sklearn.ensemble import HistGradientBoostingClassifier as HC
     from threadpoolctl import threadpool_limits
 
-    from tatic.intent.trees_train import export_hgb
+    from tatic.training.trees_train import export_hgb
 
     rng = np.random.default_rng(0)
     X = np.c_[rng.integers(0, 4, 200), rng.normal(size=200)]
@@ -178,9 +178,9 @@ def test_categorical_splits_are_refused() -> None:
 def test_the_stream_at_step_k_equals_the_batch_summary_of_k_steps(world: dict[str, Any]
                                                                   ) -> None:
     from tatic.intent import load
-    from tatic.intent.baselines import summaries
-    from tatic.intent.data import contact_sequence
     from tatic.intent.trees import TreesModel, heads
+    from tatic.training.baselines import summaries
+    from tatic.training.data import contact_sequence
 
     model = load(world["model"])
     assert isinstance(model, TreesModel) and model.card["kind"] == "trees"

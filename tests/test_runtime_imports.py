@@ -1,4 +1,5 @@
-"""The runtime never imports the simulator (DESIGN.md): a real arm runs without tatic.sim."""
+"""The layering (DESIGN.md): a real arm runs without tatic.sim and tatic.training, and no lower
+layer imports a higher one."""
 
 from __future__ import annotations
 
@@ -57,42 +58,64 @@ def test_the_checker_sees_an_import() -> None:
 
 
 # DESIGN.md's layers, lowest first; a module may import its own layer or lower ones only:
-# taxonomy and protocol -> estimation -> features and planner -> intent -> pipeline -> adapt
-# -> daemon and drivers. The bottom layer also holds the leaf helpers every layer may use
-# (errors, the config loader, shipped model files, the extras message). Tools that drive the
-# whole stack (the CLI switchboard, tatic.bench, the simulator) sit above all of them.
+# taxonomy and protocol -> estimation -> features and planner -> intent (the runtime model)
+# -> pipeline -> training (the offline tools) -> adapt -> daemon and drivers -> sim. The bottom
+# layer also holds the leaf helpers every layer may use (errors, the config loader, shipped
+# model files, the extras message).
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("tatic", "tatic.__version__", "tatic.taxonomy", "tatic.errors", "tatic.config",
      "tatic.protocol", "tatic.models", "tatic.extras"),
     ("tatic.estimation",),
     ("tatic.features", "tatic.planner", "tatic.monitor"),
     ("tatic.intent",),
-    # The pipeline, and intent's offline tools that build datasets' features and decide
-    # episodes through it (training, evaluation, reproduction, baselines, their CLI): above
-    # the runtime model they train and score.
-    ("tatic.pipeline", "tatic.intent.data", "tatic.intent.train", "tatic.intent.evaluate",
-     "tatic.intent.reproduce", "tatic.intent.baselines", "tatic.intent.cli",
-     "tatic.intent.bench", "tatic.intent.trees_train", "tatic.intent.study"),
+    ("tatic.pipeline",),
+    # Datasets' feature tables, training, evaluation, reproduction, baselines, the model
+    # study, their CLI: above the pipeline they run and the runtime model they train.
+    ("tatic.training",),
     ("tatic.adapt",),
     ("tatic.daemon", "tatic.drivers", "tatic.ros2", "tatic.record"),
+    ("tatic.sim",),
 )
+# Tools that drive the whole stack from above, imported by none of it: the CLI switchboard
+# (it names every area's CLI module), the benchmarks, and the rule engine's fit (it steps the
+# daemon's own RuleEngine on training tables).
+TOOLS = ("tatic.__main__", "tatic.cli", "tatic.bench", "tatic.training.rulefit")
+RUNTIME = ("tatic.intent", "tatic.pipeline", "tatic.adapt", "tatic.daemon", "tatic.drivers",
+           "tatic.ros2", "tatic.record")
+
+
+def _inside(module: str, name: str) -> bool:
+    return module == name or (name != "tatic" and module.startswith(name + "."))
 
 
 def _layer(module: str) -> int:
-    best, depth = len(LAYERS), -1
+    if any(_inside(module, t) for t in TOOLS):
+        return len(LAYERS)
+    best, depth = -1, -1
     for i, names in enumerate(LAYERS):
         for n in names:
-            inside = module == n or (n != "tatic" and module.startswith(n + "."))
-            if inside and n.count(".") > depth:
+            if _inside(module, n) and n.count(".") > depth:
                 best, depth = i, n.count(".")
     return best
 
 
-def test_no_lower_layer_imports_a_higher_one() -> None:
-    offenders = []
+def _modules() -> list[tuple[str, Path]]:
+    out = []
     for path in ROOT.rglob("*.py"):
         rel = path.relative_to(ROOT.parent).with_suffix("")
-        module = ".".join(p for p in rel.parts if p != "__init__")
+        out.append((".".join(p for p in rel.parts if p != "__init__"), path))
+    return out
+
+
+def test_every_module_has_a_layer() -> None:
+    # A new package must be placed in the table, not fall through as a tool or at the top.
+    unplaced = sorted(m for m, _ in _modules() if _layer(m) < 0)
+    assert not unplaced, f"modules in no layer (add them to LAYERS or TOOLS): {unplaced}"
+
+
+def test_no_lower_layer_imports_a_higher_one() -> None:
+    offenders = []
+    for module, path in _modules():
         own = _layer(module)
         if own >= len(LAYERS):
             continue  # a tool above the stack
@@ -104,12 +127,39 @@ def test_no_lower_layer_imports_a_higher_one() -> None:
     assert not offenders, "layering (DESIGN.md):\n" + "\n".join(sorted(set(offenders)))
 
 
+def test_the_runtime_never_imports_the_offline_tools() -> None:
+    # The layering implies it; stated on its own, a real arm runs without tatic.training.
+    offenders = []
+    for module, path in _modules():
+        if not any(_inside(module, r) for r in RUNTIME):
+            continue
+        for name in _imports(ast.parse(path.read_text(), str(path)), module):
+            if any(_inside(name, t) for t in ("tatic.training", "tatic.sim", "tatic.bench")):
+                offenders.append(f"{module} imports {name}")
+    assert not offenders, "\n".join(sorted(set(offenders)))
+
+
 def test_the_layer_checker_ranks_modules() -> None:
     assert _layer("tatic.taxonomy") == 0 and _layer("tatic.features.blocks") == 2
-    assert _layer("tatic.intent.decision") == 3 and _layer("tatic.daemon.service") == 6
-    assert _layer("tatic.pipeline.core") == 4 and _layer("tatic.intent.evaluate") == 4
-    assert _layer("tatic.intent.api") == 3 and _layer("tatic.adapt.layer") == 5
-    assert _layer("tatic.sim.human") == len(LAYERS) and _layer("tatic.cli") == len(LAYERS)
+    assert _layer("tatic.intent.decision") == 3 and _layer("tatic.intent.api") == 3
+    assert _layer("tatic.pipeline.core") == 4 and _layer("tatic.training.evaluate") == 5
+    assert _layer("tatic.adapt.layer") == 6 and _layer("tatic.daemon.service") == 7
+    assert _layer("tatic.sim.human") == 8 and _layer("tatic.sim.robot.cli") == 8
+    top = len(LAYERS)
+    assert _layer("tatic.cli") == top and _layer("tatic.bench.intent") == top
+    assert _layer("tatic.training.rulefit") == top and _layer("tatic.training") == 5
+    assert _layer("tatic.nothing") == -1
+
+
+def test_the_offline_tools_left_the_intent_package() -> None:
+    # Moved to tatic.training (and the latency bench to tatic.bench.intent); no alias may
+    # keep the old paths alive.
+    intent = {p.stem for p in (ROOT / "intent").glob("*.py")}
+    assert intent == {"__init__", "api", "net", "stream", "decision", "trees"}
+    assert not (ROOT / "daemon" / "rulefit.py").exists()
+    training = {p.stem for p in (ROOT / "training").glob("*.py")}
+    assert training >= {"data", "train", "evaluate", "reproduce", "baselines", "study",
+                        "trees_train", "cli", "rulefit", "threads"}
 
 
 # The protocol is what a process needs to speak to tatic; it may use the shared vocabulary

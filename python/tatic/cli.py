@@ -16,7 +16,7 @@ Handler = Callable[[argparse.Namespace], int]
 SUBCOMMANDS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("tatic.bench.cli", ("bench",)),
     ("tatic.sim.cli", ("dataset",)),  # dataset generate / evaluate / calibrate / audit / import
-    ("tatic.intent.cli", ("train", "evaluate", "reproduce")),
+    ("tatic.training.cli", ("train", "evaluate", "reproduce")),
     ("tatic.daemon.cli", ("daemon", "demo")),
     ("tatic.record.cli", ("record", "replay")),
     ("tatic.sim.robot.cli", ("sim",)),  # the MuJoCo robot process

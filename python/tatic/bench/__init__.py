@@ -7,5 +7,5 @@
 - `estimator_study`: link isolation and force fit accuracy under sensor noise
   (`python -m tatic.bench.estimator_study`, docs/estimator.md).
 
-The intent model's own latency bench is `tatic.intent.bench`, used by `suite`.
+The intent model's own latency bench is `tatic.bench.intent`, used by `suite`.
 """

@@ -245,7 +245,7 @@ def fit_rows(robot: tc.Robot, plan: Plan) -> list[Bench]:
 
 
 def tcn_rows(plan: Plan) -> list[Bench]:
-    from tatic.intent import bench as intent_bench
+    from tatic.bench import intent as intent_bench
 
     rows = intent_bench.run(steps=plan.intent_steps, windows=plan.intent_windows,
                             torch_forward=plan.torch_forward)

@@ -2,9 +2,9 @@
 
 A trees model (card `kind: "trees"`) is a set of boosted regression trees over a running
 summary of the features of the contact episode so far: per feature of the spec's columns its
-mean, std, min, max and last value, plus the step count (as `tatic.intent.baselines`). The
+mean, std, min, max and last value, plus the step count (as `tatic.training.baselines`). The
 trees were trained on the summaries of the first h steps for every h in the card's
-`horizons` (`tatic.intent.trees_train`), so they can be read at any step since the detected
+`horizons` (`tatic.training.trees_train`), so they can be read at any step since the detected
 onset: `TreesStream.step` updates the summary in O(1) (running mean / variance, min, max,
 last, count) and evaluates every tree once. Its outputs have the TCN's shape: "op" (log
 posteriors, which the temperature then scales), "tgt" logits, a unit direction, and the three

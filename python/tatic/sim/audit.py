@@ -8,7 +8,8 @@ distribution, and can a trivial rule name the Switch target? A benchmark that a 
 one cue solves says nothing about a method; this command is how the simulator is kept honest.
 
 Features are episode summaries of the truth arrays (docs/benchmark-card.md lists them). The
-learner is scikit-learn's HistGradientBoostingClassifier (an optional extra, imported lazily).
+learner is scikit-learn's HistGradientBoostingClassifier (an optional extra, imported lazily);
+every fit runs under `tatic.training.threads.limited(threads)` (`--threads`, default 1).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from numpy.typing import NDArray
 
 from tatic.errors import TaticError
 from tatic.taxonomy import OPERATORS
+from tatic.training.threads import limited
 
 Array = NDArray[np.float64]
 BLOCKS = ("kin", "ws", "alg", "ctx", "loc")
@@ -172,9 +174,10 @@ def load_split(data: Path, limit: int | None = None, workers: int = 1) -> list[d
 
 
 def scaling(train: Path, test: Path, sizes: tuple[int, ...] = (500, 1000, 2000, 4000, 8000),
-            seed: int = 0, workers: int = 1) -> dict[str, Any]:
+            seed: int = 0, workers: int = 1, threads: int | None = 1) -> dict[str, Any]:
     """The full-feature learner trained on the first N episodes of a training split, scored
     on one fixed test split (a fresh seed): is the ceiling the data's, or the sample size's?"""
+    _learner(seed)  # fail early, with the install hint, if scikit-learn is missing
     rows = load_split(Path(train), max(sizes), workers)
     test_rows = load_split(Path(test), None, workers)
     cols = block_columns(("kin", "ws", "alg", "ctx", "loc"), "canonical")
@@ -185,8 +188,9 @@ def scaling(train: Path, test: Path, sizes: tuple[int, ...] = (500, 1000, 2000, 
     for n in fit:
         sub = rows[:n]
         y = np.array([OPERATORS.index(r["operator"]) for r in sub])
-        model = _limited(lambda x, y: _learner(seed).fit(x, y), _matrix(sub, cols), y)
-        f1, per = _macro_f1(yt, model.predict(xt))
+        with limited(threads):
+            model = _learner(seed).fit(_matrix(sub, cols), y)
+            f1, per = _macro_f1(yt, model.predict(xt))
         out.append({"episodes": n, "f1": f1, "per_class": per})
     return {"train": str(train), "test": str(test), "test_episodes": len(test_rows),
             "rows": out}
@@ -517,23 +521,18 @@ def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
-def _limited(fn: Any, *args: Any) -> Any:
-    # Small fits: OpenMP threads only contend (and spin) on a shared machine.
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return fn(*args)
-    with threadpool_limits(1):
-        return fn(*args)
-
-
 def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0,
-          persons: Path | None = None) -> dict[str, Any]:
+          persons: Path | None = None, threads: int | None = 1) -> dict[str, Any]:
+    """The card's numbers for one split; every scikit-learn fit runs on `threads` threads
+    (small fits: more OpenMP threads only contend, and spin, on a shared machine)."""
     rows = load_split(Path(data))
     orows = load_split(Path(ood)) if ood else None
     prows = load_split(Path(persons)) if persons else None
     _learner(seed)  # fail early, with the install hint, if scikit-learn is missing
     gaps = np.array([r["capsule_gap"] for r in rows])
+    with limited(threads):
+        abl = ablation(rows, orows, folds, seed)
+        prb = probes(rows, prows, folds, seed)
     res: dict[str, Any] = {
         "data": str(data), "config_hash": config_hash(Path(data)),
         "ood": str(ood) if ood else None, "episodes": len(rows),
@@ -541,9 +540,9 @@ def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0,
         "note": "simulated data (tatic's MuJoCo benchmark), ground-truth features",
         "counts": {op: sum(r["operator"] == op for r in rows) for op in OPERATORS},
         "cues": cue_table(rows), "pairwise": pairwise(rows),
-        "ablation": _limited(ablation, rows, orows, folds, seed),
+        "ablation": abl,
         "switch_rules": switch_rules(rows),
-        "probes": _limited(probes, rows, prows, folds, seed),
+        "probes": prb,
         "persons": str(persons) if persons else None,
         "capsule_gap_m": {"mean": float(np.nanmean(gaps)), "p5": float(np.nanpercentile(gaps, 5)),
                           "p95": float(np.nanpercentile(gaps, 95)),

@@ -87,6 +87,8 @@ def register(sub: Any) -> None:
                     help="processes reading episodes for --scaling")
     au.add_argument("--folds", type=_positive, default=5, help="trajectory-grouped CV folds")
     au.add_argument("--seed", type=int, default=0, help="the learner's seed")
+    au.add_argument("--threads", type=int, default=1,
+                    help="threads of every scikit-learn fit (default 1; 0: every core)")
     au.set_defaults(handler=_audit)
     im = ds_sub.add_parser(
         "import", help="turn a recording (tatic record / tatic demo .mcap) into episodes of "
@@ -182,13 +184,14 @@ def _audit(args: argparse.Namespace) -> int:
     if len(persons) != len(args.data):
         raise TaticError(f"--persons needs one directory per DATA ({len(args.data)}), "
                          f"got {len(persons)}")
-    results = [audit.audit(d, o, folds=args.folds, seed=args.seed, persons=p)
+    results = [audit.audit(d, o, folds=args.folds, seed=args.seed, persons=p,
+                           threads=args.threads)
                for d, o, p in zip(args.data, oods, persons, strict=True)]
     text = audit.report(results)
     extra: dict[str, Any] = {}
     if args.scaling:
         extra["scaling"] = audit.scaling(args.scaling[0], args.scaling[1], seed=args.seed,
-                                         workers=args.workers)
+                                         workers=args.workers, threads=args.threads)
         text += "\n\n" + audit.scaling_markdown(extra["scaling"])
     if results:
         fit = results[0]["probes"]["rules_fit"]

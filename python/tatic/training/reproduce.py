@@ -6,7 +6,7 @@
 Without data directories it generates the default ID and OOD splits into OUT/data (through
 the `tatic dataset generate` command, so this runtime module never imports the simulator).
 Every model sees estimated features on the detected stream; figures are episode-level
-committed decisions (tatic.intent.evaluate). Quick mode: one seed, few epochs (a first look,
+committed decisions (tatic.training.evaluate). Quick mode: one seed, few epochs (a first look,
 <= 10 min on 2 cores); full mode: `--seeds` seeds (default 3), mean +- std.
 
 Writes OUT/reproduce.json (every number) and OUT/tables.md (the tables, beside the paper's).
@@ -26,7 +26,7 @@ import numpy as np
 
 from tatic.errors import TaticError
 from tatic.features.spec import FeatureSpec
-from tatic.intent.data import load_table
+from tatic.training.data import load_table
 
 PAPER = {
     "table1": {"guide": .862, "yield": .879, "slow": .926, "stop": .901, "switch": .951,
@@ -73,9 +73,9 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
               est_config: dict[str, Any] | None = None, train_config: Any = None,
               jobs: int = 1, extra_data: dict[str, str] | None = None) -> dict[str, Any]:
     from tatic.features.estimated import default_estimator_config
-    from tatic.intent import baselines
-    from tatic.intent.evaluate import per_class
-    from tatic.intent.train import TrainConfig
+    from tatic.training import baselines
+    from tatic.training.evaluate import per_class
+    from tatic.training.train import TrainConfig
 
     t_start = time.time()
     out.mkdir(parents=True, exist_ok=True)
@@ -139,7 +139,8 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
         for seed in seed_list:
             print(f"[reproduce] baseline {kind} seed {seed} ({time.time() - t_start:.0f} s)",
                   file=sys.stderr, flush=True)
-            m, h, info = baselines.fit_classifier(tabs["id"], spec, kind, seed)
+            m, h, info = baselines.fit_classifier(tabs["id"], spec, kind, seed,
+                                                  threads=base.threads)
             row = {"seed": seed, "tuning": info}
             for split, tab, idx in (
                     ("train", tabs["id"], np.flatnonzero(tabs["id"].part == "train")),
@@ -150,11 +151,12 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
                         if (tabs["persons"].part == "test").any()
                         else np.arange(len(tabs["persons"]))),) if "persons" in tabs else ()),
                     *((name, tabs[name], np.arange(len(tabs[name]))) for name in extras)):
-                pred = baselines.classify(tab, idx, spec, m, h)
+                pred = baselines.classify(tab, idx, spec, m, h, threads=base.threads)
                 row[split] = {"macro_f1": per_class(pred, tab.op[idx])["macro_f1"]}
             if kind == "trees":
                 row["regression"] = baselines.regression_table(
-                    tabs["id"], spec, h, np.flatnonzero(tabs["id"].part == "test"), seed=seed)
+                    tabs["id"], spec, h, np.flatnonzero(tabs["id"].part == "test"), seed=seed,
+                    threads=base.threads)
             base_rows.setdefault(kind, []).append(row)
     result = {"schema": "tatic.reproduce/1", "simulated": True, "quick": quick,
               "seeds": seed_list, "id_data": str(id_dir), "ood_data": str(ood_dir),
@@ -178,8 +180,8 @@ def _train_and_score(cfg: Any, path: str, data_dirs: dict[str, str], est: dict[s
     import torch
 
     from tatic.intent.api import load
-    from tatic.intent.evaluate import evaluate
-    from tatic.intent.train import train
+    from tatic.training.evaluate import evaluate
+    from tatic.training.train import train
 
     torch.set_num_threads(max(1, cfg.threads))
     spec = FeatureSpec(representation=cfg.representation)

@@ -39,7 +39,7 @@ def _check_data(path: str) -> Path:
 
 
 def _train_trees(args: argparse.Namespace) -> int:
-    from tatic.intent.trees_train import load_trees_config, train_from_data
+    from tatic.training.trees_train import load_trees_config, train_from_data
 
     if args.epochs is not None:
         raise TaticError("--epochs is a TCN option; a trees model has no epochs ([trees] "
@@ -54,7 +54,7 @@ def _train_trees(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from tatic.intent.train import load_config, train
+    from tatic.training.train import load_config, train
 
     if args.kind == "trees":
         return _train_trees(args)
@@ -74,7 +74,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from tatic.intent.api import load
-    from tatic.intent.evaluate import evaluate, summary_text, write_outputs
+    from tatic.training.evaluate import evaluate, summary_text, write_outputs
 
     est = _est_config(args.estimator_config)
     model = load(args.model, estimator_config=est)
@@ -99,8 +99,8 @@ def _named_dirs(items: list[str]) -> dict[str, str]:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from tatic.intent.reproduce import reproduce
-    from tatic.intent.train import load_config
+    from tatic.training.reproduce import reproduce
+    from tatic.training.train import load_config
 
     cfg = load_config(args.config) if args.config else None
     reproduce(Path(args.out), id_data=args.id_data, ood_data=args.ood_data,
@@ -119,8 +119,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--kind", choices=("tcn", "trees"), default="tcn",
                    help="tcn (default): the causal TCN; trees: gradient-boosted trees on "
                    "running summaries (needs scikit-learn to train, numpy to run)")
-    p.add_argument("--config", help="TOML with a [train] table (tatic/intent/train.toml keys), "
-                   "or [trees] with --kind trees (tatic.intent.trees_train.TreesConfig keys)")
+    p.add_argument("--config", help="TOML with a [train] table (tatic.training.train."
+                   "TrainConfig keys), or [trees] with --kind trees (tatic.training.trees_train."
+                   "TreesConfig keys)")
     p.add_argument("--estimator-config", help="estimator TOML/JSON (default: shipped)")
     p.add_argument("--epochs", type=int, help="override [train] epochs")
     p.add_argument("--seed", type=int, help="override [train] seed")

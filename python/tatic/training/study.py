@@ -1,16 +1,16 @@
 """The model study on benchmark v3: the TCN against tuned gradient-boosted trees, on the same
 estimated features, at the same decision deadline, with a learning curve.
 
-    python -m tatic.intent.study --train DIR --val DIR --test NAME=DIR ... --out DIR
+    python -m tatic.training.study --train DIR --val DIR --test NAME=DIR ... --out DIR
 
 - **Data.** `--train` is a `tatic dataset generate --split train` directory (every episode is
   training data; `--sizes` takes its first N episodes), `--val` a fresh-seed ID split used
   whole for early stopping, temperature scaling, the abstain threshold and the trees'
   hyper-parameters. Each `--test` is scored whole; none is seen before scoring.
-- **TCN.** `tatic train`'s sequence training (`tatic.intent.train`), scored end to end by the
-  streaming decision rule (`tatic.intent.evaluate`): one decision per contact episode;
+- **TCN.** `tatic train`'s sequence training (`tatic.training.train`), scored end to end by the
+  streaming decision rule (`tatic.training.evaluate`): one decision per contact episode;
   misses, early commits and abstentions are errors.
-- **Trees, tuned.** `tatic.intent.baselines` (per-episode summaries of the first h steps of
+- **Trees, tuned.** `tatic.training.baselines` (per-episode summaries of the first h steps of
   the detected contact, h and the trees' depth and rate picked on val): what a non-temporal
   learner gets when it may wait up to 1 s.
 - **Trees at the TCN's deadline.** The same summaries, but each test episode's horizon is the
@@ -35,8 +35,9 @@ import numpy as np
 
 from tatic.errors import TaticError
 from tatic.features.spec import FeatureSpec
-from tatic.intent.data import Table, concat, load_table, select
 from tatic.taxonomy import OPERATORS
+from tatic.training.data import Table, concat, load_table, select
+from tatic.training.threads import limited
 
 DEADLINE_HORIZONS = tuple(range(2, 26))  # steps of 20 ms the deadline-matched trees train on
 BOOT = 1000
@@ -47,7 +48,7 @@ def _log(msg: str) -> None:
 
 
 def macro_f1(pred: np.ndarray, true: np.ndarray) -> float:
-    from tatic.intent.evaluate import macro_f1 as mf
+    from tatic.training.evaluate import macro_f1 as mf
 
     return float(mf(pred, true))
 
@@ -68,7 +69,7 @@ def paired_bootstrap(p_a: np.ndarray, p_b: np.ndarray, true: np.ndarray, groups:
 
 
 def per_class(pred: np.ndarray, true: np.ndarray) -> list[float]:
-    from tatic.intent.evaluate import per_class as pc
+    from tatic.training.evaluate import per_class as pc
 
     rows = pc(pred, true)["per_class"]
     return [float(rows[o]["f1"]) for o in OPERATORS]
@@ -77,7 +78,7 @@ def per_class(pred: np.ndarray, true: np.ndarray) -> list[float]:
 def tcn_decisions(model: Any, tab: Table) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per episode: the committed operator (ERROR otherwise), the steps from the detected
     onset to the decision (the TCN's deadline; -1 without one) and the latency (ms)."""
-    from tatic.intent.evaluate import decide, stream_episodes
+    from tatic.training.evaluate import decide, stream_episodes
 
     idx = np.arange(len(tab))
     streams = stream_episodes(model, tab, idx)
@@ -91,7 +92,7 @@ def tcn_decisions(model: Any, tab: Table) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def _stack(tab: Table, idx: np.ndarray, spec: FeatureSpec, horizons: tuple[int, ...]
            ) -> tuple[np.ndarray, np.ndarray]:
-    from tatic.intent.baselines import summaries
+    from tatic.training.baselines import summaries
 
     xs, ys = [], []
     for h in horizons:
@@ -101,48 +102,55 @@ def _stack(tab: Table, idx: np.ndarray, spec: FeatureSpec, horizons: tuple[int, 
     return np.concatenate(xs), np.concatenate(ys)
 
 
-def fit_deadline_trees(tab: Table, spec: FeatureSpec, med: int, seed: int = 0
-                       ) -> tuple[Any, dict[str, Any]]:
+def fit_deadline_trees(tab: Table, spec: FeatureSpec, med: int, seed: int = 0,
+                       threads: int | None = None) -> tuple[Any, dict[str, Any]]:
     """Trees trained on summaries at every horizon in DEADLINE_HORIZONS, hyper-parameters
     picked on val at horizon `med` (the TCN's median decision step on val)."""
-    from tatic.intent.baselines import TREE_GRID, _classifier, summaries
-    from tatic.intent.evaluate import ERROR
+    from tatic.training.baselines import TREE_GRID, _classifier, summaries
+    from tatic.training.evaluate import ERROR
 
     tr, va = np.flatnonzero(tab.part == "train"), np.flatnonzero(tab.part == "val")
     x_tr, y_tr = _stack(tab, tr, spec, DEADLINE_HORIZONS)
     s_va = summaries(tab, va, spec, med)
     best: tuple[float, Any, dict[str, Any]] = (-1.0, None, {})
-    for hp in TREE_GRID:
-        m = _classifier("trees", seed, **hp).fit(x_tr, y_tr)
-        f1 = macro_f1(np.where(s_va.ok, m.predict(s_va.X), ERROR), tab.op[va])
-        if f1 > best[0]:
-            best = (f1, m, hp)
+    with limited(threads):
+        for hp in TREE_GRID:
+            m = _classifier("trees", seed, **hp).fit(x_tr, y_tr)
+            f1 = macro_f1(np.where(s_va.ok, m.predict(s_va.X), ERROR), tab.op[va])
+            if f1 > best[0]:
+                best = (f1, m, hp)
     return best[1], {"val_macro_f1_at_median": best[0], "median_steps": med, **best[2]}
 
 
 def trees_at_deadline(model: Any, info: dict[str, Any], spec: FeatureSpec, test: Table,
-                      steps: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+                      steps: np.ndarray, threads: int | None = None
+                      ) -> tuple[np.ndarray, dict[str, Any]]:
     """Each test episode summarised up to the step the TCN decided at (the val median where
     the TCN made no decision), classified by `fit_deadline_trees`' model."""
-    from tatic.intent.baselines import summaries
-    from tatic.intent.evaluate import ERROR
+    from tatic.training.baselines import summaries
+    from tatic.training.evaluate import ERROR
 
     med = int(info["median_steps"])
     pred = np.full(len(test), ERROR)
     for h in np.unique(np.where(steps > 0, steps, med)):
         sel = np.flatnonzero(np.where(steps > 0, steps, med) == h)
         s = summaries(test, sel, spec, int(h))
-        pred[sel] = np.where(s.ok, model.predict(s.X), ERROR)
+        with limited(threads):
+            pred[sel] = np.where(s.ok, model.predict(s.X), ERROR)
     return pred, info
 
 
 def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
-        sizes: tuple[int, ...], cfg: Any, est_config: dict[str, Any]) -> dict[str, Any]:
+        sizes: tuple[int, ...], cfg: Any, est_config: dict[str, Any],
+        threads: int | None = None) -> dict[str, Any]:
+    """The learning curve; every scikit-learn fit runs on `threads` threads (None: the TCN
+    config's `threads`; 0: every core)."""
     from tatic.intent import api
-    from tatic.intent.baselines import classify, fit_classifier
-    from tatic.intent.train import train
+    from tatic.training.baselines import classify, fit_classifier
+    from tatic.training.train import train
 
     out.mkdir(parents=True, exist_ok=True)
+    threads = cfg.threads if threads is None else threads
     spec = FeatureSpec(representation=cfg.representation, blocks=tuple(cfg.blocks))
     t0 = time.time()
     big = load_table(train_dir, spec, est_config)
@@ -169,7 +177,8 @@ def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
                            if k in card}
         model = api.load(path, estimator_config=est_config)
         t2 = time.time()
-        trees, horizon, info = fit_classifier(tab, spec, "trees", seed=cfg.seed)
+        trees, horizon, info = fit_classifier(tab, spec, "trees", seed=cfg.seed,
+                                              threads=threads)
         row["trees_fit_s"] = time.time() - t2
         row["trees"] = {"horizon_steps": int(horizon), **{k: v for k, v in info.items()
                                                            if k != "horizon"}}
@@ -177,13 +186,13 @@ def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
         _, v_steps, _ = tcn_decisions(model, val)
         med = int(np.median(v_steps[v_steps > 0])) if (v_steps > 0).any() else 10
         t3 = time.time()
-        dl_model, dl_fit = fit_deadline_trees(tab, spec, med, seed=cfg.seed)
+        dl_model, dl_fit = fit_deadline_trees(tab, spec, med, seed=cfg.seed, threads=threads)
         row["deadline_trees_fit_s"] = time.time() - t3
         for name, tt in test_tabs.items():
             true = tt.op
             p_tcn, steps, lat = tcn_decisions(model, tt)
-            p_trees = classify(tt, np.arange(len(tt)), spec, trees, horizon)
-            p_dl, dl_info = trees_at_deadline(dl_model, dl_fit, spec, tt, steps)
+            p_trees = classify(tt, np.arange(len(tt)), spec, trees, horizon, threads=threads)
+            p_dl, dl_info = trees_at_deadline(dl_model, dl_fit, spec, tt, steps, threads)
             fin = lat[np.isfinite(lat)]
             row["scores"][name] = {
                 "episodes": len(tt),
@@ -237,10 +246,10 @@ def markdown(res: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from tatic.intent.cli import _est_config
-    from tatic.intent.train import load_config
+    from tatic.training.cli import _est_config
+    from tatic.training.train import load_config
 
-    p = argparse.ArgumentParser(prog="python -m tatic.intent.study", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m tatic.training.study", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--train", required=True, type=Path, help="a --split train directory")
     p.add_argument("--val", required=True, type=Path, help="a fresh-seed ID split (whole)")
@@ -252,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", help="TOML with a [train] table for the TCN")
     p.add_argument("--epochs", type=int)
     p.add_argument("--estimator-config")
+    p.add_argument("--threads", type=int, help="threads of every scikit-learn fit (default: "
+                   "the [train] config's threads, 1; 0: every core)")
     a = p.parse_args(argv)
     tests = {}
     for t in a.test:
@@ -263,7 +274,8 @@ def main(argv: list[str] | None = None) -> int:
         raise TaticError("give at least one --test NAME=DIR")
     sizes = tuple(10**9 if s.strip() == "all" else int(s) for s in a.sizes.split(","))
     cfg = load_config(a.config, {"epochs": a.epochs} if a.epochs else None)
-    res = run(a.train, a.val, tests, a.out, sizes, cfg, _est_config(a.estimator_config))
+    res = run(a.train, a.val, tests, a.out, sizes, cfg, _est_config(a.estimator_config),
+              threads=a.threads)
     print(markdown(res))
     return 0
 

@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 
 from tatic.intent.api import IntentModel
-from tatic.intent.data import Table, contact_sequence, load_table
 from tatic.intent.decision import COMMIT, DecisionParams, decide_sequence
 from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
+from tatic.training.data import Table, contact_sequence, load_table
 
 ECE_BINS = 15
 BOOTSTRAP = 1000

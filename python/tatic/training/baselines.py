@@ -7,7 +7,8 @@ feature, plus the number of steps. Models (scikit-learn, imported lazily):
 - mlp: a two-layer perceptron; lin: logistic / ridge regression; mean: the training mean
   (regression) or the majority class.
 Episodes without a detection are errors (as for the TCN); a horizon ending before the true
-onset is an early decision, also an error. Baselines always commit (coverage 1).
+onset is an early decision, also an error. Baselines always commit (coverage 1). Every fit
+and prediction runs under `tatic.training.threads.limited(threads)` (default 1 thread).
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ from typing import Any
 import numpy as np
 
 from tatic.features.spec import FeatureSpec
-from tatic.intent.data import Table, contact_sequence
-from tatic.intent.evaluate import ERROR, macro_f1
 from tatic.taxonomy import GUIDE, SLOW, SWITCH, YIELD
+from tatic.training.data import Table, contact_sequence
+from tatic.training.evaluate import ERROR, macro_f1
+from tatic.training.threads import limited
 
 HORIZONS = (10, 20, 30, 50)
 
@@ -106,40 +108,50 @@ def _episode_preds(model: Any, s: Summaries) -> np.ndarray:
     return np.where(s.ok, pred, ERROR)
 
 
-def fit_classifier(tab: Table, spec: FeatureSpec, kind: str, seed: int = 0
-                   ) -> tuple[Any, int, dict[str, Any]]:
+def fit_classifier(tab: Table, spec: FeatureSpec, kind: str, seed: int = 0,
+                   threads: int | None = None) -> tuple[Any, int, dict[str, Any]]:
     """Fit on train, pick horizon (and tree hyper-parameters) on val macro-F1."""
     tr, va = np.flatnonzero(tab.part == "train"), np.flatnonzero(tab.part == "val")
     best: tuple[float, Any, int, dict[str, Any]] = (-1.0, None, HORIZONS[0], {})
     grid = TREE_GRID if kind == "trees" else ({},)
-    for h in HORIZONS:
-        s_tr, s_va = summaries(tab, tr, spec, h), summaries(tab, va, spec, h)
-        for hp in grid:
-            if kind == "majority":
-                from sklearn.dummy import DummyClassifier
+    with limited(threads):
+        for h in HORIZONS:
+            s_tr, s_va = summaries(tab, tr, spec, h), summaries(tab, va, spec, h)
+            for hp in grid:
+                if kind == "majority":
+                    from sklearn.dummy import DummyClassifier
 
-                m = DummyClassifier(strategy="most_frequent")
-            else:
-                m = _classifier(kind, seed, **hp)
-            m.fit(s_tr.X[s_tr.ok], tab.op[tr][s_tr.ok])
-            f1 = macro_f1(_episode_preds(m, s_va), tab.op[va])
-            if f1 > best[0]:
-                best = (f1, m, h, hp)
+                    m = DummyClassifier(strategy="most_frequent")
+                else:
+                    m = _classifier(kind, seed, **hp)
+                m.fit(s_tr.X[s_tr.ok], tab.op[tr][s_tr.ok])
+                f1 = macro_f1(_episode_preds(m, s_va), tab.op[va])
+                if f1 > best[0]:
+                    best = (f1, m, h, hp)
     return best[1], best[2], {"val_macro_f1": best[0], "horizon": best[2], **best[3]}
 
 
-def classify(tab: Table, idx: np.ndarray, spec: FeatureSpec, model: Any, horizon: int
-             ) -> np.ndarray:
-    return _episode_preds(model, summaries(tab, idx, spec, horizon))
+def classify(tab: Table, idx: np.ndarray, spec: FeatureSpec, model: Any, horizon: int,
+             threads: int | None = None) -> np.ndarray:
+    s = summaries(tab, idx, spec, horizon)
+    with limited(threads):
+        return _episode_preds(model, s)
 
 
 def regression_table(tab: Table, spec: FeatureSpec, horizon: int, test_idx: np.ndarray,
-                     kinds: tuple[str, ...] = ("mean", "lin", "mlp", "trees"), seed: int = 0
-                     ) -> dict[str, dict[str, float | None]]:
+                     kinds: tuple[str, ...] = ("mean", "lin", "mlp", "trees"), seed: int = 0,
+                     threads: int | None = None) -> dict[str, dict[str, float | None]]:
     """Table IV's non-temporal columns: per target, fitted on train episodes of that operator
     (ground-truth operator, like GT-filtered), scored on test episodes of it."""
     tr = np.flatnonzero(tab.part == "train")
     s_tr, s_te = summaries(tab, tr, spec, horizon), summaries(tab, test_idx, spec, horizon)
+    with limited(threads):
+        return _regression_rows(tab, tr, test_idx, s_tr, s_te, kinds, seed)
+
+
+def _regression_rows(tab: Table, tr: np.ndarray, test_idx: np.ndarray, s_tr: Summaries,
+                     s_te: Summaries, kinds: tuple[str, ...], seed: int
+                     ) -> dict[str, dict[str, float | None]]:
     out: dict[str, dict[str, float | None]] = {}
     for kind in kinds:
         row: dict[str, float | None] = {}

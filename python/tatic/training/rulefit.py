@@ -1,11 +1,11 @@
 """Fit the rule engine's thresholds on what the daemon measures: estimated features.
 
-    python -m tatic.daemon.rulefit --data DIR [--test DIR ...] [--out rules.toml]
+    python -m tatic.training.rulefit --data DIR [--test DIR ...] [--out rules.toml]
 
 The daemon's rule engine reads tatic_core's estimates through the pipeline (force, contact
 point, link, the frame, d_hw, a_esc, a0, a1, q), not the ground truth the benchmark audit's
 rule probe uses. So its thresholds are fitted here on the same streams the daemon sees: each
-episode's detected contact segments (`tatic.intent.data.contact_sequence`), the engine
+episode's detected contact segments (`tatic.training.data.contact_sequence`), the engine
 stepped on every semantic step, the daemon's commit rule, one decision per episode, scored
 as `tatic evaluate` scores a model (misses, early commits and abstentions are errors).
 Coordinate descent over a grid per threshold, from the shipped values, two sweeps; the
@@ -26,8 +26,8 @@ from tatic.daemon.config import RuleConfig
 from tatic.daemon.engine import RuleEngine
 from tatic.errors import TaticError
 from tatic.features.online import FeatureStep
-from tatic.intent.data import Table, contact_sequence
-from tatic.intent.evaluate import Streamed, decide, macro_f1
+from tatic.training.data import Table, contact_sequence
+from tatic.training.evaluate import Streamed, decide, macro_f1
 
 GRID: dict[str, tuple[float, ...]] = {
     "min_force": (4.0, 5.0, 6.0, 8.0),
@@ -95,10 +95,10 @@ def toml(rules: RuleConfig, note: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     from tatic.features.spec import FeatureSpec
-    from tatic.intent.cli import _est_config
-    from tatic.intent.data import load_table
+    from tatic.training.cli import _est_config
+    from tatic.training.data import load_table
 
-    p = argparse.ArgumentParser(prog="python -m tatic.daemon.rulefit", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m tatic.training.rulefit", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", required=True, type=Path, help="dataset fitted on (whole)")
     p.add_argument("--test", action="append", default=[], type=Path,
@@ -125,9 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         b, _ = score(tt, shipped)
         s, _ = score(tt, rules)
         print(f"  {t}: {b:.3f} -> {s:.3f} ({len(tt)} episodes)")
-    print(toml(rules, f"fitted by python -m tatic.daemon.rulefit on {a.data}"))
+    print(toml(rules, f"fitted by python -m tatic.training.rulefit on {a.data}"))
     if a.out:
-        a.out.write_text(toml(rules, f"fitted by python -m tatic.daemon.rulefit on {a.data} "
+        a.out.write_text(toml(rules, f"fitted by python -m tatic.training.rulefit on {a.data} "
                                      "(simulated, estimated features)"))
     return 0
 

@@ -36,7 +36,6 @@ import numpy as np
 from tatic.config import from_dict, load_toml, to_dict
 from tatic.errors import TaticError
 from tatic.features.spec import PAPER_BLOCKS, FeatureSpec
-from tatic.intent.data import Table, contact_sequence, load_table
 from tatic.intent.decision import DecisionParams
 from tatic.intent.trees import (
     FORMAT,
@@ -49,6 +48,7 @@ from tatic.intent.trees import (
     prefix_summaries,
 )
 from tatic.taxonomy import GUIDE, N_OPERATORS, SLOW, SWITCH, YIELD
+from tatic.training.data import Table, contact_sequence, load_table
 
 MIN_ROWS = 3  # a head with fewer training rows is a constant
 
@@ -64,7 +64,7 @@ class TreesConfig:
     max_leaf_nodes: int = 31
     select_horizon: int = 0  # 0: the first grid point's median commit step on val
     seed: int = 0
-    threads: int = 1
+    threads: int = 1  # every fit's OpenMP bound (tatic.training.threads; 0: every core)
     tune_threshold: bool = True
     decision: DecisionParams = field(default_factory=DecisionParams)
 
@@ -190,7 +190,7 @@ def _streams(logp: Callable[[np.ndarray], np.ndarray], tab: Table, idx: np.ndarr
              spec: FeatureSpec, upto: int) -> list[Any]:
     """What `evaluate.stream_episodes` gives, op only, each contact's first `upto` steps (the
     commit rule has decided by max_steps, so later steps cannot change the decision)."""
-    from tatic.intent.evaluate import Streamed
+    from tatic.training.evaluate import Streamed
 
     cols = np.asarray(spec.columns)
     res = []
@@ -206,7 +206,7 @@ def _streams(logp: Callable[[np.ndarray], np.ndarray], tab: Table, idx: np.ndarr
 
 def _decisions(streams: list[Any], tab: Table, temperature: float, params: DecisionParams,
                stride: int) -> list[Any]:
-    from tatic.intent.evaluate import decide
+    from tatic.training.evaluate import decide
 
     return [decide(tab, s, temperature, params, stride) for s in streams]
 
@@ -216,8 +216,8 @@ def tune_threshold(streams: list[Any], tab: Table, idx: np.ndarray, temperature:
     """The abstain threshold maximising val episode macro-F1 (train.THRESHOLDS, as the TCN)."""
     from dataclasses import replace
 
-    from tatic.intent.evaluate import macro_f1
-    from tatic.intent.train import THRESHOLDS
+    from tatic.training.evaluate import macro_f1
+    from tatic.training.train import THRESHOLDS
 
     rows = []
     for th in THRESHOLDS:
@@ -233,15 +233,11 @@ def train_trees(tab: Table, out: str | Path, cfg: TreesConfig | None = None,
                 est_config: dict[str, Any] | None = None, log: Any = None) -> dict[str, Any]:
     """Fit, calibrate, export and write `out` (.safetensors + .json card, kind "trees") from
     a Table with train and val parts. Returns the card."""
-    # scikit-learn first: threadpoolctl limits only the OpenMP runtimes already loaded, and
-    # HistGradientBoosting's threads, spinning on a busy machine, cost 100x in wall time.
-    import sklearn.ensemble  # noqa: F401
-    from threadpoolctl import threadpool_limits
-
     from tatic.features.estimated import config_fingerprint, default_estimator_config
-    from tatic.intent.baselines import summaries
-    from tatic.intent.evaluate import ERROR, macro_f1
-    from tatic.intent.train import fit_temperature
+    from tatic.training.baselines import summaries
+    from tatic.training.evaluate import ERROR, macro_f1
+    from tatic.training.threads import limited
+    from tatic.training.train import fit_temperature
 
     t0 = time.time()
     cfg = cfg or TreesConfig()
@@ -267,7 +263,7 @@ def train_trees(tab: Table, out: str | Path, cfg: TreesConfig | None = None,
         f"{horizons[0]}..{horizons[-1]}), {rows.X.shape[1]} summary features")
     stride = spec.semantic_stride
     upto = cfg.decision.max_steps + 1
-    with threadpool_limits(max(1, cfg.threads)):
+    with limited(cfg.threads):  # HistGradientBoosting's OpenMP threads, bounded
         fitted = []
         for lr, depth in cfg.grid:
             fitted.append(_hgb(True, lr, depth, cfg).fit(rows.X, y))
@@ -344,7 +340,7 @@ def train_trees(tab: Table, out: str | Path, cfg: TreesConfig | None = None,
         "summary": {"stats": list(SUMMARY_STATS), "columns": list(spec.names), "count": True,
                     "definition": "per feature of the spec: mean, population std, min, max "
                     "and last value over the first n steps of the detected contact episode, "
-                    "then n (the same as tatic.intent.baselines.summaries)"},
+                    "then n (the same as tatic.training.baselines.summaries)"},
         "horizons": list(horizons),
         "calibration": {"temperature": 1.0, "fitted_on": "val"},
         "decision": to_dict(cfg.decision)}

@@ -1,6 +1,6 @@
 """Intent model speed: streaming step latency (batch 1, CPU) beside the full-window forward.
 
-    from tatic.intent import bench
+    from tatic.bench import intent as bench
     rows = bench.run()          # list of dicts, one per measurement
 
 Uses the shipped model when present (else the same architecture with fresh weights: the

@@ -26,8 +26,8 @@ import numpy as np
 from tatic.config import from_dict, load_toml, to_dict
 from tatic.errors import TaticError
 from tatic.features.spec import PAPER_BLOCKS, FeatureSpec
-from tatic.intent.data import Table, contact_sequence, load_table, targets
 from tatic.intent.decision import DecisionParams
+from tatic.training.data import Table, contact_sequence, load_table, targets
 
 TASKS = ("op", "dir", "mag", "spd", "saf", "tgt")
 
@@ -384,7 +384,7 @@ def tune_threshold(card: dict[str, Any], weights: dict[str, np.ndarray], tab: Ta
     from dataclasses import replace
 
     from tatic.intent.api import IntentModel
-    from tatic.intent.evaluate import decide, macro_f1, stream_episodes
+    from tatic.training.evaluate import decide, macro_f1, stream_episodes
 
     model = IntentModel(card, weights)
     idx = np.flatnonzero(tab.part == "val")
