@@ -155,7 +155,7 @@ def test_an_abstained_decision_keeps_nominal_behaviour():
     import tatic_core as tc
     from tatic import models
     from tatic.daemon.config import load_config
-    from tatic.daemon.engine import Output
+    from tatic.intent.rules import Output
     from tatic.daemon.service import Daemon
     from tatic.planner import Task
 

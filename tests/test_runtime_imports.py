@@ -77,9 +77,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("tatic.sim",),
 )
 # Tools that drive the whole stack from above, imported by none of it: the CLI switchboard
-# (it names every area's CLI module), the benchmarks, and the rule engine's fit (it steps the
-# daemon's own RuleEngine on training tables).
-TOOLS = ("tatic.__main__", "tatic.cli", "tatic.bench", "tatic.training.rulefit")
+# (it names every area's CLI module) and the benchmarks.
+TOOLS = ("tatic.__main__", "tatic.cli", "tatic.bench")
 RUNTIME = ("tatic.intent", "tatic.pipeline", "tatic.adapt", "tatic.daemon", "tatic.drivers",
            "tatic.ros2", "tatic.record")
 
@@ -147,7 +146,7 @@ def test_the_layer_checker_ranks_modules() -> None:
     assert _layer("tatic.sim.human") == 8 and _layer("tatic.sim.robot.cli") == 8
     top = len(LAYERS)
     assert _layer("tatic.cli") == top and _layer("tatic.bench.intent") == top
-    assert _layer("tatic.training.rulefit") == top and _layer("tatic.training") == 5
+    assert _layer("tatic.training.rulefit") == 5 and _layer("tatic.training") == 5
     assert _layer("tatic.nothing") == -1
 
 
@@ -155,7 +154,7 @@ def test_the_offline_tools_left_the_intent_package() -> None:
     # Moved to tatic.training (and the latency bench to tatic.bench.intent); no alias may
     # keep the old paths alive.
     intent = {p.stem for p in (ROOT / "intent").glob("*.py")}
-    assert intent == {"__init__", "api", "net", "stream", "decision", "trees"}
+    assert intent == {"__init__", "api", "net", "stream", "decision", "trees", "rules"}
     assert not (ROOT / "daemon" / "rulefit.py").exists()
     training = {p.stem for p in (ROOT / "training").glob("*.py")}
     assert training >= {"data", "train", "evaluate", "reproduce", "baselines", "study",

@@ -11,6 +11,7 @@ from tatic.adapt.config import AdaptConfig
 from tatic.adapt.stop import TapConfig
 from tatic.errors import TaticError
 from tatic.intent.decision import ReviseParams
+from tatic.intent.rules import RuleConfig
 from tatic.planner import PlannerParams
 from tatic.protocol.net import Security, TlsConfig, check_endpoint
 from tatic.ros2.config import Ros2Config
@@ -81,20 +82,6 @@ class ServiceConfig:
     @property
     def key_prefix(self) -> str:
         return self.prefix or f"tatic/{self.robot}"
-
-
-@dataclass(frozen=True)
-class RuleConfig:
-    """The rule baseline (used when no trained model is available; see docs/daemon.md)."""
-
-    min_force: float = 6.0  # N: no decision before the push is this firm
-    oppose_cos: float = 0.6  # force against the motion (cos to -e1) above this: Slow/Stop
-    stop_force: float = 22.0  # N peak: Stop above, Slow below
-    near_hw: float = 0.22  # m outside R_hw within which a lateral push escaping O_hw is Yield
-    escape_cos: float = 0.3
-    goal_cos: float = 0.6  # alignment with a candidate goal (at an ambiguous state): Switch
-    goal_gap: float = 0.3
-    oppose_wait_steps: int = 12  # semantic steps an opposing push may rise before Slow vs Stop
 
 
 @dataclass(frozen=True)

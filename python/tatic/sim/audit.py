@@ -302,7 +302,7 @@ RULE_GRID = {
 
 
 def rule_predict(rows: list[dict[str, Any]], th: dict[str, float]) -> NDArray[np.int64]:
-    """The daemon's rule engine (tatic.daemon.engine.RuleEngine) on episode cues: against the
+    """The daemon's rule engine (tatic.intent.rules.RuleEngine) on episode cues: against the
     motion is Slow or Stop by peak force; else aligned with one goal at an undecided planner
     is Switch; else escaping O_hw nearby is Yield; else Guide."""
     out = np.empty(len(rows), np.int64)

@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from tatic.daemon.config import RuleConfig
-from tatic.daemon.engine import RuleEngine
+from tatic import config as tconfig
 from tatic.errors import TaticError
 from tatic.features.online import FeatureStep
+from tatic.intent.rules import RuleConfig, RuleEngine
 from tatic.training.data import Table, contact_sequence
 from tatic.training.evaluate import Streamed, decide, macro_f1
 
@@ -93,6 +93,15 @@ def toml(rules: RuleConfig, note: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def shipped_rules() -> RuleConfig:
+    """The [rule] table the daemon ships (its configs/daemon.toml), read as a file: the
+    training layer does not import the daemon."""
+    import tatic
+
+    path = Path(tatic.__file__).resolve().parent / "daemon" / "configs" / "daemon.toml"
+    return tconfig.from_dict(RuleConfig, tconfig.load_toml(path).get("rule", {}), "rule")
+
+
 def main(argv: list[str] | None = None) -> int:
     from tatic.features.spec import FeatureSpec
     from tatic.training.cli import _est_config
@@ -112,9 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     def log(m: str) -> None:
         print(m, file=sys.stderr, flush=True)
 
-    from tatic.daemon.config import load_config
-
-    shipped = load_config(None).rule
+    shipped = shipped_rules()
     tab = load_table(a.data, spec, est)
     before, _ = score(tab, shipped)
     rules, f1 = fit(tab, shipped, log=log)
