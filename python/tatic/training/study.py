@@ -140,7 +140,7 @@ def trees_at_deadline(model: Any, info: dict[str, Any], spec: FeatureSpec, test:
     return pred, info
 
 
-def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
+def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out: Path,
         sizes: tuple[int, ...], cfg: Any, est_config: dict[str, Any],
         threads: int | None = None) -> dict[str, Any]:
     """The learning curve; every scikit-learn fit runs on `threads` threads (None: the TCN
@@ -153,7 +153,10 @@ def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
     threads = cfg.threads if threads is None else threads
     spec = FeatureSpec(representation=cfg.representation, blocks=tuple(cfg.blocks))
     t0 = time.time()
-    big = load_table(train_dir, spec, est_config)
+    # Several training splits (other generator seeds of the same config) are read as one;
+    # "the first N episodes" then runs through them in the order given.
+    train_dirs = [train_dir] if isinstance(train_dir, Path) else list(train_dir)
+    big = concat([load_table(d, spec, est_config) for d in train_dirs])
     val_full = load_table(val_dir, spec, est_config)
     val = select(val_full, np.arange(len(val_full)), "val")
     test_tabs = {k: load_table(p, spec, est_config) for k, p in tests.items()}
@@ -162,7 +165,7 @@ def run(train_dir: Path, val_dir: Path, tests: dict[str, Path], out: Path,
          + ", ".join(f"{k} {len(t)}" for k, t in test_tabs.items()) + ")")
     res: dict[str, Any] = {
         "schema": "tatic.study/1", "simulated": True,
-        "train": str(train_dir), "val": str(val_dir),
+        "train": [str(d) for d in train_dirs], "val": str(val_dir),
         "tests": {k: str(p) for k, p in tests.items()}, "rows": []}
     for n in sizes:
         n_eff = min(n, len(big))
@@ -251,7 +254,8 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m tatic.training.study", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--train", required=True, type=Path, help="a --split train directory")
+    p.add_argument("--train", required=True, type=Path, nargs="+",
+                   help="--split train directories (several are read as one, in order)")
     p.add_argument("--val", required=True, type=Path, help="a fresh-seed ID split (whole)")
     p.add_argument("--test", action="append", default=[], metavar="NAME=DIR",
                    help="a split scored whole (repeat)")
