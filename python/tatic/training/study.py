@@ -142,7 +142,7 @@ def trees_at_deadline(model: Any, info: dict[str, Any], spec: FeatureSpec, test:
 
 def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out: Path,
         sizes: tuple[int, ...], cfg: Any, est_config: dict[str, Any],
-        threads: int | None = None) -> dict[str, Any]:
+        threads: int | None = None, trees_engine: bool = True) -> dict[str, Any]:
     """The learning curve; every scikit-learn fit runs on `threads` threads (None: the TCN
     config's `threads`; 0: every core)."""
     from tatic.intent import api
@@ -191,6 +191,19 @@ def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out
         t3 = time.time()
         dl_model, dl_fit = fit_deadline_trees(tab, spec, med, seed=cfg.seed, threads=threads)
         row["deadline_trees_fit_s"] = time.time() - t3
+        engine = None
+        if trees_engine:
+            # The candidate default engine: the streaming trees model `tatic train --kind
+            # trees` ships, on the same table, with its own commit rule, scored exactly as
+            # the TCN is (end to end, one decision per contact episode).
+            from tatic.training.trees_train import TreesConfig, train_trees
+
+            t4 = time.time()
+            tpath = out / f"trees_{n_eff}"
+            train_trees(tab, tpath, TreesConfig(seed=cfg.seed, threads=threads or 1),
+                        est_config=est_config, log=lambda m, n=n_eff: _log(f"  [n={n}] {m}"))
+            row["trees_engine_fit_s"] = time.time() - t4
+            engine = api.load(tpath, estimator_config=est_config)
         for name, tt in test_tabs.items():
             true = tt.op
             p_tcn, steps, lat = tcn_decisions(model, tt)
@@ -211,6 +224,15 @@ def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out
                                                                 tt.trajectory),
                 "tcn_minus_trees_tuned": paired_bootstrap(p_tcn, p_trees, true, tt.trajectory),
             }
+            if engine is not None:
+                p_eng, _, e_lat = tcn_decisions(engine, tt)
+                e_fin = e_lat[np.isfinite(e_lat)]
+                row["scores"][name]["trees_engine"] = {
+                    "macro_f1": macro_f1(p_eng, true), "per_class": per_class(p_eng, true),
+                    "latency_ms_p50": float(np.median(e_fin)) if e_fin.size else None,
+                    "latency_ms_p95": float(np.percentile(e_fin, 95)) if e_fin.size else None}
+                row["scores"][name]["tcn_minus_trees_engine"] = paired_bootstrap(
+                    p_tcn, p_eng, true, tt.trajectory)
             s = row["scores"][name]
             _log(f"  [n={n_eff}] {name}: TCN {s['tcn']['macro_f1']:.3f}  trees@deadline "
                  f"{s['trees_at_tcn_deadline']['macro_f1']:.3f}  trees tuned "
@@ -236,15 +258,32 @@ def markdown(res: dict[str, Any]) -> str:
                 f"[{d['lo']:+.3f}, {d['hi']:+.3f}] | {s['trees_tuned']['macro_f1']:.3f} "
                 f"(h = {row['trees']['horizon_steps']}) | "
                 f"{s['tcn']['latency_ms_p95'] or float('nan'):.0f} |")
+    eng = [(row, name, s) for row in res["rows"] for name, s in row["scores"].items()
+           if "trees_engine" in s]
+    if eng:
+        lines += ["", "The default-engine question, end to end: the streaming trees engine "
+                  "(`tatic train --kind trees`, its own commit rule) against the TCN on the "
+                  "same table.", "",
+                  "| train episodes | test | TCN | trees engine | Δ [95 % CI] | trees engine "
+                  "p95 latency (ms) |", "|---|---|---|---|---|---|"]
+        for row, name, s in eng:
+            d = s["tcn_minus_trees_engine"]
+            lines.append(
+                f"| {row['train_episodes']} | {name} | {s['tcn']['macro_f1']:.3f} | "
+                f"{s['trees_engine']['macro_f1']:.3f} | {d['diff']:+.3f} "
+                f"[{d['lo']:+.3f}, {d['hi']:+.3f}] | "
+                f"{s['trees_engine']['latency_ms_p95'] or float('nan'):.0f} |")
     lines += ["", "Per class (guide / yield / slow / stop / switch), largest training set:", ""]
     if res["rows"]:
         last = res["rows"][-1]
-        lines += ["| test | TCN | trees at deadline |", "|---|---|---|"]
+        lines += ["| test | TCN | trees at deadline | trees engine |", "|---|---|---|---|"]
         for name, s in last["scores"].items():
+            te = s.get("trees_engine")
             lines.append(f"| {name} | " + ", ".join(f"{x:.2f}" for x in s["tcn"]["per_class"])
                          + " | " + ", ".join(f"{x:.2f}"
                                              for x in s["trees_at_tcn_deadline"]["per_class"])
-                         + " |")
+                         + " | " + (", ".join(f"{x:.2f}" for x in te["per_class"]) if te
+                                    else "") + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -265,6 +304,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", help="TOML with a [train] table for the TCN")
     p.add_argument("--epochs", type=int)
     p.add_argument("--estimator-config")
+    p.add_argument("--no-trees-engine", action="store_true",
+                   help="skip training and scoring the streaming trees engine")
     p.add_argument("--threads", type=int, help="threads of every scikit-learn fit (default: "
                    "the [train] config's threads, 1; 0: every core)")
     a = p.parse_args(argv)
@@ -279,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     sizes = tuple(10**9 if s.strip() == "all" else int(s) for s in a.sizes.split(","))
     cfg = load_config(a.config, {"epochs": a.epochs} if a.epochs else None)
     res = run(a.train, a.val, tests, a.out, sizes, cfg, _est_config(a.estimator_config),
-              threads=a.threads)
+              threads=a.threads, trees_engine=not a.no_trees_engine)
     print(markdown(res))
     return 0
 
