@@ -47,16 +47,21 @@ def test_durations_within_bounds(plans: list) -> None:
 
 def test_yield_pushes_away_from_the_operation_space(plans: list) -> None:
     _, human = _worker_state(CFG, "id")
-    n = 0
+    n, horizontal = 0, []
     for p, lay, ref in plans:
         if p.operator != "yield":
             continue
-        # The link as the person sees it: the middle of its primitives at the onset.
+        # The link as the person sees it: the middle of its primitives at the onset. v3 reads
+        # "away" as u_esc in 3-D (Eq. 16; escape_3d): its least cosine is the table's.
         pc = human._link_points(ref, np.array([p.k_on]), [p.link])[0, 0]
-        esc = _horizontal(pc - lay.hw_centre)
-        assert _horizontal(p.direction) @ esc > 0.0
+        esc = pc - lay.hw_centre
+        esc /= np.linalg.norm(esc)
+        assert p.direction @ esc >= CFG.human.yield_.min_escape - 1e-9
+        horizontal.append(_horizontal(p.direction) @ _horizontal(esc))
         n += 1
     assert n >= 8
+    # ... and mostly sideways off the person's space, not only up.
+    assert np.mean(np.array(horizontal) > 0.0) >= 0.8
 
 
 def test_switch_pushes_toward_its_own_goal(plans: list) -> None:
@@ -65,7 +70,8 @@ def test_switch_pushes_toward_its_own_goal(plans: list) -> None:
     for p, lay, ref in sw:
         assert lay.state.admissible[p.target] and lay.state.query_raw == 1
         # v3: the person pushes toward the goal as seen from the tool (where the arm is to
-        # go, the rays of a0 and a1), mostly its sideways part (the arm already moves ahead).
+        # go, the rays of a0 and a1), keeping 10-70 % of its forward part (the arm already
+        # moves ahead).
         tool = ref.x_ref[p.k_on]
         to_own = _horizontal(lay.goals()[p.target] - tool)
         to_other = _horizontal(lay.goals()[1 - p.target] - tool)
@@ -107,9 +113,11 @@ def test_slow_and_stop_overlap_but_stop_is_firmer_on_average(plans: list) -> Non
     assert np.median(f_stop) > np.median(f_slow)
     assert f_slow.max() > np.percentile(f_stop, 25)  # a firm Slow beats a gentle Stop
     assert d_stop.max() > np.percentile(d_slow, 25)
-    for p, _, _ in plans:
-        if p.operator in ("slow", "stop"):
-            assert p.direction @ p.frame_onset[:, 0] < -0.5  # against the motion
+    # Against the motion: the intent is -e1 turned by N(0, 18 deg), so nearly all lie within
+    # 45 deg of it and none beyond the far Gaussian tail (a push that no longer opposes).
+    c = np.array([p.direction @ p.frame_onset[:, 0] for p, _, _ in plans
+                  if p.operator in ("slow", "stop")])
+    assert c.max() < -0.25 and np.mean(c < -np.cos(np.radians(45))) >= 0.9
 
 
 def test_lateral_operators_share_their_local_directions(plans: list) -> None:
