@@ -27,7 +27,8 @@ def test_runtime_has_no_simulator_and_no_torch() -> None:
 
 def test_extras_cover_every_optional_module_and_test_pulls_all() -> None:
     extras = PROJECT["optional-dependencies"]
-    pip_name = {"sklearn": "scikit-learn", "franky": "franky-control"}
+    pip_name = {"sklearn": "scikit-learn", "franky": "franky-control",
+                "franky_sim": "franky-sim"}
     for module, extra in MODULE_EXTRA.items():
         assert pip_name.get(module, module) in _names(extras[extra]), (module, extra)
     assert "torch" not in _names(extras["sim"])  # the demo needs no torch

@@ -12,10 +12,11 @@ from tatic.errors import TaticError
 
 # The optional modules, and the extra (pyproject.toml) that installs each.
 MODULE_EXTRA = {"mujoco": "sim", "matplotlib": "sim", "h5py": "sim", "torch": "train",
-                "sklearn": "baselines", "franky": "franka"}
+                "sklearn": "baselines", "franky": "franka", "franky_sim": "franka-sim"}
 # Where a command's needs span several extras, the one that covers them all.
 COMMAND_EXTRA = {"demo": "sim", "sim": "sim", "dataset": "sim", "train": "train",
-                 "evaluate": "train", "reproduce": "all", "driver": "franka"}
+                 "evaluate": "train", "reproduce": "all", "driver": "franka",
+                 "demo --robot franky-sim": "franka-sim"}
 
 
 class MissingExtra(TaticError):

@@ -77,7 +77,7 @@ def run_daemon(args: argparse.Namespace) -> int:
 def run_demo(args: argparse.Namespace) -> int:
     from tatic.daemon.demo import default_out, demo
 
-    out = args.out if args.out is not None else default_out(args.scenario, args.seed)
+    out = args.out if args.out is not None else default_out(args.scenario, args.seed, args.robot)
     # A named model is run by the model engine; naming it with --engine rule is a mistake.
     engine = args.engine or ("model" if args.model else "rule")
     if args.model and engine == "rule":
@@ -85,7 +85,7 @@ def run_demo(args: argparse.Namespace) -> int:
         return 2
     return demo(args.scenario, args.seed, out, quiet=args.quiet,
                 ignore_commands=args.ignore_commands, engine=engine, model=args.model,
-                video=args.video)
+                video=args.video, robot=args.robot)
 
 
 _DAEMON_DESC = """the tatic service: state in, intent and commands out, over Zenoh.
@@ -126,6 +126,12 @@ def register(subparsers: Any) -> None:
                    "in closed loop: docs/daemon.md); auto = the model if it loads, else the "
                    "rule")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
+    d.add_argument("--robot", choices=("sim", "franky-sim"), default="sim",
+                   help="sim (default): tatic sim's simulated Panda, lockstep; franky-sim: "
+                   "franky-sim's FR3 behind the libfranka protocol, driven by `tatic driver "
+                   "franka` in real time (pip install '.[franka-sim]'); the report marks the "
+                   "FR3 as another robot than the Panda the shipped model was trained on "
+                   "(docs/franka.md)")
     d.add_argument("--ignore-commands", action="store_true",
                    help="the robot ignores adaptation commands (a control run)")
     d.add_argument("--quiet", action="store_true",

@@ -27,13 +27,16 @@ def _spawn(args: list[str], log: Path) -> subprocess.Popen[str]:
                             stderr=subprocess.STDOUT, text=True, env=env)
 
 
-def _pump(proc: subprocess.Popen[str], log: Path, echo: bool, prefix: str) -> threading.Thread:
+def _pump(proc: subprocess.Popen[str], log: Path, echo: bool, prefix: str,
+          on_line: Any = None) -> threading.Thread:
     def run() -> None:
         assert proc.stdout is not None
         with log.open("w") as fh:
             for line in proc.stdout:
                 fh.write(line)
                 fh.flush()
+                if on_line is not None:
+                    on_line(line)
                 if echo:
                     print(f"  [{prefix}] {line.rstrip()}", flush=True)
 
@@ -90,10 +93,56 @@ def _video(out_dir: Path, say: Any) -> None:
         say(f"tatic demo: video in {out_dir / 'video.webp'}")
 
 
-def default_out(scenario: str | None, seed: int | None) -> str:
+ROBOTS = ("sim", "franky-sim")
+# franky-sim, the driver and the daemon share the machine's cores here, and franky-sim runs in
+# real time: a heartbeat or a state message can be late by far more than on a cell's PCs
+# without anything being wrong. The demo widens the daemon's staleness hold and the driver's
+# watchdog for that (both stay tested at their defaults: tests/test_franka_driver.py); a real
+# cell keeps the defaults (50 ms, 150 ms).
+FRANKY_STALE_MS = 500.0
+FRANKY_WATCHDOG_MS = 1000.0
+
+
+def franky_sim_daemon_config(engine: str, model: str | None = None) -> str:
+    """The daemon's config for franky-sim's FR3: robot_model fr3, and the shipped estimator
+    values (calibrated on the simulated Panda: the FR3 has its kinematics) stated for the FR3
+    with no joint friction modelled, because the franky-sim world reports tau_J link-side, as
+    an FR3's torque sensors measure it, and those do not see the joint friction
+    (tatic.sim.robot.franky_world.link_side_torques; docs/franka.md). A real FR3 has its own
+    calibration (docs/real-arms.md)."""
+    from tatic.estimation import ESTIMATOR_CONFIG
+
+    est = ESTIMATOR_CONFIG.read_text()
+    if 'robot = "panda"' not in est:
+        raise TaticError("the shipped estimator config no longer states robot = \"panda\"")
+    est = est.replace('robot = "panda"', 'robot = "fr3"')
+    est += ("friction = { viscous = [0, 0, 0, 0, 0, 0, 0], coulomb = [0, 0, 0, 0, 0, 0, 0], "
+            "coulomb_velocity = 0.02 }\n")
+    svc = (f'[service]\nrobot_model = "fr3"\nengine = "{engine}"\nstale_ms = '
+           f"{FRANKY_STALE_MS}\n" + (f'model = "{model}"\n' if model else "") + "\n")
+    return svc + est
+
+
+def trained_on(model_id: str | None, model: str | None) -> str:
+    """The robot the engine that ran was made on: the model card's `robot` (cards written before
+    they named it: the simulated Panda); the rule engine's thresholds were fitted on benchmark
+    v3's estimated features, the simulated Panda's (tatic.daemon.rulefit)."""
+    if not model_id or model_id.startswith("rule"):
+        return "panda"
+    from tatic.intent.api import paths
+
+    try:
+        card = json.loads(paths(model)[1].read_text())
+    except (OSError, ValueError):
+        return "unknown"
+    robot = card.get("robot")
+    return robot if isinstance(robot, str) and robot else "panda"
+
+
+def default_out(scenario: str | None, seed: int | None, robot: str = "sim") -> str:
     """The report directory of a run: each scenario and seed its own, so that a second run
     does not overwrite the first one's report (`tatic demo` alone keeps tatic-out/demo)."""
-    name = "demo"
+    name = "demo" if robot == "sim" else f"demo-{robot}"
     if scenario is not None:
         name += "-" + Path(scenario).stem
     if seed is not None and seed != 0:  # seed 0 is the default run
@@ -101,33 +150,145 @@ def default_out(scenario: str | None, seed: int | None) -> str:
     return str(Path("tatic-out") / name)
 
 
+class _Robot:
+    """The robot side of a demo: `tatic sim` (the simulated Panda, lockstep), or franky-sim's
+    FR3 behind the libfranka protocol with `tatic driver franka` driving it (real time), the
+    world process playing the person (`tatic sim --franky-sim`)."""
+
+    def __init__(self, kind: str, out_dir: Path, ep: str, ep_rec: str, quiet: bool,
+                 say: Any) -> None:
+        self.kind = kind
+        self.out_dir = out_dir
+        self.ep, self.ep_rec = ep, ep_rec
+        self.quiet = quiet
+        self.say = say
+        self.procs: list[tuple[str, subprocess.Popen[str]]] = []
+        self.pumps: list[threading.Thread] = []
+        self.ready: dict[str, str] = {}
+        self.done = threading.Event()
+
+    def _start(self, name: str, args: list[str]) -> subprocess.Popen[str]:
+        proc = _spawn(args, self.out_dir / f"{name}.log")
+
+        def on_line(line: str) -> None:
+            if line.startswith("READY "):
+                self.ready[name] = line.split()[1]
+            elif line.startswith("sim: done"):
+                self.done.set()
+
+        self.pumps.append(_pump(proc, self.out_dir / f"{name}.log", not self.quiet, name,
+                                on_line))
+        self.procs.append((name, proc))
+        return proc
+
+    def start(self, scenario: str | None, seed: int | None, ignore_commands: bool) -> None:
+        extra = (["--scenario", scenario] if scenario else []) + \
+            (["--seed", str(seed)] if seed is not None else [])
+        if self.kind == "sim":
+            args = ["sim", "--connect", self.ep, "--connect", self.ep_rec,
+                    "--out", str(self.out_dir)] + extra
+            if ignore_commands:
+                args += ["--ignore-commands"]
+            self.say("tatic demo: daemon up; starting the simulated arm (lockstep) and the "
+                     "scenario")
+            self._start("sim", args)
+            return
+        # The world listens where the driver connects: Zenoh peers do not route for each
+        # other, and the person must see the driver's state.
+        ep_w = endpoint(free_port())
+        self.say("tatic demo: daemon up; starting franky-sim's FR3 and the scenario's person")
+        world = self._start("sim", ["sim", "--franky-sim", "--connect", self.ep, "--listen",
+                                    ep_w, "--out", str(self.out_dir)] + extra)
+        deadline = time.monotonic() + 120.0
+        while "sim" not in self.ready:
+            if world.poll() is not None or time.monotonic() > deadline:
+                raise TaticError(f"franky-sim did not come up (see {self.out_dir / 'sim.log'})")
+            time.sleep(0.05)
+        ip = self.ready["sim"]
+        cfg = self.out_dir / "driver.toml"
+        cfg.write_text(f"watchdog_ms = {FRANKY_WATCHDOG_MS}\n")
+        self.say(f"tatic demo: franky-sim serves the FR3 on {ip}; starting tatic driver franka")
+        self._start("driver", ["driver", "franka", "--robot-ip", ip, "--realtime", "ignore",
+                               "--config", str(cfg), "--connect", self.ep,
+                               "--connect", self.ep_rec, "--connect", ep_w])
+
+    def wait(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        sim = self.procs[0][1]
+        if self.kind == "sim":
+            try:
+                sim.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                raise TaticError(f"the sim did not finish within {timeout_s:.0f} s") from None
+            if sim.returncode != 0:
+                raise TaticError(f"the sim failed (code {sim.returncode}); see "
+                                 f"{self.out_dir / 'sim.log'}")
+            return
+        # The world serves the arm until stopped; the scenario is over at `sim: done`.
+        while not self.done.wait(0.2):
+            for name, p in self.procs:
+                if p.poll() is not None:
+                    raise TaticError(f"{'franky-sim' if name == 'sim' else 'the driver'} "
+                                     f"exited (code {p.returncode}) before the scenario was "
+                                     f"over; see {self.out_dir / (name + '.log')}")
+            if time.monotonic() > deadline:
+                raise TaticError(f"the scenario on franky-sim did not finish within "
+                                 f"{timeout_s:.0f} s")
+
+    def stop(self) -> None:
+        # The driver first (it brings the arm to rest on the still running franky-sim), then
+        # the world.
+        for name, p in reversed(self.procs):
+            code = _stop(p)
+            if name == "driver" and code not in (0, None) and self.kind == "franky-sim":
+                print(f"tatic demo: the driver exited with code {code} (see "
+                      f"{self.out_dir / 'driver.log'})", file=sys.stderr, flush=True)
+        for t in self.pumps:
+            t.join(timeout=2.0)
+
+
 def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
          ignore_commands: bool = False, engine: str = "rule", model: str | None = None,
-         sim_timeout_s: float = 400.0, video: bool = False) -> int:
+         sim_timeout_s: float = 400.0, video: bool = False, robot: str = "sim") -> int:
     t0 = time.monotonic()
     from tatic.extras import require
 
+    if robot not in ROBOTS:
+        raise TaticError(f"--robot must be one of {', '.join(ROBOTS)}")
     require("demo", "mujoco", "matplotlib")  # the sim process and the report
+    if robot == "franky-sim":
+        require("demo --robot franky-sim", "franky", "franky_sim")
+        if ignore_commands:
+            raise TaticError("--ignore-commands is a `tatic sim` control run; the driver "
+                             "always executes the daemon's commands")
+        if video:
+            raise TaticError("--video re-renders tatic sim's Panda scene; not with --robot "
+                             "franky-sim")
     if scenario is not None:
         _check_scenario(scenario)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("events.jsonl", "contact.jsonl", "summary.json", "status.json", "demo.mcap",
-                 "video.webp"):
+                 "video.webp", "sim.json", "sim_log.npz"):
         (out_dir / name).unlink(missing_ok=True)
     ep = endpoint(free_port())
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
-    say(f"tatic demo: daemon and sim on {ep} (loopback), report in {out_dir}/")
+    say(f"tatic demo: daemon and {'sim' if robot == 'sim' else 'franky-sim'} on {ep} "
+        f"(loopback), report in {out_dir}/")
     dargs = ["daemon", "--listen", ep, "--engine", engine] + (["--model", model] if model else [])
+    if robot == "franky-sim":
+        dcfg = out_dir / "daemon.toml"
+        dcfg.write_text(franky_sim_daemon_config(engine, model))
+        dargs += ["--config", str(dcfg)]
     daemon = _spawn(dargs, out_dir / "daemon.log")
     pumps = [_pump(daemon, out_dir / "daemon.log", not quiet, "daemon")]
     events: list[bytes] = []
     contacts: list[bytes] = []
-    # The demo's own peer also listens, and the sim connects to it as well as to the daemon:
-    # Zenoh peers do not route for each other, and the recording needs the sim's state.
+    # The demo's own peer also listens, and the robot side connects to it as well as to the
+    # daemon: Zenoh peers do not route for each other, and the recording needs the state.
     ep_rec = endpoint(free_port())
     z = open_session(listen=[ep_rec], connect=[ep])
-    sim = None
+    side = _Robot(robot, out_dir, ep, ep_rec, quiet, say)
     recorder = None
     try:
         prefix = "tatic/arm0"
@@ -136,7 +297,7 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
 
         recorder = Recorder(z, prefix, out_dir / "demo.mcap", status_period_s=0.0,
                             metadata={"engine": engine, "model": model or "",
-                                      "source": "tatic demo"})
+                                      "source": "tatic demo", "robot": robot})
         subs = [z.declare_subscriber(f"{prefix}/intent",
                                      lambda s: events.append(s.payload.to_bytes())),
                 z.declare_subscriber(f"{prefix}/contact",
@@ -149,24 +310,8 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
             if time.monotonic() > deadline:
                 raise TaticError("the daemon did not come up within 120 s")
             time.sleep(0.2)
-        args = ["sim", "--connect", ep, "--connect", ep_rec, "--out", str(out_dir)]
-        if scenario:
-            args += ["--scenario", scenario]
-        if seed is not None:
-            args += ["--seed", str(seed)]
-        if ignore_commands:
-            args += ["--ignore-commands"]
-        say("tatic demo: daemon up; starting the simulated arm (lockstep) and the scenario")
-        sim = _spawn(args, out_dir / "sim.log")
-        pumps.append(_pump(sim, out_dir / "sim.log", not quiet, "sim"))
-        try:
-            sim.wait(timeout=sim_timeout_s)
-        except subprocess.TimeoutExpired:
-            _stop(sim)
-            raise TaticError(f"the sim did not finish within {sim_timeout_s:.0f} s") from None
-        if sim.returncode != 0:
-            raise TaticError(f"the sim failed (code {sim.returncode}); see "
-                             f"{out_dir / 'sim.log'}")
+        side.start(scenario, seed, ignore_commands)
+        side.wait(sim_timeout_s)
         time.sleep(0.3)  # the last events in flight
         status: dict[str, Any] = {}
         status = recorder.poll_status(timeout=5.0) or {}
@@ -177,8 +322,7 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
         if recorder is not None:
             recorder.close()
         z.close()
-        if sim is not None:
-            _stop(sim)
+        side.stop()
         code = _stop(daemon)
         for p in pumps:
             p.join(timeout=2.0)
@@ -188,11 +332,20 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
         _video(out_dir, say)
     from tatic.daemon.report import build, detail_text
 
-    summary = build(out_dir, {"wall_s": round(time.monotonic() - t0, 1),
-                              "daemon_exit_code": code})
+    extra: dict[str, Any] = {"wall_s": round(time.monotonic() - t0, 1),
+                             "daemon_exit_code": code}
+    if robot == "franky-sim":
+        made_on = trained_on(status.get("model_id"), model)
+        extra["robot"] = {"run": "fr3", "arm": "franky-sim, driven by tatic driver franka",
+                          "engine_made_on": made_on, "same_robot": made_on == "fr3"}
+    summary = build(out_dir, extra)
     say(f"tatic demo: success_rate {summary['success_rate']:.2f} over "
         f"{len(summary['corrections'])} corrections (engine {summary['model_id']}); "
         f"{summary['wall_s']:.0f} s wall; open {out_dir / 'index.html'}")
+    rb = summary.get("robot") or {}
+    if rb and not rb.get("same_robot"):
+        say(f"tatic demo: robot FR3 (franky-sim), not the {rb['engine_made_on']} the engine "
+            f"was made on: commit accuracy {summary['commit_accuracy']:.2f} on the FR3")
     degraded = (summary.get("daemon") or {}).get("degraded") or []
     if degraded:
         say(f"tatic demo: the daemon ran DEGRADED: {'; '.join(degraded)}")

@@ -167,9 +167,13 @@ def build(out_dir: str | Path, extra: dict[str, Any] | None = None) -> dict[str,
     why = explain(sim, log, events, contacts, res)
     for r in res["corrections"]:
         r["explain"] = why.get(r["index"])
+    arm = sim.get("arm")
     summary: dict[str, Any] = {
         "schema": "tatic.demo-summary/1",
-        "data": "simulated (MuJoCo arm, simulated person); not a hardware result",
+        "data": "simulated (MuJoCo arm, simulated person); not a hardware result" if not arm
+        else (f"simulated ({arm}'s {str(sim.get('robot', '')).upper()} in MuJoCo behind the "
+              "libfranka protocol, driven by tatic driver franka; simulated person); not a "
+              "hardware result"),
         "scenario": sim["scenario"], "model_id": status.get("model_id"),
         "ignore_commands": sim["ignore_commands"],
         "success_rate": res["success_rate"], "commit_accuracy": res["commit_accuracy"],
@@ -262,6 +266,20 @@ def _lines(s: dict[str, Any]) -> list[str]:
             f"degraded: {'; '.join(d.get('degraded') or []) or 'none'}"]
 
 
+def robot_line(s: dict[str, Any]) -> str | None:
+    """The robot the run was on, when it is not the one the engine was made on."""
+    rb = s.get("robot")
+    if not rb:
+        return None
+    made = rb.get("engine_made_on")
+    run = str(rb.get("run")).upper()
+    same = ("the robot the intent engine was made on" if rb.get("same_robot") else
+            f"not the {made} the intent engine was made on (a model trained, the rule "
+            f"engine's thresholds fitted, on simulated {made} data)")
+    return (f"Robot: {run} ({rb.get('arm')}), {same}: accuracy on the {run}: commit "
+            f"{_rate(s['commit_accuracy'])}, success {_rate(s['success_rate'])}")
+
+
 def _headline(s: dict[str, Any]) -> str:
     rv = s.get("revisions") or {}
     return (f"success_rate = {s['success_rate']:.2f} (committed correctly and adapted), "
@@ -287,8 +305,10 @@ def _markdown(s: dict[str, Any]) -> str:
     lines = [f"# tatic demo: {s['scenario']}", "",
              f"*{s['data']}.* Intent engine: `{s['model_id']}`"
              + (" — **robot ignoring commands (control run)**" if s["ignore_commands"] else ""),
-             "", f"**{_headline(s)}**", "",
-             "| " + " | ".join(_COLS) + " |", "|" + "---|" * len(_COLS)]
+             "", f"**{_headline(s)}**", ""]
+    if robot_line(s):
+        lines += [f"**{robot_line(s)}**", ""]
+    lines += ["| " + " | ".join(_COLS) + " |", "|" + "---|" * len(_COLS)]
     lines += ["| " + " | ".join(c.replace("|", "/") for c in _row(r)) + " |"
               for r in s["corrections"]]
     lines += ["", "## Latency and load", ""] + [f"- {ln}" for ln in _lines(s)]
@@ -326,6 +346,7 @@ def _html(s: dict[str, Any], figs: bool, video: bool = False) -> str:
             f"<p><i>{e(s['data'])}.</i> Scenario <code>{e(str(s['scenario']))}</code>, intent "
             f"engine <code>{e(str(s['model_id']))}</code>{ctrl}.</p>"
             f"<p><b>{e(_headline(s))}</b></p>"
+            + (f"<p><b>{e(robot_line(s) or '')}</b></p>" if robot_line(s) else "") +
             f"<h2>Corrections</h2><table><tr>{head}</tr>{rows}</table>"
             f"<p>“read at the decision”: the daemon's top posteriors, its force estimate beside "
             f"the force the simulated person applied at that instant, the contact link and the "

@@ -67,6 +67,10 @@ def run_sim(args: argparse.Namespace) -> int:
         ov["seed"] = args.seed
     if args.check:
         return check_scenario(args.scenario, args.config, ov)
+    if args.franky_sim:
+        return run_franky_sim(args, ov)
+    if args.listen:
+        ov.setdefault("network", {})["listen"] = args.listen
     cfg = load_sim_config(args.config, ov)
     sc = load_scenario(args.scenario)
     proc = RobotProcess(cfg, sc, args.out, progress=not args.quiet)
@@ -83,12 +87,35 @@ def run_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_franky_sim(args: argparse.Namespace, ov: dict[str, Any]) -> int:
+    """`tatic sim --franky-sim`: franky-sim's FR3 (for `tatic driver franka`) and the person."""
+    from tatic.errors import TaticError
+    from tatic.sim.robot.franky_world import run_world
+    from tatic.sim.robot.scenario import load_scenario
+
+    if args.mode or args.ignore_commands:
+        raise TaticError("--franky-sim runs in real time and the driver executes every command: "
+                         "no --mode, no --ignore-commands")
+    cfg = load_sim_config(args.config, ov)
+    net = cfg.network
+    return run_world(load_scenario(args.scenario), tuple(net.connect),
+                     tuple(args.listen or ()), cfg.key_prefix, cfg.seed, args.out,
+                     progress=not args.quiet)
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("sim", help="the MuJoCo robot process (state out, commands in)")
     p.add_argument("--config", help="TOML over the shipped defaults (sim/robot/robot.toml)")
     p.add_argument("--scenario", help="scenario TOML (default: the shipped one)")
     p.add_argument("--mode", choices=("lockstep", "realtime"))
     p.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT")
+    p.add_argument("--listen", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help="also listen here (with --franky-sim: where the driver connects, so "
+                   "that the person sees the arm's state)")
+    p.add_argument("--franky-sim", action="store_true",
+                   help="the arm is franky-sim's FR3 behind the libfranka protocol, driven by "
+                   "`tatic driver franka` (prints READY <ip>); this process plays the "
+                   "scenario's person on it (pip install 'tatic[franka-sim]')")
     p.add_argument("--robot")
     p.add_argument("--seed", type=int, help="the seed the scenario's person draws from "
                    "(which person of the cast, and every draw of each push)")

@@ -15,7 +15,7 @@ The force acts at a point fixed on the touched link, entering its surface.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from tatic.features.canonical import CanonicalFrame
 from tatic.sim.config import HumanConfig
 from tatic.sim.config import load_config as load_generator_config
-from tatic.sim.human import link_primitives, surface_point
+from tatic.sim.human import Primitive, link_primitives, surface_point
 from tatic.sim.person import (
     Person,
     Push,
@@ -39,14 +39,47 @@ from tatic.sim.person import (
     rotate_random,
     unit,
 )
-from tatic.sim.robot.executor import Executor
 from tatic.sim.robot.scenario import Correction, Scenario
-from tatic.sim.robot_files import ARM_LINKS
+from tatic.sim.robot_files import ARM_LINKS, Segment
 from tatic.sim.scene import Scene
 
 Array = NDArray[np.float64]
 Z = np.array([0.0, 0.0, 1.0])
 FRAME_STRIDE = 20  # the canonical frame is tracked at the semantic rate, as in the dataset
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """What the person needs of an arm in a MuJoCo model: the bodies of links 1..7, their names
+    as the estimator's robot names them, the estimator's capsule per link (where a scenario
+    pins `s`) and the surfaces a hand can land on. `tatic sim` takes them from its Panda scene;
+    `tatic sim --franky-sim` from franky-sim's FR3 (tatic.sim.robot.franky_world)."""
+
+    link_body: NDArray[np.int64]
+    link_names: tuple[str, ...]
+    segments: dict[str, Segment]
+    prims: list[list[Primitive]]
+
+    @classmethod
+    def of_scene(cls, scene: Scene) -> ArmGeometry:
+        return cls(scene.link_body, ARM_LINKS, scene.files.segments, link_primitives(scene))
+
+
+class ArmView(Protocol):
+    """What the person sees of the robot's motion: the executor itself in `tatic sim`, the
+    protocol's state and commands as observed on a real-arm driver (franky-sim)."""
+
+    segment: int
+    sigma: float
+    hold: bool
+    arrivals: int
+    x_ref: Array
+    v_ref: Array
+    x_des: Array
+    first_path: dict[int, Array]
+    first_sigma: dict[int, Array]
+
+    def moving(self) -> bool: ...
 
 
 @dataclass
@@ -78,16 +111,16 @@ class Act:
 
 
 class ScenarioHuman:
-    def __init__(self, scene: Scene, scenario: Scenario, dt: float, seed: int = 0,
+    def __init__(self, scene: Scene | ArmGeometry, scenario: Scenario, dt: float, seed: int = 0,
                  human: HumanConfig | None = None) -> None:
-        self.scene = scene
+        self.arm = scene if isinstance(scene, ArmGeometry) else ArmGeometry.of_scene(scene)
         self.sc = scenario
         self.dt = dt
         self.seed = seed
         self.hcfg = human or load_generator_config().human
         # The ID cast: the persons the shipped model's training data was made by.
         self.cast = make_persons(self.hcfg)
-        self.prims = link_primitives(scene)
+        self.prims = self.arm.prims
         self.allowed = [k - 1 for k in self.hcfg.links]
         pin = scenario.scenario.person
         self.person = self.cast[pin % len(self.cast)] if pin >= 0 else self.cast[
@@ -115,7 +148,7 @@ class ScenarioHuman:
     def _rng(self, idx: int) -> np.random.Generator:
         return np.random.default_rng(np.random.SeedSequence([self.seed, 2, idx + 1]))
 
-    def _recover(self, t: float, d: mujoco.MjData, ex: Executor) -> None:
+    def _recover(self, t: float, d: mujoco.MjData, ex: ArmView) -> None:
         """The robot holds although this person never asked it to stop (a Stop misread):
         once it has stood still for 1 s they tap it to go on, as they would a stopped arm."""
         if not ex.hold:
@@ -133,7 +166,7 @@ class ScenarioHuman:
         self._held_since = None
 
     def _link_pose(self, d: mujoco.MjData, link: int) -> tuple[int, Array, Array]:
-        b = int(self.scene.link_body[link])
+        b = int(self.arm.link_body[link])
         return b, d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
 
     def _surface(self, link: int, rot: Array, f: Array, rng: np.random.Generator,
@@ -142,7 +175,7 @@ class ScenarioHuman:
         capsule at s when the scenario pins s, else on the link's own geometry, as in the
         dataset."""
         if s >= 0:
-            seg = self.scene.files.segments[ARM_LINKS[link]]
+            seg = self.arm.segments[self.arm.link_names[link]]
             axis = unit(seg.b - seg.a)
             fl = rot.T @ f
             perp = fl - (fl @ axis) * axis
@@ -154,7 +187,7 @@ class ScenarioHuman:
         i = int(rng.choice(len(prims), p=w / w.sum()))
         return surface_point(prims[i], rot.T @ f, self.hcfg.surface_spread_deg, rng)
 
-    def _start(self, idx: int, c: Correction, t: float, d: mujoco.MjData, ex: Executor) -> Act:
+    def _start(self, idx: int, c: Correction, t: float, d: mujoco.MjData, ex: ArmView) -> Act:
         rng = self._rng(idx)
         person = self.cast[c.person % len(self.cast)] if c.person >= 0 else self.person
         h = self.hcfg
@@ -189,7 +222,7 @@ class ScenarioHuman:
                   tap_delay=float(rng.uniform(*h.hold.taps_after)))
         act.log = {"index": idx, "operator": c.operator, "t_on": t, "segment": ex.segment,
                    "arrivals": ex.arrivals, "sigma_on": ex.sigma, "link": link,
-                   "link_name": ARM_LINKS[link], "person": person.pid, "near_hw": near,
+                   "link_name": self.arm.link_names[link], "person": person.pid, "near_hw": near,
                    "direction": d_int.tolist(), "applied_direction": hand.tolist(),
                    "peak_force": timing.magnitude, "rise_s": timing.rise,
                    "planned_s": timing.n * self.dt,
@@ -214,7 +247,7 @@ class ScenarioHuman:
         links = [c.link - 1] if c.link > 0 else self.allowed
         return any(self._near_link(d, j) for j in links)
 
-    def _moved(self, ex: Executor) -> float:
+    def _moved(self, ex: ArmView) -> float:
         first = ex.first_path.get(ex.segment)
         if first is None:
             return 0.0
@@ -222,7 +255,7 @@ class ScenarioHuman:
         nom = np.array([np.interp(ex.sigma, sig, first[:, i]) for i in range(3)])
         return float(np.linalg.norm(ex.x_des - nom))
 
-    def _push_force(self, a: Act, ex: Executor) -> Array | None:
+    def _push_force(self, a: Act, ex: ArmView) -> Array | None:
         push = a.push
         assert push is not None
         c = a.corr
@@ -256,7 +289,7 @@ class ScenarioHuman:
         a.attempts += 1
         a.taps += [[t + s0 * self.dt, t + s1 * self.dt] for s0, s1 in g.spans]
 
-    def step(self, t: float, d: mujoco.MjData, ex: Executor,
+    def step(self, t: float, d: mujoco.MjData, ex: ArmView,
              hand_speed: float) -> tuple[int, Array, Array] | None:
         """The force this tick: (body, world point, world force) or None."""
         if self._tick % FRAME_STRIDE == 0:
