@@ -199,10 +199,12 @@ class _Robot:
         self.say("tatic demo: daemon up; starting franky-sim's FR3 and the scenario's person")
         world = self._start("sim", ["sim", "--franky-sim", "--connect", self.ep, "--listen",
                                     ep_w, "--out", str(self.out_dir)] + extra)
-        deadline = time.monotonic() + 120.0
+        # MuJoCo, Pinocchio and franky-sim load slowly on a busy machine.
+        deadline = time.monotonic() + 300.0
         while "sim" not in self.ready:
             if world.poll() is not None or time.monotonic() > deadline:
-                raise TaticError(f"franky-sim did not come up (see {self.out_dir / 'sim.log'})")
+                raise TaticError("franky-sim did not come up within 300 s (see "
+                                 f"{self.out_dir / 'sim.log'})")
             time.sleep(0.05)
         ip = self.ready["sim"]
         cfg = self.out_dir / "driver.toml"

@@ -107,7 +107,7 @@ class FrankaConfig:
     watchdog_ms: float = 150.0  # + stop_ramp_s (50 ms): at a standstill within 200 ms
     max_catchup_ms: float = 50.0  # robot time the executor may advance per wake-up
     period_ms: float = 2.0  # the executor thread wakes this often (it catches up tick by tick)
-    stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0)  # N m/rad
+    stiffness: tuple[float, ...] = (300.0, 300.0, 300.0, 300.0, 125.0, 75.0, 25.0)  # N m/rad
     max_delta_tau: float = 1.0  # N m per 1 ms cycle: franky's torque-rate limit
     rest: tuple[float, ...] = tuple(float(v) for v in FR3_READY_Q)
     network: DriverNetConfig = field(default_factory=DriverNetConfig)
