@@ -155,8 +155,8 @@ def test_an_abstained_decision_keeps_nominal_behaviour():
     import tatic_core as tc
     from tatic import models
     from tatic.daemon.config import load_config
-    from tatic.intent.rules import Output
     from tatic.daemon.service import Daemon
+    from tatic.intent.rules import Output
     from tatic.planner import Task
 
     d = Daemon(load_config(None, {"service": {"engine": "rule"}}))

@@ -126,7 +126,7 @@ def franky_sim_daemon_config(engine: str, model: str | None = None) -> str:
 def trained_on(model_id: str | None, model: str | None) -> str:
     """The robot the engine that ran was made on: the model card's `robot` (cards written before
     they named it: the simulated Panda); the rule engine's thresholds were fitted on benchmark
-    v3's estimated features, the simulated Panda's (tatic.daemon.rulefit)."""
+    v3's estimated features, the simulated Panda's (tatic.training.rulefit)."""
     if not model_id or model_id.startswith("rule"):
         return "panda"
     from tatic.intent.api import paths
