@@ -111,6 +111,8 @@ def test_audit_end_to_end_writes_tables_and_the_card(tiny: tuple[Path, Path],
     text = card.read_text()
     assert "prose stays" in text and "after" in text and "STALE-TABLE" not in text
     assert "kinematic-only macro-F1" in text and "Simulated data" in text
+    head = (tmp_path / "a" / "audit.md").read_text().split("\n\n")[0]
+    assert "; ground-truth features;" in head and res["features"] == "truth"
     assert main(["dataset", "audit", str(data), "--ood", str(ood), str(ood)]) == 2
     # v3's probes: context alone, a depth-3 tree, the refitted rule engine, the early window.
     pr = res["probes"]
@@ -136,3 +138,61 @@ def test_rules_export_loads_as_daemon_config_and_scaling_row(tiny: tuple[Path, P
     sc = json.loads((out / "scaling.json").read_text())
     assert sc["test_episodes"] == 10 and sc["rows"][0]["episodes"] == 25
     assert 0.0 <= sc["rows"][0]["f1"] <= 1.0
+
+
+def test_a_missed_push_is_an_error_for_every_learner() -> None:
+    from sklearn.tree import DecisionTreeClassifier
+
+    rng = np.random.default_rng(0)
+    y = np.repeat(np.arange(5), 20)
+    x = (y[:, None] + 0.1 * rng.standard_normal((100, 3))).astype(float)
+    g = np.arange(100) // 4
+    ok = np.ones(100, bool)
+    ok[::10] = False  # every tenth push missed by the detector
+    x[~ok] = np.nan
+    pred = audit._cv_predict(x, y, g, 3, 0, DecisionTreeClassifier(random_state=0), ok=ok)
+    assert (pred[~ok] == -1).all() and (pred[ok] == y[ok]).all()
+    f1, per = audit._macro_f1(y, pred)
+    assert f1 == pytest.approx(2 * 18 / (2 * 18 + 2))  # 2 of 20 per class missed, no FP
+    assert audit.rule_predict([{"operator": "slow", "missed": True}], {}).tolist() == [-1]
+
+
+# Estimated vs. true peak force: the estimator's constrained fit on the isolated link, read at
+# the 50 Hz step of the largest estimate. On benchmark v3 (dev data, 500 episodes) about 3 in 4
+# detected pushes are within 25 % of the true peak; a wrong link (a shorter or longer lever
+# arm) is what puts the others far off.
+PEAK_TOL = 0.25
+
+
+def test_estimated_features_follow_the_truth_and_the_report_says_so(
+        tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    import h5py
+
+    data, _ = tiny
+    rows = audit.load_split(data, features="estimated")
+    man = json.loads((data / "manifest.json").read_text())
+    assert [r["name"] for r in rows] == [e["name"] for e in man["episodes"]]
+    found = [r for r in rows if not r["missed"]]
+    assert len(found) >= 0.8 * len(rows)
+    link_ok, peak_ok = 0, 0
+    for r in found:
+        with h5py.File(data / f"episodes/{r['name']}.h5", "r") as f:
+            tr = f["truth"].attrs
+            link_ok += r["link"] == int(tr["link"])
+            peak_ok += abs(r["peak_force"] / float(tr["peak_force"]) - 1.0) <= PEAK_TOL
+        assert r["duration"] > 0.0 and r["early"]["duration"] <= audit.EARLY_S + 1e-9
+    # The detected episode, not the truth's: the detector fires some steps after the onset.
+    lag = np.median([r["onset_lag_s"] for r in found])
+    assert 0.0 < lag <= 0.3, lag
+    assert link_ok >= 0.7 * len(found), (link_ok, len(found))
+    assert peak_ok >= 0.6 * len(found), (peak_ok, len(found))
+    out = tmp_path / "e"
+    assert main(["dataset", "audit", str(data), "--features", "estimated", "--out", str(out),
+                 "--folds", "2"]) == 0
+    res = json.loads((out / "audit.json").read_text())[0]
+    assert res["features"] == "estimated" and res["detection"]["pushes"] == len(rows)
+    assert res["detection"]["missed"] == len(rows) - len(found)
+    head = (out / "audit.md").read_text().split("\n\n")[0]
+    assert "estimated features (tatic_core estimator, shipped config)" in head
+    assert "ground-truth" not in head
+    assert "kinematic-only macro-F1" in (out / "audit.md").read_text()

@@ -194,13 +194,12 @@ class Pipeline:
         return st
 
     # ------------------------------------------------------------------ batch
-    def run(self, t: Array, Q: Array, QD: Array, TAU: Array, V_REF: Array, ctx: TaskContext
-            ) -> Run:
-        """A whole recording (N, n), from a reset pipeline: the same outputs as `reset`, then
-        pushing its samples one by one and stepping `semantic` on every Block (features to
-        float rounding: the batch frame and blocks are vectorised). A trailing partial
-        window is not used (as in streaming, where it never completes)."""
-        self.reset()
+    def inputs(self, t: Array, Q: Array, QD: Array, TAU: Array, V_REF: Array
+               ) -> list[SemanticInput]:
+        """The estimator over a whole recording (N, n), from a fresh stream: one SemanticInput
+        per complete semantic window (what `run` computes its features from; a trailing
+        partial window is not used). What the robot measures, before any feature."""
+        self.restart_stream()
         S = self.stride
         nb = Q.shape[0] // S
         out = self.est.process(Q[:nb * S], QD[:nb * S], TAU[:nb * S], T=t[:nb * S])
@@ -210,6 +209,17 @@ class Pipeline:
             last = (k + 1) * S - 1
             inputs.append(self.windows.input(float(t[last]), Q[last], V_REF[last], c_any,
                                              c_last, est))
+        return inputs
+
+    def run(self, t: Array, Q: Array, QD: Array, TAU: Array, V_REF: Array, ctx: TaskContext
+            ) -> Run:
+        """A whole recording (N, n), from a reset pipeline: the same outputs as `reset`, then
+        pushing its samples one by one and stepping `semantic` on every Block (features to
+        float rounding: the batch frame and blocks are vectorised). A trailing partial
+        window is not used (as in streaming, where it never completes)."""
+        self.reset()
+        inputs = self.inputs(t, Q, QD, TAU, V_REF)
+        nb = len(inputs)
         ef = features_from_inputs(self.spec, inputs, ctx)
         run = Run(inputs, ef.x_all, ef.E, ef.q)
         if self.engine is None:

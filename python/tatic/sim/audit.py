@@ -7,8 +7,12 @@ alignment, context, localization) add, does the canonical frame (Eq. 11-14) matt
 distribution, and can a trivial rule name the Switch target? A benchmark that a threshold on
 one cue solves says nothing about a method; this command is how the simulator is kept honest.
 
-Features are episode summaries of the truth arrays (docs/benchmark-card.md lists them). The
-learner is scikit-learn's HistGradientBoostingClassifier (an optional extra, imported lazily).
+Features are episode summaries of the truth arrays (docs/benchmark-card.md lists them), or with
+`features="estimated"` the same summaries of what the robot measures, through the runtime's
+estimator (`tatic.pipeline`, the shipped estimator config): the detected contact episode that
+overlaps the true push, its estimated force and point, the link posterior's argmax. Labels
+always come from the truth. The learner is scikit-learn's HistGradientBoostingClassifier (an
+optional extra, imported lazily).
 """
 
 from __future__ import annotations
@@ -28,6 +32,9 @@ from tatic.taxonomy import OPERATORS
 Array = NDArray[np.float64]
 BLOCKS = ("kin", "ws", "alg", "ctx", "loc")
 EARLY_S = 0.3  # the early-decision window of the Slow / Stop target
+FEATURES = ("truth", "estimated")
+FEATURE_LABEL = {"truth": "ground-truth features",
+                 "estimated": "estimated features (tatic_core estimator, shipped config)"}
 # Context alone, with no push at all: where and when the arm is touched and the task state.
 CONTEXT_ONLY = ("d_hw", "q", "u", "n_adm", "phase_onset", "v_onset") + tuple(
     f"link{j}" for j in range(7)) + ("s",)
@@ -67,18 +74,7 @@ def episode_features(path: Path) -> dict[str, Any]:
         on, off = int(tr.attrs["onset"]), int(tr.attrs["offset"])
         idx = f["canonical/index"][:]
         pl = dict(f["planner"].attrs)
-        meta = {
-            "name": str(f.attrs["name"]), "trajectory": int(f.attrs["trajectory"]),
-            "u": float(pl.get("ambiguity", 0.0)),
-            "n_adm": float(sum(int(a) for a in pl.get("admissible", [1, 1]))),
-            "context_near": int(tr.attrs.get("context_near", -1)),
-            "context_late": int(tr.attrs.get("context_late", -1)),
-            "operator": str(tr.attrs["operator"]), "target": int(tr.attrs["target"]),
-            "link": int(tr.attrs["link"]), "s": float(tr.attrs["s"]),
-            "person": int(tr.attrs["person"]),
-            "preferred": int(pl.get("preferred", pl.get("committed", 0))),
-            "capsule_gap": float(tr.attrs.get("capsule_gap", float("nan"))),
-        }
+        meta = _meta(f, pl)
         dt = float(f.attrs["dt"])
         arrays = {"force": tr["force"][on:off].astype(float),
                   "point": tr["point"][on:off].astype(float),
@@ -97,6 +93,130 @@ def episode_features(path: Path) -> dict[str, Any]:
         row["early"] = features_from_arrays(dict(meta), **{a: v[:k] for a, v in arrays.items()},
                                             **common)
         return row
+
+
+class _Estimator:
+    """The runtime's estimator, built once per process: the shipped estimator config on the
+    robot it names, in the pipeline (no engine)."""
+
+    _pipe: Any = None
+
+    @classmethod
+    def pipeline(cls) -> Any:
+        if cls._pipe is None:
+            from tatic.estimation.config import load_estimator_config_robot
+            from tatic.features.estimated import load_robot
+            from tatic.features.spec import FeatureSpec
+            from tatic.pipeline import Pipeline
+
+            robot_name, cfg = load_estimator_config_robot(None)
+            cls._pipe = Pipeline.from_config(load_robot(robot_name or "panda"), cfg,
+                                             FeatureSpec())
+        return cls._pipe
+
+
+def estimator_info() -> dict[str, Any]:
+    from tatic.estimation.config import ESTIMATOR_CONFIG, load_estimator_config_robot
+    from tatic.features.estimated import config_fingerprint
+
+    robot_name, cfg = load_estimator_config_robot(None)
+    return {"config": str(ESTIMATOR_CONFIG.name), "fingerprint": config_fingerprint(cfg),
+            "robot": robot_name or "panda"}
+
+
+def estimated_features(path: Path) -> dict[str, Any]:
+    """The cues of `episode_features`, from the estimator's output (50 Hz semantic steps):
+    the detected contact episode overlapping the true push (the detector's onset and last
+    flagged step, not the truth's), its estimated force and point, and the link posterior's
+    argmax at the episode's last estimate (s of that estimate) for the loc block. The context
+    (reference velocity, measured TCP, canonical frames, goals, O_hw, planner q and phase at
+    the detected onset) is the same as the truth path's. A push the detector misses, or never
+    localizes, is a row with `missed` set and no cues: an error for every learner."""
+    from tatic.features.segment import segments
+    from tatic.intent.data import WARMUP_STEPS  # detections while the filters settle: ignored
+    from tatic.pipeline import read_recording
+
+    pipe = _Estimator.pipeline()
+    rec = read_recording(path)
+    inputs = pipe.inputs(rec.t, rec.q, rec.qd, rec.tau, rec.v_ref)
+    S = pipe.stride
+    with h5py.File(path, "r") as f:
+        tr = f["truth"]
+        on, off = int(tr.attrs["onset"]), int(tr.attrs["offset"])
+        pl = dict(f["planner"].attrs)
+        meta = _meta(f, pl)
+        dt = float(f.attrs["dt"]) * S
+        frames_s = f["canonical/E"][:]
+        idx = f["canonical/index"][:]
+        cs = int(idx[1]) if idx.shape[0] > 1 else 20
+        sigma = f["reference/sigma"][:]
+        q_pl = f["planner/q"][:] if "planner/q" in f else None
+        goals, o_hw = f["layout/goals"][:], f["layout/hw_centre"][:]
+        r_hw = float(f["layout"].attrs["hw_radius"])
+        true_peak = float(np.linalg.norm(tr["force"][on:off].astype(float), axis=1).max())
+    meta.update({"true_link": meta["link"], "true_s": meta["s"], "true_peak": true_peak})
+    contact = np.array([i.contact for i in inputs], dtype=bool)
+    # The detected episode that overlaps the true push: steps [a, b) with the window of step
+    # a ending before the push is released and b after the window the push starts in.
+    first, last = on // S, (off - 1) // S
+    hit = None
+    for a, b in segments(contact, pipe.spec.release_steps):
+        if a >= WARMUP_STEPS and a <= last and b > first:
+            hit = (a, b)
+            break
+    if hit is None:
+        return {**meta, "missed": True, "miss": "undetected",
+                "early": {**meta, "missed": True, "miss": "undetected"}}
+    a, b = hit
+    e = a + 1 + int(np.flatnonzero(contact[a:b])[-1])  # the detector's last flagged step + 1
+    steps = range(a, e)
+    force = np.array([inputs[k].force for k in steps], float)
+    if not (np.linalg.norm(force, axis=1) > 0).any():
+        return {**meta, "missed": True, "miss": "unlocalized",
+                "early": {**meta, "missed": True, "miss": "unlocalized"}}
+    arrays = {"force": force,
+              "point": np.array([inputs[k].point for k in steps], float),
+              "v_ref": np.array([inputs[k].v_ref for k in steps], float),
+              "ee": np.array([inputs[k].p_ee for k in steps], float),
+              "active": contact[a:e].astype(np.uint8)}
+    s_last = (np.arange(a, e) + 1) * S - 1  # each step's last sample
+    on_s = int(s_last[0])
+    common = dict(dt=dt, sigma_on=float(sigma[on_s]),
+                  frames=frames_s[np.minimum(s_last // cs, frames_s.shape[0] - 1)], stride=1,
+                  onset=0, goals=goals, o_hw=o_hw, r_hw=r_hw,
+                  q=int(q_pl[on_s]) if q_pl is not None else int(pl["query"]))
+    det = {"onset_lag_s": (a - first) * dt, "detected_duration_s": (e - a) * dt}
+
+    def row_of(n: int) -> dict[str, Any]:
+        lk = [k for k in range(a, a + n) if inputs[k].link_posterior is not None]
+        m = dict(meta, missed=False, **det)
+        if lk:
+            est = inputs[lk[-1]]
+            m["link"] = int(np.argmax(np.asarray(est.link_posterior)))
+            m["s"] = float(est.s)
+        else:  # not yet localized within the first n steps: no link
+            m["link"], m["s"] = -1, 0.0
+        return features_from_arrays(m, **{k: v[:n] for k, v in arrays.items()}, **common)
+
+    row = row_of(e - a)
+    row["early"] = row_of(min(e - a, max(2, round(EARLY_S / dt))))
+    return row
+
+
+def _meta(f: h5py.File, pl: dict[str, Any]) -> dict[str, Any]:
+    tr = f["truth"]
+    return {
+        "name": str(f.attrs["name"]), "trajectory": int(f.attrs["trajectory"]),
+        "u": float(pl.get("ambiguity", 0.0)),
+        "n_adm": float(sum(int(a) for a in pl.get("admissible", [1, 1]))),
+        "context_near": int(tr.attrs.get("context_near", -1)),
+        "context_late": int(tr.attrs.get("context_late", -1)),
+        "operator": str(tr.attrs["operator"]), "target": int(tr.attrs["target"]),
+        "link": int(tr.attrs["link"]), "s": float(tr.attrs["s"]),
+        "person": int(tr.attrs["person"]),
+        "preferred": int(pl.get("preferred", pl.get("committed", 0))),
+        "capsule_gap": float(tr.attrs.get("capsule_gap", float("nan"))),
+    }
 
 
 def features_from_arrays(meta: dict[str, Any], *, force: Array, point: Array, dt: float,
@@ -153,7 +273,11 @@ def config_hash(data: Path) -> str:
     return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def load_split(data: Path, limit: int | None = None, workers: int = 1) -> list[dict[str, Any]]:
+def load_split(data: Path, limit: int | None = None, workers: int = 1,
+               features: str = "truth") -> list[dict[str, Any]]:
+    if features not in FEATURES:
+        raise TaticError(f"audit features must be one of {', '.join(FEATURES)}, not {features!r}")
+    fn = episode_features if features == "truth" else estimated_features
     man = _manifest(data)
     paths = []
     for ep in man["episodes"][:limit]:
@@ -167,16 +291,16 @@ def load_split(data: Path, limit: int | None = None, workers: int = 1) -> list[d
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers) as pool:
-            return list(pool.map(episode_features, paths, chunksize=32))
-    return [episode_features(p) for p in paths]
+            return list(pool.map(fn, paths, chunksize=32))
+    return [fn(p) for p in paths]
 
 
 def scaling(train: Path, test: Path, sizes: tuple[int, ...] = (500, 1000, 2000, 4000, 8000),
-            seed: int = 0, workers: int = 1) -> dict[str, Any]:
+            seed: int = 0, workers: int = 1, features: str = "truth") -> dict[str, Any]:
     """The full-feature learner trained on the first N episodes of a training split, scored
     on one fixed test split (a fresh seed): is the ceiling the data's, or the sample size's?"""
-    rows = load_split(Path(train), max(sizes), workers)
-    test_rows = load_split(Path(test), None, workers)
+    rows = load_split(Path(train), max(sizes), workers, features)
+    test_rows = load_split(Path(test), None, workers, features)
     cols = block_columns(("kin", "ws", "alg", "ctx", "loc"), "canonical")
     yt = np.array([OPERATORS.index(r["operator"]) for r in test_rows])
     xt = _matrix(test_rows, cols)
@@ -185,15 +309,33 @@ def scaling(train: Path, test: Path, sizes: tuple[int, ...] = (500, 1000, 2000, 
     for n in fit:
         sub = rows[:n]
         y = np.array([OPERATORS.index(r["operator"]) for r in sub])
-        model = _limited(lambda x, y: _learner(seed).fit(x, y), _matrix(sub, cols), y)
-        f1, per = _macro_f1(yt, model.predict(xt))
+        ok = _detected(sub)
+        model = _limited(lambda x, y: _learner(seed).fit(x, y), _matrix(sub, cols)[ok], y[ok])
+        f1, per = _macro_f1(yt, _predict(model, xt, _detected(test_rows)))
         out.append({"episodes": n, "f1": f1, "per_class": per})
     return {"train": str(train), "test": str(test), "test_episodes": len(test_rows),
-            "rows": out}
+            "features": features, "rows": out}
 
 
 def _matrix(rows: list[dict[str, Any]], cols: tuple[str, ...]) -> Array:
-    return np.array([[r[c] for c in cols] for r in rows], float)
+    """Rows x cues; a missed push (estimated features) is a row of NaN, never fitted."""
+    nan = [float("nan")] * len(cols)
+    return np.array([nan if r.get("missed") else [r[c] for c in cols] for r in rows], float)
+
+
+def _detected(rows: list[dict[str, Any]]) -> NDArray[np.bool_]:
+    """Which rows have cues: all with ground-truth features; with estimated ones, the pushes
+    the detector found (and the estimator localized)."""
+    return np.array([not r.get("missed", False) for r in rows], dtype=bool)
+
+
+def _predict(model: Any, x: Array, ok: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """A model's classes for the rows with cues; -1 (no class: an error for the true class,
+    a false positive of none) for a missed push."""
+    p = np.full(x.shape[0], -1, np.int64)
+    if ok.any():
+        p[ok] = model.predict(x[ok])
+    return p
 
 
 def block_columns(blocks: tuple[str, ...], frame: str) -> tuple[str, ...]:
@@ -235,16 +377,20 @@ def _macro_f1(y: NDArray[np.int64], p: NDArray[np.int64]) -> tuple[float, list[f
 
 
 def _cv_predict(x: Array, y: NDArray[np.int64], groups: NDArray[np.int64], folds: int,
-                seed: int, learner: Any = None) -> NDArray[np.int64]:
+                seed: int, learner: Any = None, ok: NDArray[np.bool_] | None = None
+                ) -> NDArray[np.int64]:
+    """Trajectory-grouped CV predictions; rows outside `ok` (missed pushes) are never fitted
+    and predicted -1. The folds do not depend on `ok`."""
     from sklearn.base import clone
 
+    ok = np.ones(y.size, bool) if ok is None else ok
     uniq = np.unique(groups)
     perm = np.random.default_rng(seed).permutation(uniq)
     fold_of = {int(g): i % folds for i, g in enumerate(perm)}
     fid = np.array([fold_of[int(g)] for g in groups])
-    pred = np.empty_like(y)
+    pred = np.full_like(y, -1)
     for k in range(folds):
-        tr, te = fid != k, fid == k
+        tr, te = (fid != k) & ok, (fid == k) & ok
         if not te.any():
             continue
         est = _learner(seed) if learner is None else clone(learner)
@@ -261,19 +407,20 @@ def ablation(rows: list[dict[str, Any]], ood: list[dict[str, Any]] | None, folds
     y = np.array([OPERATORS.index(r["operator"]) for r in rows])
     g = np.array([r["trajectory"] for r in rows])
     yo = np.array([OPERATORS.index(r["operator"]) for r in ood]) if ood else None
+    ok = _detected(rows)
     out = []
     for frame in ("canonical", "world"):
         for blocks in ABLATION:
             cols = block_columns(blocks, frame)
             x = _matrix(rows, cols)
-            pred = _cv_predict(x, y, g, folds, seed)
+            pred = _cv_predict(x, y, g, folds, seed, ok=ok)
             f1, per = _macro_f1(y, pred)
             res: dict[str, Any] = {"frame": frame, "blocks": "+".join(blocks), "id_cv_f1": f1,
                                    "id_per_class": per,
                                    "id_confusion": _confusion(y, pred)}
             if ood:
-                model = _learner(seed).fit(x, y)
-                po = model.predict(_matrix(ood, cols))
+                model = _learner(seed).fit(x[ok], y[ok])
+                po = _predict(model, _matrix(ood, cols), _detected(ood))
                 res["ood_f1"], res["ood_per_class"] = _macro_f1(yo, po)  # type: ignore[arg-type]
             out.append(res)
     return out
@@ -283,7 +430,7 @@ def _cv_f1(rows: list[dict[str, Any]], cols: tuple[str, ...], folds: int, seed: 
            learner: Any = None) -> tuple[float, list[float]]:
     y = np.array([OPERATORS.index(r["operator"]) for r in rows])
     g = np.array([r["trajectory"] for r in rows])
-    pred = _cv_predict(_matrix(rows, cols), y, g, folds, seed, learner)
+    pred = _cv_predict(_matrix(rows, cols), y, g, folds, seed, learner, _detected(rows))
     return _macro_f1(y, pred)
 
 
@@ -303,6 +450,9 @@ def rule_predict(rows: list[dict[str, Any]], th: dict[str, float]) -> NDArray[np
     is Switch; else escaping O_hw nearby is Yield; else Guide."""
     out = np.empty(len(rows), np.int64)
     for i, r in enumerate(rows):
+        if r.get("missed"):
+            out[i] = -1  # a push the detector missed: no decision
+            continue
         if -r["f_loc_x"] >= th["oppose_cos"]:
             op = "stop" if r["peak_force"] >= th["stop_force"] else "slow"
         elif (r["q"] > 0.5 and max(r["a0"], r["a1"]) >= th["goal_cos"]
@@ -318,7 +468,9 @@ def rule_predict(rows: list[dict[str, Any]], th: dict[str, float]) -> NDArray[np
 
 def fit_rules(rows: list[dict[str, Any]]) -> dict[str, float]:
     """The rule engine's thresholds fitted on labelled episodes: coordinate ascent on macro-F1
-    over RULE_GRID, from the shipped defaults (three sweeps)."""
+    over RULE_GRID, from the shipped defaults (three sweeps). Missed pushes (estimated
+    features) are errors whatever the thresholds: they are left out of the fit."""
+    rows = [r for r in rows if not r.get("missed")]
     y = np.array([OPERATORS.index(r["operator"]) for r in rows])
     th = {"oppose_cos": 0.6, "stop_force": 22.0, "near_hw": 0.22, "escape_cos": 0.3,
           "goal_cos": 0.6, "goal_gap": 0.3}
@@ -371,11 +523,14 @@ def probes(rows: list[dict[str, Any]], persons: list[dict[str, Any]] | None, fol
     if persons:
         y = np.array([OPERATORS.index(r["operator"]) for r in rows])
         yp = np.array([OPERATORS.index(r["operator"]) for r in persons])
-        model = _learner(seed).fit(_matrix(rows, full), y)
+        ok = _detected(rows)
+        model = _learner(seed).fit(_matrix(rows, full)[ok], y[ok])
         out["persons_f1"], out["persons_per_class"] = _macro_f1(
-            yp, model.predict(_matrix(persons, full)))
+            yp, _predict(model, _matrix(persons, full), _detected(persons)))
     # World-frame directions between two lateral classes (ID layouts keep their orientation,
     # so a world cue that separates them would be a shortcut the canonical frame hides).
+    # Cue statistics from here on: the rows with cues.
+    rows = [r for r in rows if not r.get("missed")]
     ops = np.array([r["operator"] for r in rows])
     worst = ("", "", 0.5)
     lat = [o for o in OPERATORS if o in LATERAL]
@@ -406,7 +561,8 @@ def _confusion(y: NDArray[np.int64], p: NDArray[np.int64]) -> list[list[int]]:
     n = len(OPERATORS)
     m = np.zeros((n, n), int)
     for a, b in zip(y, p, strict=True):
-        m[a, b] += 1
+        if b >= 0:  # a missed push (-1) has no predicted column: the header counts them
+            m[a, b] += 1
     return m.tolist()
 
 
@@ -461,7 +617,8 @@ def switch_rules(rows: list[dict[str, Any]]) -> dict[str, float]:
 
 
 def targets(res: dict[str, Any]) -> list[dict[str, Any]]:
-    """Benchmark v3's targets (issue: benchmark v3, section 4), on ground-truth features."""
+    """Benchmark v3's targets (issue: benchmark v3, section 4), set for ground-truth features;
+    the same rows on estimated ones, so that the two audits can be put side by side."""
     ab = {(r["frame"], r["blocks"]): r for r in res["ablation"]}
     kin_r = ab[("canonical", "kin")]
     kin = kin_r["id_cv_f1"]
@@ -527,30 +684,69 @@ def _limited(fn: Any, *args: Any) -> Any:
         return fn(*args)
 
 
+def detection(rows: list[dict[str, Any]], tol: float = 0.25) -> dict[str, Any]:
+    """How the estimated rows compare with the truth: pushes missed (never detected, or
+    detected and never localized), and of the others the link agreement, the peak force
+    within `tol` of the true peak, and the detected onset's lag."""
+    ok = [r for r in rows if not r.get("missed")]
+    n = len(rows)
+    out: dict[str, Any] = {
+        "pushes": n, "missed": n - len(ok), "miss_rate": (n - len(ok)) / max(n, 1),
+        "undetected": sum(r.get("miss") == "undetected" for r in rows),
+        "unlocalized": sum(r.get("miss") == "unlocalized" for r in rows),
+        "missed_per_class": {op: sum(r.get("missed", False) and r["operator"] == op
+                                     for r in rows) for op in OPERATORS},
+        "peak_tolerance": tol}
+    if ok:
+        ratio = np.array([r["peak_force"] / max(r["true_peak"], 1e-9) for r in ok])
+        lag = np.array([r["onset_lag_s"] for r in ok])
+        out.update({
+            "link_agreement": float(np.mean([r["link"] == r["true_link"] for r in ok])),
+            "peak_within_tol": float(np.mean(np.abs(ratio - 1.0) <= tol)),
+            "peak_ratio_median": float(np.median(ratio)),
+            "onset_lag_s_median": float(np.median(lag)),
+            "onset_lag_s_p95": float(np.percentile(lag, 95))})
+    return out
+
+
 def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0,
-          persons: Path | None = None) -> dict[str, Any]:
-    rows = load_split(Path(data))
-    orows = load_split(Path(ood)) if ood else None
-    prows = load_split(Path(persons)) if persons else None
+          persons: Path | None = None, features: str = "truth", workers: int = 1
+          ) -> dict[str, Any]:
+    """The audit of one ID split (and its OOD / persons splits), on ground-truth or estimated
+    features. With estimated features, a push the detector missed is an error for every
+    learner; the cue statistics (per-class cues, pairwise AUCs, Switch rules) are over the
+    detected pushes."""
+    rows = load_split(Path(data), None, workers, features)
+    orows = load_split(Path(ood), None, workers, features) if ood else None
+    prows = load_split(Path(persons), None, workers, features) if persons else None
     _learner(seed)  # fail early, with the install hint, if scikit-learn is missing
     gaps = np.array([r["capsule_gap"] for r in rows])
+    det = [r for r in rows if not r.get("missed")]
     res: dict[str, Any] = {
         "data": str(data), "config_hash": config_hash(Path(data)),
         "ood": str(ood) if ood else None, "episodes": len(rows),
         "ood_episodes": len(orows) if orows else 0, "folds": folds,
-        "note": "simulated data (tatic's MuJoCo benchmark), ground-truth features",
+        "features": features, "feature_source": FEATURE_LABEL[features],
+        "note": f"simulated data (tatic's MuJoCo benchmark), {FEATURE_LABEL[features]}",
         "counts": {op: sum(r["operator"] == op for r in rows) for op in OPERATORS},
-        "cues": cue_table(rows), "pairwise": pairwise(rows),
+        "cues": cue_table(det), "pairwise": pairwise(det),
         "ablation": _limited(ablation, rows, orows, folds, seed),
-        "switch_rules": switch_rules(rows),
+        "switch_rules": switch_rules(det),
         "probes": _limited(probes, rows, prows, folds, seed),
         "persons": str(persons) if persons else None,
         "capsule_gap_m": {"mean": float(np.nanmean(gaps)), "p5": float(np.nanpercentile(gaps, 5)),
                           "p95": float(np.nanpercentile(gaps, 95)),
                           "abs_max": float(np.nanmax(np.abs(gaps)))},
     }
+    if features == "estimated":
+        res["estimator"] = estimator_info()
+        res["detection"] = detection(rows)
+        if orows:
+            res["ood_detection"] = detection(orows)
+        if prows:
+            res["persons_detection"] = detection(prows)
     if orows:
-        res["ood_switch_rules"] = switch_rules(orows)
+        res["ood_switch_rules"] = switch_rules([r for r in orows if not r.get("missed")])
     res["targets"] = targets(res)
     return res
 
@@ -563,14 +759,44 @@ def _f(x: Any) -> str:
     return str(x)
 
 
+def _source(res: dict[str, Any]) -> str:
+    return str(res.get("feature_source", FEATURE_LABEL["truth"]))
+
+
+def _detection_line(res: dict[str, Any]) -> str:
+    est, d = res["estimator"], res["detection"]
+    text = (f"Estimator: `{est['config']}` (fingerprint `{est['fingerprint']}`, robot "
+            f"{est['robot']}), the daemon's pipeline at 50 Hz. Missed pushes: {d['missed']} of "
+            f"{d['pushes']} ({100 * d['miss_rate']:.1f} %: {d['undetected']} never detected, "
+            f"{d['unlocalized']} never localized; per class "
+            + ", ".join(f"{o} {d['missed_per_class'][o]}" for o in OPERATORS)
+            + "), each an error for every learner.")
+    if "link_agreement" in d:
+        text += (f" Detected pushes: estimated link = true link in "
+                 f"{100 * d['link_agreement']:.1f} %, peak force within "
+                 f"{100 * d['peak_tolerance']:.0f} % of the true peak in "
+                 f"{100 * d['peak_within_tol']:.1f} % (median ratio "
+                 f"{d['peak_ratio_median']:.2f}), detected onset "
+                 f"{1000 * d['onset_lag_s_median']:.0f} ms after the true one (median; p95 "
+                 f"{1000 * d['onset_lag_s_p95']:.0f} ms).")
+    for k, name in (("ood_detection", "OOD"), ("persons_detection", "new persons")):
+        if res.get(k):
+            text += (f" {name}: {res[k]['missed']} of {res[k]['pushes']} missed"
+                     + (f", link agreement {100 * res[k]['link_agreement']:.1f} %"
+                        if "link_agreement" in res[k] else "") + ".")
+    return text
+
+
 def markdown(res: dict[str, Any]) -> str:
     ops = OPERATORS
     lines = [f"Audit of `{res['data']}`" + (f" (OOD: `{res['ood']}`)" if res["ood"] else "")
              + f": {res['episodes']} episodes" + (f", {res['ood_episodes']} OOD"
                                                   if res["ood"] else "")
-             + ". Simulated data; ground-truth features; one decision per contact episode."
+             + f". Simulated data; {_source(res)}; one decision per contact episode."
              + (f" Generator config `{res['config_hash']}`." if res.get("config_hash") else ""),
              ""]
+    if res.get("detection"):
+        lines += [_detection_line(res), ""]
     lines += ["| target | value | met |", "|---|---|---|"]
     for t in res["targets"]:
         lines.append(f"| {t['target']} | {_f(t['value'])} | {'yes' if t['pass'] else 'NO'} |")
@@ -605,8 +831,10 @@ def markdown(res: dict[str, Any]) -> str:
                              + " | ".join(f"{v[o]:.2f}" for o in ops) + " |")
     full = next(r for r in res["ablation"]
                 if r["frame"] == "canonical" and r["blocks"] == "kin+ws+alg+ctx+loc")
+    missed = (f"; the {res['detection']['missed']} missed pushes are not in it"
+              if res.get("detection") else "")
     lines += ["", "Confusion of the full canonical model (rows truth, columns predicted, "
-              + ", ".join(ops) + "):", ""]
+              + ", ".join(ops) + missed + "):", ""]
     lines += ["| | " + " | ".join(ops) + " |", "|---" * (len(ops) + 1) + "|"]
     for op, row in zip(ops, full["id_confusion"], strict=True):
         lines.append(f"| {op} | " + " | ".join(str(v) for v in row) + " |")
@@ -642,8 +870,9 @@ def report(results: list[dict[str, Any]]) -> str:
     all of them first, then each one's tables."""
     if len(results) == 1:
         return markdown(results[0])
+    sources = ", ".join(dict.fromkeys(_source(r) for r in results))
     lines = [f"Targets over {len(results)} datasets (" + ", ".join(
-        f"`{r['data']}`" for r in results) + "):", "",
+        f"`{r['data']}`" for r in results) + f"), {sources}:", "",
              "| target | " + " | ".join(f"set {i}" for i in range(len(results)))
              + " | met in all |", "|---" * (len(results) + 2) + "|"]
     for i, t in enumerate(results[0]["targets"]):
@@ -658,7 +887,8 @@ def report(results: list[dict[str, Any]]) -> str:
 def scaling_markdown(sc: dict[str, Any]) -> str:
     lines = [f"Scaling row: the full-feature learner trained on the first N episodes of "
              f"`{sc['train']}`, scored on `{sc['test']}` ({sc['test_episodes']} episodes, a "
-             "fresh generator seed). Simulated data; ground-truth features.", "",
+             f"fresh generator seed). Simulated data; "
+             f"{FEATURE_LABEL[sc.get('features', 'truth')]}.", "",
              "| training episodes | macro-F1 | per class (" + " / ".join(OPERATORS) + ") |",
              "|---|---|---|"]
     for r in sc["rows"]:

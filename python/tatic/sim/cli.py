@@ -83,8 +83,13 @@ def register(sub: Any) -> None:
                     help="also the scaling row: the full-feature learner trained on the first "
                     "500, 1,000, 2,000, 4,000 and 8,000 episodes of TRAIN (as many as it "
                     "holds; e.g. --split train), scored on TEST (a fresh seed)")
+    au.add_argument("--features", choices=["truth", "estimated"], default="truth",
+                    help="truth: cues of the ground-truth push (default); estimated: the same "
+                    "cues from what the robot measures, through the runtime's estimator "
+                    "(tatic.pipeline, the shipped estimator config): the detected contact "
+                    "episode, its estimated force, point and link; a missed push is an error")
     au.add_argument("--workers", type=_positive, default=1,
-                    help="processes reading episodes for --scaling")
+                    help="processes reading episodes (and running the estimator)")
     au.add_argument("--folds", type=_positive, default=5, help="trajectory-grouped CV folds")
     au.add_argument("--seed", type=int, default=0, help="the learner's seed")
     au.set_defaults(handler=_audit)
@@ -182,17 +187,20 @@ def _audit(args: argparse.Namespace) -> int:
     if len(persons) != len(args.data):
         raise TaticError(f"--persons needs one directory per DATA ({len(args.data)}), "
                          f"got {len(persons)}")
-    results = [audit.audit(d, o, folds=args.folds, seed=args.seed, persons=p)
+    results = [audit.audit(d, o, folds=args.folds, seed=args.seed, persons=p,
+                           features=args.features, workers=args.workers)
                for d, o, p in zip(args.data, oods, persons, strict=True)]
     text = audit.report(results)
     extra: dict[str, Any] = {}
     if args.scaling:
         extra["scaling"] = audit.scaling(args.scaling[0], args.scaling[1], seed=args.seed,
-                                         workers=args.workers)
+                                         workers=args.workers, features=args.features)
         text += "\n\n" + audit.scaling_markdown(extra["scaling"])
     if results:
         fit = results[0]["probes"]["rules_fit"]
-        extra["rules_toml"] = "[rule]\n" + "".join(f"{k} = {v}\n" for k, v in fit.items())
+        extra["rules_toml"] = (f"# fitted by tatic dataset audit on {results[0]['data']}, "
+                               f"{results[0]['feature_source']}\n[rule]\n"
+                               + "".join(f"{k} = {v}\n" for k, v in fit.items()))
     print(text)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
