@@ -77,12 +77,27 @@ def run_daemon(args: argparse.Namespace) -> int:
 def run_demo(args: argparse.Namespace) -> int:
     from tatic.daemon.demo import default_out, demo
 
-    out = args.out if args.out is not None else default_out(args.scenario, args.seed, args.robot)
+    if args.seeds is not None:
+        if args.ignore_commands or args.video:
+            print("tatic demo: error: --seeds pools judged runs; not with --ignore-commands "
+                  "or --video", file=sys.stderr)
+            return 2
+        if args.seeds < 1:
+            print("tatic demo: error: --seeds must be >= 1", file=sys.stderr)
+            return 2
     # A named model is run by the model engine; naming it with --engine rule is a mistake.
     engine = args.engine or ("model" if args.model else "rule")
     if args.model and engine == "rule":
         print("tatic demo: error: --model needs --engine model or auto", file=sys.stderr)
         return 2
+    if args.seeds is not None:
+        from tatic.daemon.closed_loop import run
+
+        first = args.seed if args.seed is not None else 0
+        out = args.out or f"tatic-out/closed-loop-{engine}-seeds{first}-{first + args.seeds - 1}"
+        return run(first, args.seeds, out, scenario=args.scenario, engine=engine,
+                   model=args.model, robot=args.robot)
+    out = args.out if args.out is not None else default_out(args.scenario, args.seed, args.robot)
     return demo(args.scenario, args.seed, out, quiet=args.quiet,
                 ignore_commands=args.ignore_commands, engine=engine, model=args.model,
                 video=args.video, robot=args.robot)
@@ -114,6 +129,11 @@ def register(subparsers: Any) -> None:
     d.add_argument("--scenario", help="scenario TOML (default: the shipped one)")
     d.add_argument("--seed", type=int, default=None,
                    help="the seed the scenario's person draws from (default 0)")
+    d.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help="the closed-loop evaluation: N runs, seeds S..S+N-1 (S = --seed, "
+                   "default 0), pooled into OUT/closed_loop.{json,md} (success, commit "
+                   "accuracy, per operator, with 95 %% intervals; each run's report in "
+                   "OUT/seed-S; default OUT tatic-out/closed-loop-ENGINE-seedsA-B)")
     d.add_argument("--out", default=None,
                    help="report directory (default: tatic-out/demo, or tatic-out/demo-seedS "
                    "with --seed S, tatic-out/demo-NAME for --scenario NAME.toml, so that "

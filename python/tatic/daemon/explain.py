@@ -84,7 +84,7 @@ def _param_off(ev: dict[str, Any], corr: dict[str, Any], jp: JudgeParams,
     p = ev.get("params") or {}
     if corr["operator"] == "slow" and p.get("speed_scale") is not None:
         got, want = float(p["speed_scale"]), float(corr["speed_scale"])
-        if abs(got - want) > jp.slow_tol * want:
+        if abs(got - want) > jp.slow_tol:
             return f"committed Slow at ratio {got:.2f}, the person wanted {want:.2f}"
     if corr["operator"] == "switch" and corr.get("target") and p.get("target") is not None:
         got = p["target"]

@@ -42,7 +42,7 @@ class JudgeParams:
     guide_cos: float = 0.707
     yield_settle_s: float = 0.5
     yield_tol_m: float = 0.005
-    slow_tol: float = 0.15
+    slow_tol: float = 0.15  # absolute, in speed-ratio units (the intent-model issue's bound)
     stop_ref_s: float = 0.1
     stop_hand_s: float = 0.3
     stop_hand_mps: float = 0.005
@@ -149,7 +149,7 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
                 ratio = float(log.col("speed")[k])
                 want = float(corr["speed_scale"])
                 det.update(executed_ratio=round(ratio, 3), intended_ratio=round(want, 3))
-                res["adapted"] = abs(ratio - want) <= jp.slow_tol * want
+                res["adapted"] = abs(ratio - want) <= jp.slow_tol
             elif op == "stop":
                 ks = np.arange(k_c, log.at(tc + 1.0))
                 v = np.linalg.norm(vref[ks], axis=1)

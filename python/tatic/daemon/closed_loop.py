@@ -1,0 +1,138 @@
+"""`tatic demo --seeds N`: the closed-loop evaluation, many demos pooled into one figure.
+
+Each seed is one full `tatic demo` (the daemon and `tatic sim` as processes on loopback, the
+scenario's script performed by the person that seed draws, the same judge); the corrections
+of all runs are pooled: success (committed right and adapted within the judge's tolerance),
+commit accuracy and per-operator accuracy, each with a 95 % Wilson interval, the intended x
+committed confusion, and onset-to-commit latency. Seeds are run one after another, so the
+figure is the same on a loaded machine (lockstep). Simulated data: the report says so.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from tatic.taxonomy import OPERATORS
+
+Z95 = 1.959963984540054
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion (exact at k = 0 and k = n too,
+    where the normal interval collapses to a point)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1.0 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+def _rate(k: int, n: int) -> dict[str, Any]:
+    lo, hi = wilson(k, n)
+    return {"k": k, "n": n, "rate": (k / n) if n else None, "ci95": [lo, hi]}
+
+
+def pool(summaries: list[dict[str, Any]]) -> dict[str, Any]:
+    """The pooled figures of several demo summaries (`summary.json`)."""
+    rows = [r for s in summaries for r in s["corrections"]]
+    n = len(rows)
+    conf = {a: {b: 0 for b in (*OPERATORS, "none")} for a in OPERATORS}
+    for r in rows:
+        if r["intended"] in conf:
+            conf[r["intended"]][r.get("committed") or "none"] += 1
+    per_op = {}
+    for op in OPERATORS:
+        sub = [r for r in rows if r["intended"] == op]
+        per_op[op] = {"commit": _rate(sum(r["correct"] for r in sub), len(sub)),
+                      "success": _rate(sum(r["success"] for r in sub), len(sub))}
+    lat = sorted(1000.0 * r["latency_s"] for r in rows
+                 if r.get("latency_s") is not None and r["correct"])
+
+    def pct(q: float) -> float | None:
+        return None if not lat else lat[min(len(lat) - 1, int(round(q * (len(lat) - 1))))]
+
+    return {
+        "runs": len(summaries), "corrections": n,
+        "success": _rate(sum(r["success"] for r in rows), n),
+        "commit_accuracy": _rate(sum(r["correct"] for r in rows), n),
+        "final_accuracy": _rate(sum(r.get("final") == r["intended"] for r in rows), n),
+        "not_performed": sum(not (r.get("detail") or {}).get("performed", True) for r in rows),
+        "per_operator": per_op, "confusion": conf,
+        "onset_to_commit_ms": {"p50": pct(0.5), "p95": pct(0.95), "n": len(lat)},
+        "per_seed": [{"seed": s.get("seed"), "success_rate": s["success_rate"],
+                      "commit_accuracy": s["commit_accuracy"]} for s in summaries],
+    }
+
+
+def markdown(res: dict[str, Any]) -> str:
+    def ci(x: dict[str, Any]) -> str:
+        if x["rate"] is None:
+            return "-"
+        return f"{x['rate']:.3f} [{x['ci95'][0]:.3f}, {x['ci95'][1]:.3f}] ({x['k']}/{x['n']})"
+
+    lines = [f"Closed loop, simulated (tatic sim's MuJoCo Panda and the benchmark's person): "
+             f"{res['runs']} runs of `{res['scenario']}`, seeds {res['seeds'][0]}-"
+             f"{res['seeds'][-1]}, engine `{res['engine']}` ({res['model_id']}). 95 % Wilson "
+             "intervals.", "",
+             "| measure | value |", "|---|---|",
+             f"| success (committed right and adapted) | {ci(res['success'])} |",
+             f"| commit accuracy | {ci(res['commit_accuracy'])} |",
+             f"| final decision accuracy | {ci(res['final_accuracy'])} |",
+             f"| corrections never performed (run ended) | {res['not_performed']} |"]
+    lat = res["onset_to_commit_ms"]
+    if lat["p50"] is not None:
+        lines.append(f"| onset to commit p50 / p95 (ms, right commits) | {lat['p50']:.0f} / "
+                     f"{lat['p95']:.0f} |")
+    lines += ["", "| intended | commit accuracy | success | " + " | ".join(
+        (*OPERATORS, "none")) + " |", "|---|---|---|" + "---|" * (len(OPERATORS) + 1)]
+    for op in OPERATORS:
+        p = res["per_operator"][op]
+        lines.append(f"| {op} | {ci(p['commit'])} | {ci(p['success'])} | " + " | ".join(
+            str(res["confusion"][op][b]) for b in (*OPERATORS, "none")) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def run(first_seed: int, n_seeds: int, out: str, scenario: str | None = None,
+        engine: str = "rule", model: str | None = None, robot: str = "sim") -> int:
+    """Run `n_seeds` demos (seeds first_seed ...), each in OUT/seed-S, then pool them into
+    OUT/closed_loop.{json,md}. A run that fails is reported and stops the evaluation (a
+    closed-loop figure with runs silently missing would be wrong)."""
+    from tatic.daemon.demo import demo
+
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(first_seed, first_seed + n_seeds))
+    summaries: list[dict[str, Any]] = []
+    t0 = time.monotonic()
+    for i, s in enumerate(seeds):
+        d = root / f"seed-{s}"
+        code = demo(scenario, s, str(d), quiet=True, engine=engine, model=model, robot=robot)
+        if code != 0:
+            print(f"tatic demo --seeds: seed {s} failed (exit {code}); see {d}", file=sys.stderr)
+            return code
+        summ = json.loads((d / "summary.json").read_text())
+        summ["seed"] = s
+        summaries.append(summ)
+        ok = sum(r["success"] for x in summaries for r in x["corrections"])
+        tot = sum(len(x["corrections"]) for x in summaries)
+        el = time.monotonic() - t0
+        print(f"tatic demo --seeds: {i + 1}/{len(seeds)} seed {s}: success "
+              f"{summ['success_rate']:.2f}; pooled {ok}/{tot}; {el:.0f} s, about "
+              f"{el / (i + 1) * (len(seeds) - i - 1):.0f} s left", file=sys.stderr, flush=True)
+    res = pool(summaries)
+    res.update(scenario=scenario or "the shipped scenario", seeds=seeds, engine=engine,
+               model_id=summaries[0].get("model_id") if summaries else None,
+               wall_s=round(time.monotonic() - t0, 1),
+               note="simulated: tatic sim's MuJoCo Panda, the benchmark's simulated person")
+    (root / "closed_loop.json").write_text(json.dumps(res, indent=1))
+    text = markdown(res)
+    (root / "closed_loop.md").write_text(text)
+    print(text)
+    return 0
