@@ -135,8 +135,8 @@ def estimated_features(path: Path) -> dict[str, Any]:
     the detected onset) is the same as the truth path's. A push the detector misses, or never
     localizes, is a row with `missed` set and no cues: an error for every learner."""
     from tatic.features.segment import segments
-    from tatic.training.data import WARMUP_STEPS  # detections while the filters settle: ignored
     from tatic.pipeline import read_recording
+    from tatic.training.data import WARMUP_STEPS  # detections while the filters settle: ignored
 
     pipe = _Estimator.pipeline()
     rec = read_recording(path)
