@@ -164,3 +164,29 @@ def test_commands_stay_in_bounds_whatever_the_model_says(probs, tp, d, m, a, r, 
     if op == "switch":
         assert eff.params.get("target") in (None, 0)  # never the inadmissible goal
     assert CFG.alpha_min <= ad.speed() <= 1.0
+
+
+def test_a_guide_after_a_yield_keeps_the_safety_detour() -> None:
+    # Seen in the closed loop: a contact read as Guide right after a Yield clipped the whole
+    # deformation (the detour included) to the Guide's m_max, and the arm drove back into
+    # the person's zone. The Guide's bound is on its own bend; the zone stays clear.
+    ad = MotionAdapter(CFG)
+    ad.new_path(_path())
+    hw, rhw = np.array([0.4, 0.0, 0.1]), 0.15
+    y = ad.commit("yield", sanitize(Out([0, 1, 0, 0, 0], safety_margin=1.0)), E, 0.1, 1.0, hw,
+                  rhw, np.array([True, True]))
+    assert y.acted
+    zone = ad.zone
+    core = (ad.path.sigma > 0.35) & (ad.path.sigma < 1 - CFG.yield_lead)
+    detour_before = np.linalg.norm(ad.path.deform, axis=1).max()
+    assert detour_before > 2 * CFG.m_max  # the detour is larger than any Guide may bend
+    # A Guide toward the zone's centre, as hard as the model may say.
+    toward = (hw - ad.path.at(0.4)) / np.linalg.norm(hw - ad.path.at(0.4))
+    g = sanitize(Out([1, 0, 0, 0, 0], direction=toward, magnitude=1.0))
+    assert ad.commit("guide", g, E, 0.3, 2.0, hw, rhw, np.array([True, True])).acted
+    for _ in range(5):
+        ad.update("guide", g, E, 0.3)
+    dist = np.linalg.norm(ad.path.executed - zone.centre, axis=1)
+    assert dist[core].min() >= zone.radius - 1e-6
+    assert np.linalg.norm(ad.path.guide, axis=1).max() <= CFG.m_max + 1e-12
+    assert np.linalg.norm(ad.path.deform, axis=1).max() >= 0.9 * detour_before

@@ -50,10 +50,14 @@ class GuideDeformer:
         self.updates += 1
         xi = (path.sigma - sigma_r) / h
         inside = (xi > 0.0) & (xi < 1.0)
-        path.deform[inside] += np.outer(bump(xi[inside]), inc)
-        # Increments at different supports can add up; the cumulative deformation is clipped
-        # to m_max pointwise so no command ever bends the path further than configured.
-        n = np.linalg.norm(path.deform, axis=1)
+        before = path.guide.copy()
+        path.guide[inside] += np.outer(bump(xi[inside]), inc)
+        # Increments at different supports can add up; the cumulative Guide bend is clipped
+        # to m_max pointwise so no command ever bends the path further than configured. Only
+        # the Guide's share is clipped: a Yield detour in `deform` is a safety margin, and
+        # clipping the sum once cut a 20 cm detour to m_max and drove the arm into the zone.
+        n = np.linalg.norm(path.guide, axis=1)
         over = n > self.cfg.m_max
-        path.deform[over] *= (self.cfg.m_max / n[over])[:, None]
+        path.guide[over] *= (self.cfg.m_max / n[over])[:, None]
+        path.deform += path.guide - before
         return inc

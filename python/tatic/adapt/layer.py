@@ -134,6 +134,9 @@ class MotionAdapter:
         if first or self.guide is None:
             self.guide = GuideDeformer(self.cfg)
         inc = self.guide.update(self.path, sigma, out.magnitude, E, out.direction)
+        if np.any(inc) and self.zone is not None:
+            # A Guide bends the path the person's way, but never back into a Yield zone.
+            detour(self.path, self.zone, sigma, self.cfg)
         d_world = np.asarray(E, float) @ out.direction
         params = {"direction": [round(float(x), 6) for x in d_world],
                   "magnitude": round(self.cfg.m_max * out.magnitude, 6)}

@@ -47,10 +47,15 @@ class Path:
     goal: int  # component index this segment ends at (-1: the neutral waypoint)
     deform: Array = field(default=None)  # type: ignore[assignment]
     keep_out: list[Zone] = field(default_factory=list)
+    # The Guide's own share of `deform` (the rest is the Yield detour): its bound m_max
+    # applies to this part only, so a Guide can never shrink a safety detour.
+    guide: Array = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         if self.deform is None:
             self.deform = np.zeros_like(self.nominal)
+        if self.guide is None:
+            self.guide = np.zeros_like(self.nominal)
 
     @property
     def executed(self) -> Array:
