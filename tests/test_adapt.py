@@ -190,3 +190,26 @@ def test_a_guide_after_a_yield_keeps_the_safety_detour() -> None:
     assert dist[core].min() >= zone.radius - 1e-6
     assert np.linalg.norm(ad.path.guide, axis=1).max() <= CFG.m_max + 1e-12
     assert np.linalg.norm(ad.path.deform, axis=1).max() >= 0.9 * detour_before
+
+
+def test_a_yield_detour_is_run_at_the_nominal_pace() -> None:
+    # The detour lengthens the path; on the nominal time law the arm ran it up to twice as
+    # fast, and the contact detector read that as a push (a phantom commit 0.5 s after every
+    # Yield in the closed loop). The rest of the segment keeps the nominal mean speed.
+    ad = MotionAdapter(CFG)
+    p = _path()
+    ad.new_path(p)
+    d0 = p.duration
+    hw, rhw = np.array([0.4, 0.0, 0.1]), 0.15
+    ad.commit("yield", sanitize(Out([0, 1, 0, 0, 0], safety_margin=1.0)), E, 0.2, 1.0, hw, rhw,
+              np.array([True, True]))
+
+    def mean_speed(x: np.ndarray, t: np.ndarray, k: int) -> float:
+        return float(np.sum(np.linalg.norm(np.diff(x[k:], axis=0), axis=1)) / (t[-1] - t[k]))
+
+    k = int(np.searchsorted(p.sigma, 0.2))
+    t_nom = d0 * (p.times / p.duration)
+    assert p.duration > 1.2 * d0  # this detour is long
+    assert mean_speed(p.executed, p.times, k) <= mean_speed(p.nominal, t_nom, k) * (1 + 1e-9)
+    cmd = p.to_command()
+    assert cmd["t"][-1] == round(p.duration, 6)

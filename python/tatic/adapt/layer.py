@@ -21,7 +21,7 @@ from tatic.adapt.path import Path, Zone
 from tatic.adapt.slow import SpeedScaler
 from tatic.adapt.stop import Hold, TapConfig
 from tatic.adapt.switch import select_goal
-from tatic.adapt.yield_ import detour, inflate
+from tatic.adapt.yield_ import detour, inflate, keep_pace
 from tatic.taxonomy import OPERATORS
 
 Array = NDArray[np.float64]
@@ -43,6 +43,7 @@ class MotionAdapter:
                  tap_threshold: float = 1.0) -> None:
         self.cfg = cfg
         self.path: Path | None = None
+        self.nominal_duration = 0.0  # the current segment's duration before any detour
         self.guide: GuideDeformer | None = None
         self.zone: Zone | None = None
         self.slow = SpeedScaler(cfg)
@@ -54,12 +55,14 @@ class MotionAdapter:
     def new_path(self, path: Path, base_speed: float = 1.0) -> list[Command]:
         """A new segment from the planner: Slow ends with the subtask, a Yield zone stays."""
         self.path = path
+        self.nominal_duration = path.duration
         self.guide = None
         self.slow.reset(1.0)
         self.base_speed = float(np.clip(base_speed, self.cfg.alpha_min, 1.0))
         if self.zone is not None:
             path.keep_out = [self.zone]
             detour(path, self.zone, 0.0, self.cfg)
+            keep_pace(path, self.nominal_duration, 0.0)
         return [path.to_command(), self._speed_command(force=True)]
 
     def speed(self) -> float:
@@ -88,6 +91,7 @@ class MotionAdapter:
                 return Effect([], params, True, "zone kept for the next path")
             self.path.keep_out = [self.zone]
             moved = detour(self.path, self.zone, sigma, self.cfg)
+            keep_pace(self.path, self.nominal_duration, sigma)
             params["detour_m"] = round(moved, 6)
             return Effect([self.path.to_command()], params, True)
         if op == "slow":
@@ -137,6 +141,7 @@ class MotionAdapter:
         if np.any(inc) and self.zone is not None:
             # A Guide bends the path the person's way, but never back into a Yield zone.
             detour(self.path, self.zone, sigma, self.cfg)
+            keep_pace(self.path, self.nominal_duration, sigma)
         d_world = np.asarray(E, float) @ out.direction
         params = {"direction": [round(float(x), 6) for x in d_world],
                   "magnitude": round(self.cfg.m_max * out.magnitude, 6)}

@@ -95,3 +95,20 @@ def detour(path: Path, zone: Zone, sigma_now: float, cfg: AdaptConfig) -> float:
     total[over] *= (cap[over] / np.maximum(norm[over], 1e-12))[:, None]
     path.deform += total
     return float(np.max(np.linalg.norm(total, axis=1))) if total.size else 0.0
+
+
+def _arc(x: Array) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(x, axis=0), axis=1))) if len(x) > 1 else 0.0
+
+
+def keep_pace(path: Path, nominal_duration: float, sigma_now: float) -> float:
+    """Stretch the segment's duration so the rest of the path, detour included, is run at
+    the nominal path's mean Cartesian speed: a detour lengthens the path, and on the
+    nominal time law the arm had to run it up to twice as fast (0.6 m/s where the task runs
+    at 0.3), which the contact detector read as a push. Returns the stretch factor (>= 1)."""
+    k = int(np.searchsorted(path.sigma, sigma_now))
+    nom, exe = _arc(path.nominal[k:]), _arc(path.executed[k:])
+    factor = max(1.0, exe / nom) if nom > 1e-9 else 1.0
+    path.duration = float(nominal_duration) * factor
+    return factor
+
