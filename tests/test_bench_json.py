@@ -77,8 +77,15 @@ def test_quick_json_validates_and_covers_the_suite(run: Any) -> None:
     assert m["cpu_count"] >= 1 and m["python"] == ".".join(map(str, sys.version_info[:3]))
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True,
                           text=True)
-    if head.returncode == 0:
+    import tatic
+
+    from_checkout = Path(tatic.__file__).resolve().is_relative_to(ROOT.resolve())
+    if head.returncode == 0 and from_checkout:
         assert rec["git"]["commit"] == head.stdout.strip()
+    elif not from_checkout:
+        # An installed copy (CI's `pip install .`) names no commit: the repository around
+        # site-packages, if any, is not tatic's.
+        assert rec["git"] is None
     for b in rec["benchmarks"]:
         assert 0 < b["min"] <= b["median"] <= b["p95"] <= b["max"], b
         if b["reference"] is None:
