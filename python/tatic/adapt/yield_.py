@@ -97,6 +97,9 @@ def detour(path: Path, zone: Zone, sigma_now: float, cfg: AdaptConfig) -> float:
     return float(np.max(np.linalg.norm(total, axis=1))) if total.size else 0.0
 
 
+MAX_STRETCH = 3.0
+
+
 def _arc(x: Array) -> float:
     return float(np.sum(np.linalg.norm(np.diff(x, axis=0), axis=1))) if len(x) > 1 else 0.0
 
@@ -108,7 +111,9 @@ def keep_pace(path: Path, nominal_duration: float, sigma_now: float) -> float:
     at 0.3), which the contact detector read as a push. Returns the stretch factor (>= 1)."""
     k = int(np.searchsorted(path.sigma, sigma_now))
     nom, exe = _arc(path.nominal[k:]), _arc(path.executed[k:])
-    factor = max(1.0, exe / nom) if nom > 1e-9 else 1.0
+    # At most 3x: near a segment's end the nominal remainder can be a few mm, and the arm
+    # must not crawl there (the robot-side CBF keeps it out of the zone meanwhile).
+    factor = min(max(1.0, exe / nom), MAX_STRETCH) if nom > 1e-9 else 1.0
     path.duration = float(nominal_duration) * factor
     return factor
 
