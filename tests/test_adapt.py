@@ -78,6 +78,21 @@ def test_yield_detour_clears_inflated_zone():
     assert np.linalg.norm(p.deform, axis=1).max() <= zone.radius + CFG.yield_margin + 1e-9
 
 
+def test_a_yield_detour_goes_over_the_zone_rather_than_over_the_robots_base():
+    # The default scenario's fifth segment: gpu -> drive bay with a Yield zone kept about the
+    # person (O_hw 0.62 m out, R_hw 0.34 m, r 0.10 m). Round the zone's side the path passed
+    # 4 cm from the base axis, the IK ran joints 2 and 4 into their limits there and the
+    # reference fell 4 cm behind its path: a phantom contact in 3 of 3 closed-loop runs.
+    p = arc_path(4, np.array([0.36, 0.4, 0.14]), np.array([0.3, -0.18, 0.14]), QUAT, 4, CFG)
+    zone = inflate(np.array([0.62, 0.0, 0.0]), 0.34, 0.56, CFG)
+    detour(p, zone, 0.0, CFG)
+    x = p.executed
+    assert np.linalg.norm(x[:, :2], axis=1).min() >= CFG.base_clearance - 0.01
+    core = (p.sigma > 0.2) & (p.sigma < 0.8)
+    assert (np.linalg.norm(x[core] - zone.centre, axis=1) - zone.radius).min() >= 0.0
+    assert x[:, 2].max() <= 0.7  # over the zone, within the Panda's reach
+
+
 @settings(max_examples=200, deadline=None, derandomize=True)
 @given(cx=st.floats(0.2, 0.6), cy=st.floats(-0.3, 0.3), cz=st.floats(0.0, 0.05),
        r=st.floats(0.1, 0.3), sigma=st.floats(0.0, 0.95))
@@ -213,3 +228,21 @@ def test_a_yield_detour_is_run_at_the_nominal_pace() -> None:
     assert mean_speed(p.executed, p.times, k) <= mean_speed(p.nominal, t_nom, k) * (1 + 1e-9)
     cmd = p.to_command()
     assert cmd["t"][-1] == round(p.duration, 6)
+
+
+def test_a_yield_zone_is_kept_for_yield_keep_s_then_dropped_at_a_new_segment() -> None:
+    ad = MotionAdapter(CFG)
+    ad.new_path(_path(), stamp=0.0)
+    out = sanitize(Out([0, 1, 0, 0, 0], safety_margin=0.5))
+    hw, rhw = np.array([0.4, 0.0, 0.1]), 0.15
+    ad.commit("yield", out, E, 0.1, 5.0, hw, rhw, np.array([True, False]))
+    # A segment that starts before yield_keep_s has passed is laid around the zone ...
+    cmds = ad.new_path(_path(), stamp=5.0 + CFG.yield_keep_s - 0.5)
+    assert cmds[0]["keep_out"] and np.abs(ad.path.deform).max() > 0.05
+    # ... the first one after it is the nominal path again, with no keep-out.
+    cmds = ad.new_path(_path(), stamp=5.0 + CFG.yield_keep_s + 0.5)
+    assert ad.zone is None and not cmds[0]["keep_out"]
+    assert np.abs(ad.path.deform).max() == 0.0
+    # And without a stamp (a caller that does not know the time) the zone is never dropped.
+    ad.commit("yield", out, E, 0.1, 30.0, hw, rhw, np.array([True, False]))
+    assert ad.new_path(_path())[0]["keep_out"]

@@ -23,8 +23,14 @@ class AdaptConfig:
     r_max: float = 0.14  # m
     yield_margin: float = 0.05  # m: the path is laid this far outside the inflated zone (the
     # hand around the TCP must fit too, so the robot-side CBF does not have to fight the path)
+    yield_keep_s: float = 10.0  # s: a Yield's zone is dropped at the first new segment that
+    # starts this long after the commit (inf: kept to the end of the task). Kept for good, a
+    # zone over the task's own components held the hand off its goals for the rest of the
+    # task, and the planner then decided from where the hand was held (the demo's Switch)
     yield_lead: float = 0.06  # path phase over which the detour blends in from "now"
     yield_max_step: float = 0.01  # m: detour change between neighbouring waypoints, at most
+    base_clearance: float = 0.25  # m: a detour keeps the hand this far (horizontally) from the
+    # robot's base axis (the world z axis through the base), going over the zone if it must
     # Slow, Eq. 32
     alpha_min: float = 0.2
     alpha_max: float = 1.0
@@ -45,5 +51,7 @@ class AdaptConfig:
             raise TaticError(f"config: [{w}] need 0 <= r_min <= r_max")
         if not 0 < self.alpha_min <= self.alpha_max <= 1.0:
             raise TaticError(f"config: [{w}] need 0 < alpha_min <= alpha_max <= 1")
+        if not self.yield_keep_s >= 0:
+            raise TaticError(f"config: [{w}] yield_keep_s must be >= 0 (inf: for good)")
         if self.slow_tau < 0 or self.waypoints < 5:
             raise TaticError(f"config: [{w}] slow_tau must be >= 0 and waypoints >= 5")

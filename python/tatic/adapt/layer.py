@@ -46,14 +46,21 @@ class MotionAdapter:
         self.nominal_duration = 0.0  # the current segment's duration before any detour
         self.guide: GuideDeformer | None = None
         self.zone: Zone | None = None
+        self.zone_stamp = 0.0  # when the zone was committed (robot clock)
         self.slow = SpeedScaler(cfg)
         self.hold = Hold(tap or TapConfig(), tap_threshold)
         self.base_speed = 1.0  # planner-side scale (e.g. while heading to a neutral waypoint)
         self._sent_speed = 1.0
 
     # ------------------------------------------------------------------ path ownership
-    def new_path(self, path: Path, base_speed: float = 1.0) -> list[Command]:
-        """A new segment from the planner: Slow ends with the subtask, a Yield zone stays."""
+    def new_path(self, path: Path, base_speed: float = 1.0,
+                 stamp: float | None = None) -> list[Command]:
+        """A new segment from the planner: Slow ends with the subtask; a Yield zone stays
+        until the first segment that starts `yield_keep_s` after its commit (`stamp`: the
+        robot clock now; None keeps the zone)."""
+        if (self.zone is not None and stamp is not None
+                and stamp - self.zone_stamp >= self.cfg.yield_keep_s):
+            self.zone = None
         self.path = path
         self.nominal_duration = path.duration
         self.guide = None
@@ -85,6 +92,7 @@ class MotionAdapter:
             return self._guide(out, E, sigma, first=True)
         if op == "yield":
             self.zone = inflate(hw_centre, hw_radius, out.safety_margin, self.cfg)
+            self.zone_stamp = float(stamp)
             params = {"safety_radius": round(self.zone.radius - float(hw_radius), 6),
                       "zone": self.zone.to_dict()}
             if self.path is None:

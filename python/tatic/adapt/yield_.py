@@ -67,6 +67,12 @@ def detour(path: Path, zone: Zone, sigma_now: float, cfg: AdaptConfig) -> float:
         u = rel / np.maximum(dist, 1e-9)[:, None]
         u[:, 2] = np.maximum(u[:, 2], 0.0)
         u /= np.maximum(np.linalg.norm(u, axis=1), 1e-9)[:, None]
+        # Where going round the zone's side would take the hand over the robot's own base
+        # (a zone reaching to within a few cm of the base axis; the IK then ran the arm into
+        # its joint limits there), go over the zone instead.
+        ahead = cur + (need + 0.05)[:, None] * u
+        over = (need > 1e-4) & (np.linalg.norm(ahead[:, :2], axis=1) < cfg.base_clearance)
+        u[over] = (0.0, 0.0, 1.0)
         field = need[:, None] * u
         pad = np.pad(field, ((2 * half, 2 * half), (0, 0)), mode="edge")
         smooth = np.stack([np.convolve(pad[:, i], ker, mode="valid") for i in range(3)],

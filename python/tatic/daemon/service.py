@@ -529,7 +529,7 @@ class Daemon:
         self.mission = m
         nxt = m.next_segment(np.asarray(rec["x_ref"], float), float(rec["stamp"]))
         if nxt is not None:
-            for cmd in self.adapter.new_path(*nxt):
+            for cmd in self.adapter.new_path(*nxt, stamp=float(rec["stamp"])):
                 self.send(cmd)
 
     def _message(self, t_in: float, payload: bytes) -> None:
@@ -684,7 +684,7 @@ class Daemon:
         seg, sigma = int(rec["segment"]), float(rec["sigma"])
         nxt = m.on_state(seg, sigma, np.asarray(rec["x_ref"], float), float(rec["stamp"]))
         if nxt is not None:
-            for cmd in self.adapter.new_path(*nxt):
+            for cmd in self.adapter.new_path(*nxt, stamp=float(rec["stamp"])):
                 self.send(cmd)
         ctx = m.context()
         if ctx is None:
@@ -783,7 +783,7 @@ class Daemon:
                 eff.acted = False
                 eff.note = "the planner was already committed"
             else:
-                eff.commands = self.adapter.new_path(path, 1.0)
+                eff.commands = self.adapter.new_path(path, 1.0, stamp=float(rec["stamp"]))
         for cmd in eff.commands:
             self.send(cmd)
         return eff

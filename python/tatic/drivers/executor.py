@@ -33,11 +33,19 @@ _EYE6 = np.eye(6)
 class ExecutorConfig:
     stop_ramp_s: float = 0.05  # hold: speed scale from 1 to 0 in this time
     speed_ramp_s: float = 0.2  # other speed changes: 0 -> 1 in this time
-    cbf_gamma: float = 0.005  # per tick: a violated barrier recovers with a 0.2 s time constant
+    cbf_gamma: float = 0.005  # per tick: the approach to a zone is damped with a 0.2 s time
+    # constant (at most 5 h m/s at a distance h)
+    cbf_recover: float = 0.01  # per tick: a point inside a zone leaves it with a 0.1 s time
+    # constant (a Yield inflates the zone around the arm: the judge asks it out within 0.5 s)
+    cbf_exit_speed: float = 0.5  # m/s: ... but never faster than this
     cbf_activate: float = 0.1  # m: rows only for points this close to a zone
     cbf_margin: float = 0.005  # m added to each zone on the robot side
     posture_gain: float = 0.02
     max_joint_step: float = 0.002  # rad per tick (2 rad/s): the IK never jumps
+    max_tcp_step: float = 0.001  # m per tick (1 m/s): the IK's position error, at most. A
+    # path runs at <= 0.6 m/s; a reference the CBF holds away from its path (a Yield's zone
+    # still over the path) would otherwise ask for one huge step, whose per-tick clip left
+    # the barrier (a 2 m/s spike back into the zone)
 
 
 class Kinematics(Protocol):
@@ -191,16 +199,48 @@ class Executor:
         pc, rc = kin.tcp()
         e_rot = 0.5 * (np.cross(rc[:, 0], self.r_des[:, 0]) + np.cross(rc[:, 1], self.r_des[:, 1])
                        + np.cross(rc[:, 2], self.r_des[:, 2]))
-        e = np.concatenate([x_des - pc, e_rot])
+        e_pos = x_des - pc
+        n_pos = float(np.linalg.norm(e_pos))
+        if n_pos > self.cfg.max_tcp_step:
+            e_pos *= self.cfg.max_tcp_step / n_pos
+        e = np.concatenate([e_pos, e_rot])
         j = kin.tcp_jacobian()
-        pinv = j.T @ np.linalg.inv(j @ j.T + 1e-4 * _EYE6)
-        dq = pinv @ e + (self._eye_n - pinv @ j) @ (self.cfg.posture_gain * (kin.rest - q))
+        dq = self._dls(j, e, self.cfg.posture_gain * (kin.rest - q), q)
         if self.zones:
             dq = self._cbf(dq)
-        dq = np.clip(dq, -self.cfg.max_joint_step, self.cfg.max_joint_step)
+        # Scaled, not clipped per joint: a clip turns the step and can undo the barrier; a
+        # uniform scale keeps its direction (outside a zone, a shorter step stays outside).
+        peak = float(np.max(np.abs(dq)))
+        if peak > self.cfg.max_joint_step:
+            dq *= self.cfg.max_joint_step / peak
         q_new = np.clip(q + dq, self.lo, self.hi)
         self.qd_ref = (q_new - q) / self.dt
         self.q_ref = q_new
+
+    def _dls(self, j: Array, e: Array, posture: Array, q: Array) -> Array:
+        """Damped least squares with the null space pulled to `posture`, and joint limits
+        handled by saturation: a joint the step would carry past its limit is stopped at it
+        and the task is solved again on the others (up to 3 rounds). A plain clip afterwards
+        instead froze that joint's share of the motion, the reference fell behind its path
+        (4 cm in 0.2 s on the default scenario's fifth segment) and the detector read the
+        sudden deceleration as a push."""
+        free = np.ones(self.n, bool)
+        dq = np.zeros(self.n)
+        for _ in range(3):
+            jf = j[:, free]
+            r = e - j[:, ~free] @ dq[~free]
+            pinv = jf.T @ np.linalg.inv(jf @ jf.T + 1e-4 * _EYE6)
+            step = pinv @ r + (np.eye(jf.shape[1]) - pinv @ jf) @ posture[free]
+            dq[free] = step
+            q_new = q + dq
+            hit = free & ((q_new < self.lo) | (q_new > self.hi))
+            if not np.any(hit):
+                break
+            dq[hit] = np.clip(q_new[hit], self.lo[hit], self.hi[hit]) - q[hit]
+            free &= ~hit
+            if free.sum() < 6:
+                break
+        return dq
 
     def control_points(self) -> Array:
         """World positions of the control points at the pose of the last forward() (m, 3)."""
@@ -218,7 +258,8 @@ class Executor:
                 jac = kin.point_jacobian(i)
                 a, bb = barrier_rows(pts[i:i + 1], jac[None, :, :], centre,
                                      radius + r + self.cfg.cbf_margin, self.cfg.cbf_gamma,
-                                     self.cfg.cbf_activate)
+                                     self.cfg.cbf_activate, self.cfg.cbf_recover,
+                                     self.cfg.cbf_exit_speed * self.dt)
                 rows_a.append(a)
                 rows_b.append(bb)
         if not rows_a:
