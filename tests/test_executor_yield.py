@@ -52,7 +52,7 @@ def test_a_zone_inflated_around_the_arm_is_left_within_half_a_second(scene, dept
     msg["keep_out"] = [(centre, radius)]
     ex.set_path(msg)
     speeds, clear = [], []
-    for k in range(int(0.8 / DT)):
+    for _ in range(int(0.8 / DT)):
         ex.step()
         speeds.append(float(np.linalg.norm(ex.v_ref)))
         ex.kin.forward(ex.q_ref)

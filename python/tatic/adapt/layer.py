@@ -21,7 +21,7 @@ from tatic.adapt.path import Path, Zone
 from tatic.adapt.slow import SpeedScaler
 from tatic.adapt.stop import Hold, TapConfig
 from tatic.adapt.switch import select_goal
-from tatic.adapt.yield_ import detour, inflate, keep_pace
+from tatic.adapt.yield_ import inflate, lay_around
 from tatic.taxonomy import OPERATORS
 
 Array = NDArray[np.float64]
@@ -68,8 +68,7 @@ class MotionAdapter:
         self.base_speed = float(np.clip(base_speed, self.cfg.alpha_min, 1.0))
         if self.zone is not None:
             path.keep_out = [self.zone]
-            detour(path, self.zone, 0.0, self.cfg)
-            keep_pace(path, self.nominal_duration, 0.0)
+            lay_around(path, self.zone, 0.0, self.nominal_duration, self.cfg)
         return [path.to_command(), self._speed_command(force=True)]
 
     def speed(self) -> float:
@@ -98,8 +97,7 @@ class MotionAdapter:
             if self.path is None:
                 return Effect([], params, True, "zone kept for the next path")
             self.path.keep_out = [self.zone]
-            moved = detour(self.path, self.zone, sigma, self.cfg)
-            keep_pace(self.path, self.nominal_duration, sigma)
+            moved = lay_around(self.path, self.zone, sigma, self.nominal_duration, self.cfg)
             params["detour_m"] = round(moved, 6)
             return Effect([self.path.to_command()], params, True)
         if op == "slow":
@@ -148,8 +146,7 @@ class MotionAdapter:
         inc = self.guide.update(self.path, sigma, out.magnitude, E, out.direction)
         if np.any(inc) and self.zone is not None:
             # A Guide bends the path the person's way, but never back into a Yield zone.
-            detour(self.path, self.zone, sigma, self.cfg)
-            keep_pace(self.path, self.nominal_duration, sigma)
+            lay_around(self.path, self.zone, sigma, self.nominal_duration, self.cfg)
         d_world = np.asarray(E, float) @ out.direction
         params = {"direction": [round(float(x), 6) for x in d_world],
                   "magnitude": round(self.cfg.m_max * out.magnitude, 6)}

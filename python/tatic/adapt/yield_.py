@@ -123,3 +123,11 @@ def keep_pace(path: Path, nominal_duration: float, sigma_now: float) -> float:
     path.duration = float(nominal_duration) * factor
     return factor
 
+
+def lay_around(path: Path, zone: Zone, sigma_now: float, nominal_duration: float,
+               cfg: AdaptConfig) -> float:
+    """The path laid around `zone` from `sigma_now` on, at the nominal pace (detour, then
+    keep_pace): what every caller that keeps a zone does. Returns the detour's size (m)."""
+    moved = detour(path, zone, sigma_now, cfg)
+    keep_pace(path, nominal_duration, sigma_now)
+    return moved
