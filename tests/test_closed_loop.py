@@ -42,3 +42,30 @@ def test_pool_counts_every_correction_once_and_misses_as_errors() -> None:
     res.update(scenario="s", seeds=[0, 1], engine="rule", model_id="rule")
     text = markdown(res)
     assert "0.250 [" in text and "(1/4)" in text and "simulated" in text
+
+
+def test_a_resumed_evaluation_reuses_only_runs_made_by_the_same_code_and_engine(tmp_path
+                                                                                 ) -> None:
+    import json
+
+    from tatic.daemon.closed_loop import _provenance, _reusable
+
+    d = tmp_path / "seed-7"
+    d.mkdir()
+    prov = _provenance(None, "model", None, "sim", 7)
+    assert prov["seed"] == 7 and prov["engine"] == "model"
+    assert not _reusable(d, prov)  # nothing there yet
+    (d / "summary.json").write_text(json.dumps({"corrections": []}))
+    (d / "run.json").write_text(json.dumps(prov))
+    assert _reusable(d, prov) == (not prov["dirty"])
+    for key, other in (("engine", "rule"), ("commit", "0" * 40), ("seed", 8),
+                       ("model", "/elsewhere/tcn.safetensors")):
+        assert not _reusable(d, {**prov, key: other}), key
+    # A checkout with uncommitted changes never vouches for an earlier run.
+    dirty = {**prov, "dirty": True}
+    (d / "run.json").write_text(json.dumps(dirty))
+    assert not _reusable(d, dirty)
+    # A run that was cut off (no summary) is made again.
+    (d / "run.json").write_text(json.dumps(prov))
+    (d / "summary.json").unlink()
+    assert not _reusable(d, prov)

@@ -85,6 +85,9 @@ def run_demo(args: argparse.Namespace) -> int:
         if args.seeds < 1:
             print("tatic demo: error: --seeds must be >= 1", file=sys.stderr)
             return 2
+    elif args.resume:
+        print("tatic demo: error: --resume goes with --seeds", file=sys.stderr)
+        return 2
     # A named model is run by the model engine; naming it with --engine rule is a mistake.
     engine = args.engine or ("model" if args.model else "rule")
     if args.model and engine == "rule":
@@ -96,7 +99,7 @@ def run_demo(args: argparse.Namespace) -> int:
         first = args.seed if args.seed is not None else 0
         out = args.out or f"tatic-out/closed-loop-{engine}-seeds{first}-{first + args.seeds - 1}"
         return run(first, args.seeds, out, scenario=args.scenario, engine=engine,
-                   model=args.model, robot=args.robot)
+                   model=args.model, robot=args.robot, resume=args.resume)
     out = args.out if args.out is not None else default_out(args.scenario, args.seed, args.robot)
     return demo(args.scenario, args.seed, out, quiet=args.quiet,
                 ignore_commands=args.ignore_commands, engine=engine, model=args.model,
@@ -129,6 +132,10 @@ def register(subparsers: Any) -> None:
     d.add_argument("--scenario", help="scenario TOML (default: the shipped one)")
     d.add_argument("--seed", type=int, default=None,
                    help="the seed the scenario's person draws from (default 0)")
+    d.add_argument("--resume", action="store_true",
+                   help="with --seeds: reuse each run already in OUT that this same commit "
+                   "(clean checkout), engine, model, scenario and robot made, so an "
+                   "interrupted evaluation goes on where it stopped")
     d.add_argument("--seeds", type=int, default=None, metavar="N",
                    help="the closed-loop evaluation: N runs, seeds S..S+N-1 (S = --seed, "
                    "default 0), pooled into OUT/closed_loop.{json,md} (success, commit "

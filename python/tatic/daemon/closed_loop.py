@@ -99,11 +99,39 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _provenance(scenario: str | None, engine: str, model: str | None, robot: str,
+                seed: int) -> dict[str, Any]:
+    """What one run of the evaluation was made by: a resumed evaluation reuses a run only
+    if all of it matches (another commit, engine, model or scenario is another figure)."""
+    import tatic
+    from tatic.bench.record import git_commit
+
+    g = git_commit()
+    return {"seed": seed, "scenario": str(Path(scenario).resolve()) if scenario else None,
+            "engine": engine, "model": str(Path(model).resolve()) if model else None,
+            "robot": robot, "tatic": getattr(tatic, "__version__", None),
+            "commit": g.get("commit") if g else None, "dirty": g.get("dirty") if g else None}
+
+
+def _reusable(d: Path, prov: dict[str, Any]) -> bool:
+    try:
+        old = json.loads((d / "run.json").read_text())
+        json.loads((d / "summary.json").read_text())
+    except (OSError, ValueError):
+        return False
+    # A checkout with uncommitted changes never vouches for an earlier run (an installed
+    # copy has no commit: its version names it).
+    return bool(old == prov and not prov["dirty"])
+
+
 def run(first_seed: int, n_seeds: int, out: str, scenario: str | None = None,
-        engine: str = "rule", model: str | None = None, robot: str = "sim") -> int:
+        engine: str = "rule", model: str | None = None, robot: str = "sim",
+        resume: bool = False) -> int:
     """Run `n_seeds` demos (seeds first_seed ...), each in OUT/seed-S, then pool them into
     OUT/closed_loop.{json,md}. A run that fails is reported and stops the evaluation (a
-    closed-loop figure with runs silently missing would be wrong)."""
+    closed-loop figure with runs silently missing would be wrong). `resume`: a seed whose
+    run in OUT was made by the same commit (clean checkout), engine, model, scenario and
+    robot is reused, so an interrupted evaluation goes on where it stopped."""
     from tatic.daemon.demo import demo
 
     root = Path(out)
@@ -111,23 +139,35 @@ def run(first_seed: int, n_seeds: int, out: str, scenario: str | None = None,
     seeds = list(range(first_seed, first_seed + n_seeds))
     summaries: list[dict[str, Any]] = []
     t0 = time.monotonic()
+    reused = 0
     for i, s in enumerate(seeds):
         d = root / f"seed-{s}"
-        code = demo(scenario, s, str(d), quiet=True, engine=engine, model=model, robot=robot)
-        if code != 0:
-            print(f"tatic demo --seeds: seed {s} failed (exit {code}); see {d}", file=sys.stderr)
-            return code
+        prov = _provenance(scenario, engine, model, robot, s)
+        again = resume and _reusable(d, prov)
+        if again:
+            reused += 1
+        else:
+            code = demo(scenario, s, str(d), quiet=True, engine=engine, model=model,
+                        robot=robot)
+            if code != 0:
+                print(f"tatic demo --seeds: seed {s} failed (exit {code}); see {d}",
+                      file=sys.stderr)
+                return code
+            (d / "run.json").write_text(json.dumps(prov, indent=1))
         summ = json.loads((d / "summary.json").read_text())
         summ["seed"] = s
         summaries.append(summ)
         ok = sum(r["success"] for x in summaries for r in x["corrections"])
         tot = sum(len(x["corrections"]) for x in summaries)
         el = time.monotonic() - t0
-        print(f"tatic demo --seeds: {i + 1}/{len(seeds)} seed {s}: success "
-              f"{summ['success_rate']:.2f}; pooled {ok}/{tot}; {el:.0f} s, about "
-              f"{el / (i + 1) * (len(seeds) - i - 1):.0f} s left", file=sys.stderr, flush=True)
+        ran = i + 1 - reused
+        left = el / ran * (len(seeds) - i - 1) if ran else 0.0
+        print(f"tatic demo --seeds: {i + 1}/{len(seeds)} seed {s}{' (reused)' if again else ''}"
+              f": success {summ['success_rate']:.2f}; pooled {ok}/{tot}; {el:.0f} s, about "
+              f"{left:.0f} s left", file=sys.stderr, flush=True)
     res = pool(summaries)
     res.update(scenario=scenario or "the shipped scenario", seeds=seeds, engine=engine,
+               reused_runs=reused,
                model_id=summaries[0].get("model_id") if summaries else None,
                wall_s=round(time.monotonic() - t0, 1),
                note="simulated: tatic sim's MuJoCo Panda, the benchmark's simulated person")
