@@ -38,7 +38,8 @@ class AdaptConfig:
     # Nominal motion between targets
     hover_height: float = 0.14  # m above a component
     arch_height: float = 0.05  # m extra lift mid-path
-    mean_speed: float = 0.14  # m/s along the path
+    mean_speed: float = 0.09  # m/s along the path: the min-jerk peak (1.9x) stays inside the
+    # speeds the benchmark's trajectories reach where the person pushes (tests/test_task_speed.py)
     min_motion_s: float = 3.0
     waypoints: int = 101
     ambiguous_speed: float = 0.6  # speed scale while heading to the neutral waypoint
