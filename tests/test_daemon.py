@@ -4,6 +4,7 @@ is dropped, counted and held on; status, liveliness and the ack protocol work.""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -40,6 +41,13 @@ def daemon():
             robot.z.close()
         proc.terminate()
         proc.wait(timeout=15)
+
+
+def _max_time(text: str, seconds: float) -> str:
+    """The scenario with its time limit set (whatever the shipped one is)."""
+    out, n = re.subn(r"(?m)^max_time_s = [0-9.]+$", f"max_time_s = {seconds}", text)
+    assert n == 1, "the scenario has no max_time_s line"
+    return out
 
 
 def test_valid_state_plans_a_path_and_is_acknowledged(daemon):
@@ -107,8 +115,7 @@ def test_robot_watchdog_holds_when_the_daemon_dies(tmp_path):
 
     text = default_scenario_path().read_text()
     scen = tmp_path / "no_corrections.toml"
-    scen.write_text(text[:text.index("[[correction]]")].replace("max_time_s = 80.0",
-                                                                "max_time_s = 5.0"))
+    scen.write_text(_max_time(text[:text.index("[[correction]]")], 5.0))
     ep = endpoint(free_port())
     daemon = subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep,
                                "--engine", "rule"], stdout=subprocess.PIPE, text=True)
@@ -206,7 +213,7 @@ def test_a_second_sim_on_a_running_daemon_runs_its_own_task(tmp_path):
     from tatic.sim.robot.scenario import default_scenario_path
 
     text = default_scenario_path().read_text()
-    short = text[:text.index("[[correction]]")].replace("max_time_s = 80.0", "max_time_s = 2.0")
+    short = _max_time(text[:text.index("[[correction]]")], 2.0)
     first, second = tmp_path / "first.toml", tmp_path / "second.toml"
     first.write_text(short)
     old = ('goals = ["fan", "ram_module"]\nhistory = ["side_panel_screw"]\n'

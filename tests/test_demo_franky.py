@@ -11,6 +11,7 @@ Panda the shipped model (and the rule thresholds) were made on, with the accurac
 from __future__ import annotations
 
 import json
+import re
 import time
 
 import pytest
@@ -31,7 +32,9 @@ def test_demo_on_franky_sim_marks_the_fr3_and_gives_its_accuracy(tmp_path):
     text = text[:text.index('[[correction]]\noperator = "yield"')]
     assert text.count("[[correction]]") == 1 and 'operator = "guide"' in text
     scen = tmp_path / "guide.toml"
-    scen.write_text(text.replace("max_time_s = 80.0", "max_time_s = 5.0"))
+    text, n = re.subn(r"(?m)^max_time_s = [0-9.]+$", "max_time_s = 5.0", text)
+    assert n == 1
+    scen.write_text(text)
     out = tmp_path / "demo"
     t0 = time.monotonic()
     assert demo(str(scen), 3, str(out), quiet=True, engine="rule", robot="franky-sim") == 0
