@@ -35,8 +35,10 @@ class ExecutorConfig:
     speed_ramp_s: float = 0.2  # other speed changes: 0 -> 1 in this time
     cbf_gamma: float = 0.005  # per tick: the approach to a zone is damped with a 0.2 s time
     # constant (at most 5 h m/s at a distance h)
-    cbf_recover: float = 0.01  # per tick: a point inside a zone leaves it with a 0.1 s time
-    # constant (a Yield inflates the zone around the arm: the judge asks it out within 0.5 s)
+    cbf_recover: float = 0.02  # per tick: a point inside a zone leaves it with a 50 ms time
+    # constant (a Yield inflates the zone around the arm: the judge asks it out within 0.5 s,
+    # and the compliant arm lags its reference; at 0.1 s the arm was 6-11 mm short there
+    # once the task ran at its slower speed)
     cbf_exit_speed: float = 0.5  # m/s: ... but never faster than this
     cbf_activate: float = 0.1  # m: rows only for points this close to a zone
     cbf_margin: float = 0.005  # m added to each zone on the robot side
