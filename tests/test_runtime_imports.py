@@ -61,10 +61,10 @@ def test_the_checker_sees_an_import() -> None:
 # taxonomy and protocol -> estimation -> features and planner -> intent (the runtime model)
 # -> pipeline -> training (the offline tools) -> adapt -> daemon and drivers -> sim. The bottom
 # layer also holds the leaf helpers every layer may use (errors, the config loader, shipped
-# model files, the extras message).
+# model files, the extras message, the source commit).
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("tatic", "tatic.__version__", "tatic.taxonomy", "tatic.errors", "tatic.config",
-     "tatic.protocol", "tatic.models", "tatic.extras"),
+     "tatic.protocol", "tatic.models", "tatic.extras", "tatic.provenance"),
     ("tatic.estimation",),
     ("tatic.features", "tatic.planner", "tatic.monitor"),
     ("tatic.intent",),

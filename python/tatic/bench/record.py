@@ -13,7 +13,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import time
 import timeit
 from collections.abc import Callable, Sequence
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from tatic.errors import TaticError
+from tatic.provenance import git_commit
 
 SCHEMA = "tatic.bench/1"
 SCHEMA_PATH = Path(__file__).resolve().parents[1] / "protocol" / "schemas" / "bench.schema.json"
@@ -131,25 +131,6 @@ def sample_us(fns: Sequence[Callable[[], object]], budget: Budget, inner: int | 
 
 
 # ---------------------------------------------------------------------------- the record
-def git_commit(root: Path | None = None) -> dict[str, Any] | None:
-    """The commit of the tatic source tree this runs from (None outside a git checkout)."""
-    root = root or Path(__file__).resolve().parents[3]
-    if not (root / "crates" / "tatic-core").is_dir() or not (root / "python" / "tatic").is_dir():
-        return None  # an installed package: whatever git repository encloses it is not tatic's
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                              text=True, timeout=5)
-        if head.returncode != 0:
-            return None
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
-                                "--untracked-files=no"], capture_output=True, text=True,
-                               timeout=5)
-        branch = subprocess.run(["git", "-C", str(root), "rev-parse", "--abbrev-ref", "HEAD"],
-                                capture_output=True, text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return {"commit": head.stdout.strip(), "dirty": bool(dirty.stdout.strip()),
-            "branch": branch.stdout.strip() or None}
 
 
 def _version(dist: str) -> str | None:

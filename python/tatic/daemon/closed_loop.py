@@ -104,7 +104,7 @@ def _provenance(scenario: str | None, engine: str, model: str | None, robot: str
     """What one run of the evaluation was made by: a resumed evaluation reuses a run only
     if all of it matches (another commit, engine, model or scenario is another figure)."""
     import tatic
-    from tatic.bench.record import git_commit
+    from tatic.provenance import git_commit
 
     g = git_commit()
     return {"seed": seed, "scenario": str(Path(scenario).resolve()) if scenario else None,
