@@ -149,9 +149,9 @@ def register(subparsers: Any) -> None:
                    help="the daemon's intent engine: rule (default; model if --model is "
                    "given) = the rule engine fitted "
                    "on benchmark v3's estimated features; model = the shipped TCN (trained "
-                   "on benchmark v3; offline 0.84-0.85, closed loop 0.68 of commits right "
-                   "against the rule engine's 0.88: docs/daemon.md); auto = the model if it "
-                   "loads, else the rule")
+                   "on benchmark v3; offline 0.84-0.85, closed loop 0.75 of commits right "
+                   "against the rule engine's 0.83 over 80 corrections: docs/daemon.md); "
+                   "auto = the model if it loads, else the rule")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
     d.add_argument("--robot", choices=("sim", "franky-sim"), default="sim",
                    help="sim (default): tatic sim's simulated Panda, lockstep; franky-sim: "
