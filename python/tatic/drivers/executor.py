@@ -226,22 +226,25 @@ class Executor:
         instead froze that joint's share of the motion, the reference fell behind its path
         (4 cm in 0.2 s on the default scenario's fifth segment) and the detector read the
         sudden deceleration as a push."""
+        # The usual tick: no limit in reach, one solve on the whole arm (as fast as before).
+        pinv = j.T @ np.linalg.inv(j @ j.T + 1e-4 * _EYE6)
+        dq = pinv @ e + (self._eye_n - pinv @ j) @ posture
+        q_new = q + dq
+        hit = (q_new < self.lo) | (q_new > self.hi)
         free = np.ones(self.n, bool)
-        dq = np.zeros(self.n)
-        for _ in range(3):
-            jf = j[:, free]
-            r = e - j[:, ~free] @ dq[~free]
-            pinv = jf.T @ np.linalg.inv(jf @ jf.T + 1e-4 * _EYE6)
-            step = pinv @ r + (np.eye(jf.shape[1]) - pinv @ jf) @ posture[free]
-            dq[free] = step
-            q_new = q + dq
-            hit = free & ((q_new < self.lo) | (q_new > self.hi))
+        for _ in range(2):
             if not np.any(hit):
                 break
             dq[hit] = np.clip(q_new[hit], self.lo[hit], self.hi[hit]) - q[hit]
             free &= ~hit
             if free.sum() < 6:
                 break
+            jf = j[:, free]
+            pinv = jf.T @ np.linalg.inv(jf @ jf.T + 1e-4 * _EYE6)
+            dq[free] = (pinv @ (e - j[:, ~free] @ dq[~free])
+                        + (np.eye(jf.shape[1]) - pinv @ jf) @ posture[free])
+            q_new = q + dq
+            hit = free & ((q_new < self.lo) | (q_new > self.hi))
         return dq
 
     def control_points(self) -> Array:
