@@ -7,6 +7,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from tatic.errors import TaticError
 
@@ -72,6 +73,30 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _revise_params(arg: str | None) -> Any:
+    """The [revise] table of a daemon config, enabled (None without --revise)."""
+    if arg is None:
+        return None
+    import dataclasses
+    import tomllib
+
+    from tatic.config import from_dict
+    from tatic.intent.decision import ReviseParams
+
+    # Read as data: the daemon package sits above training in the layer order.
+    p = (Path(__file__).resolve().parents[1] / "daemon" / "configs" / "daemon.toml"
+         if arg == "default" else Path(arg))
+    if not p.is_file():
+        raise TaticError(f"--revise: daemon config not found: {p}")
+    try:
+        table = tomllib.loads(p.read_text()).get("revise")
+    except tomllib.TOMLDecodeError as exc:
+        raise TaticError(f"--revise: {p}: {exc}") from None
+    if not isinstance(table, dict):
+        raise TaticError(f"--revise: {p} has no [revise] table")
+    return dataclasses.replace(from_dict(ReviseParams, table, "revise"), enabled=True)
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     from tatic.intent.api import load
     from tatic.training.evaluate import evaluate, summary_text, write_outputs
@@ -79,7 +104,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     est = _est_config(args.estimator_config)
     model = load(args.model, estimator_config=est)
     res = evaluate(model, _check_data(args.data), est, subset=args.subset,
-                   progress=not args.quiet)
+                   progress=not args.quiet, revise=_revise_params(args.revise))
     write_outputs(res, Path(args.out))
     print(summary_text(res))
     print(f"wrote {Path(args.out) / 'metrics.json'} and plots")
@@ -135,6 +160,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--subset", default="test",
                    help="manifest part to score: test (default), val, train or all")
     p.add_argument("--estimator-config", help="estimator TOML/JSON (default: shipped)")
+    p.add_argument("--revise", metavar="TOML",
+                   help="also run the daemon's revise rule after each commit: the [revise] "
+                        "table of this daemon config ('default': the shipped daemon.toml's), "
+                        "enabled; the final decisions are reported beside the commits")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(handler=_evaluate)
 

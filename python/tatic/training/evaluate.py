@@ -9,6 +9,10 @@ the commit rule (`tatic.intent.decision`); the first commit is the episode's dec
 Outcomes: correct; wrong (another operator); early (committed before the true onset: an
 error whatever the operator); uncertain (abstained: an error in macro-F1, reported apart in
 the risk-coverage curve); missed (no detection overlapping the contact: an error).
+With a revise rule (`--revise`, the daemon's `[revise]`), the rest of the committed contact
+episode runs through `tatic.intent.decision.ReviseRule` as in the daemon: accuracy stays
+scored on the commit; the final decision is reported beside it, with how many revisions fixed
+a wrong commit and how many broke a right one.
 
 metrics.json (schema "tatic.intent-metrics/1"), stable keys, documented in docs/intent.md.
 """
@@ -24,7 +28,13 @@ from typing import Any
 import numpy as np
 
 from tatic.intent.api import IntentModel
-from tatic.intent.decision import COMMIT, DecisionParams, decide_sequence
+from tatic.intent.decision import (
+    COMMIT,
+    DecisionParams,
+    ReviseParams,
+    ReviseRule,
+    decide_sequence,
+)
 from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
 from tatic.training.data import Table, contact_sequence, load_table
 
@@ -70,16 +80,20 @@ class EpisodeDecision:
     step: int  # step within that segment
     latency_ms: float  # from the true onset to the commit (nan unless committed)
     confidence: float
+    final: int = ERROR  # the decision when the contact episode ended (revisions applied)
+
+
 
 
 def decide(tab: Table, s: Streamed, temperature: float, params: DecisionParams,
-           stride: int) -> EpisodeDecision:
+           stride: int, revise: ReviseParams | None = None) -> EpisodeDecision:
     i = s.episode
     onset_sample = int(tab.onset_step[i]) * stride  # onset within this step's window
     last: tuple[int, Any] | None = None
     for k, ((a, _), out) in enumerate(zip(s.segs, s.outs, strict=True)):
         # The daemon's commit rule (tatic.pipeline), on this segment's calibrated posteriors.
-        d = decide_sequence(softmax(out["op"] / temperature), params)
+        probs = softmax(out["op"] / temperature)
+        d = decide_sequence(probs, params)
         if d is None:
             continue
         if d.kind == COMMIT:
@@ -89,8 +103,16 @@ def decide(tab: Table, s: Streamed, temperature: float, params: DecisionParams,
             true = int(tab.op[i])
             outcome = "early" if early else ("correct" if d.operator == true else "wrong")
             pred = d.operator if outcome != "early" else ERROR
+            final = pred
+            if revise is not None and revise.enabled and pred != ERROR:
+                # The rule's p_bar starts from the commit's smoothed posterior, as the daemon's.
+                rule = ReviseRule(revise, OPERATORS, d.operator, d.probs)
+                for p in probs[d.step + 1:]:
+                    r = rule.step(p)
+                    final = r if r is not None else final
             return EpisodeDecision(outcome, pred, d.operator, k, d.step,
-                                   float(lat) if not early else float("nan"), d.confidence)
+                                   float(lat) if not early else float("nan"), d.confidence,
+                                   final)
         if k == s.hit:
             last = (k, d)
     if s.hit < 0:
@@ -227,8 +249,8 @@ def window_level(tab: Table, streams: list[Streamed], temperature: float,
 
 
 def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, Any],
-             subset: str = "test", progress: bool = True, tab: Table | None = None
-             ) -> dict[str, Any]:
+             subset: str = "test", progress: bool = True, tab: Table | None = None,
+             revise: ReviseParams | None = None) -> dict[str, Any]:
     tab = tab if tab is not None else load_table(data, model.spec, est_config,
                                                  progress=progress)
     parts = np.asarray(tab.part)
@@ -244,7 +266,7 @@ def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, 
         raise TaticError(f"no '{subset}' episodes in {data}")
     streams = stream_episodes(model, tab, idx)
     stride = model.spec.semantic_stride
-    decs = [decide(tab, s, model.temperature, model.decision, stride) for s in streams]
+    decs = [decide(tab, s, model.temperature, model.decision, stride, revise) for s in streams]
     true = tab.op[idx]
     pred = np.array([d.pred for d in decs])
     outcomes = {k: int(sum(d.outcome == k for d in decs))
@@ -309,6 +331,7 @@ def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, 
                                          e2e=True)} if truth else
         {"skipped": "no ground-truth parameters in an imported recording"},
         "risk_coverage": rc,
+        "revision": revision_metrics(decs, true, revise),
         "per_person": _per_person(tab, idx, pred, true) if truth else
         {"skipped": "no persons in an imported recording"},
     }
@@ -317,6 +340,24 @@ def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, 
     if progress:
         print(f"  evaluated {idx.size} episodes", file=sys.stderr)
     return res
+
+
+def revision_metrics(decs: list[EpisodeDecision], true: np.ndarray,
+                     revise: ReviseParams | None) -> dict[str, Any]:
+    """The final decisions beside the commits: how often a revision fixed a wrong commit and
+    how often it broke a right one (scored apart; accuracy stays on the commit)."""
+    if revise is None or not revise.enabled:
+        return {"enabled": False}
+    pred = np.array([d.pred for d in decs])
+    final = np.array([d.final for d in decs])
+    changed = final != pred
+    return {"enabled": True, "params": {k: getattr(revise, k) for k in (
+                "threshold", "margin", "steps", "smoothing", "max_revisions")},
+            "revised": int(changed.sum()),
+            "fixed": int(np.sum(changed & (pred != true) & (final == true))),
+            "broke": int(np.sum(changed & (pred == true) & (final != true))),
+            "final_macro_f1": macro_f1(final, true),
+            "final_per_class": per_class(final, true)["per_class"]}
 
 
 def _per_person(tab: Table, idx: np.ndarray, pred: np.ndarray, true: np.ndarray
@@ -356,6 +397,11 @@ def summary_text(res: dict[str, Any]) -> str:
         p = res["params"][k]
         lines.append(f"  params ({k}): " + ", ".join(
             f"{n} {v:.3f}" for n, v in p.items() if isinstance(v, float)))
+    rv = res.get("revision", {})
+    if rv.get("enabled"):
+        lines.append(f"  revisions: {rv['revised']} ({rv['fixed']} fixed a wrong commit, "
+                     f"{rv['broke']} broke a right one); final macro-F1 "
+                     f"{rv['final_macro_f1']:.3f}")
     lines += [f"  note: {n}" for n in res.get("notes", [])]
     lines.append("  | operator | precision | recall | F1 | support |")
     for op, r in e["per_class"].items():
