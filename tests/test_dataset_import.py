@@ -140,6 +140,16 @@ def test_import_with_annotations_labels_the_persons_pushes(short_run, tmp_path,
     assert res["ground_truth"] is False and "skipped" in res["params"]
     assert sum(res["episode"]["outcomes"].values()) == 2
     assert [r["support"] for r in res["episode"]["per_class"].values()] == [1, 1, 0, 0, 0]
+    # The free motion watched before the pushes is what the recording holds before each onset
+    # (to one semantic step per episode), and a commit in it would be a false commit.
+    onsets = []
+    for e in man["episodes"]:
+        with h5py.File(out / e["file"], "r") as f:
+            onsets.append(int(f["truth"].attrs["onset"]))
+    free = res["episode"]["free_motion_s"]
+    assert abs(free - sum(onsets) / 1000.0) <= 2 * stride / 1000.0 + 1e-9, (free, onsets)
+    assert res["episode"]["false_commits_per_hour"] == pytest.approx(
+        res["episode"]["outcomes"]["early"] / (free / 3600.0))
 
 
 def _robot():

@@ -272,6 +272,9 @@ def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, 
     outcomes = {k: int(sum(d.outcome == k for d in decs))
                 for k in ("correct", "wrong", "early", "uncertain", "missed")}
     lat = np.array([d.latency_ms for d in decs if np.isfinite(d.latency_ms)])
+    # Free motion watched before each push (the stream starts with the episode; 1 kHz samples,
+    # `stride` per semantic step): a commit there is an "early" outcome, a false commit.
+    free_s = float(np.sum(tab.onset_step[idx])) * stride / 1000.0
     conf_labels = list(OPERATORS) + ["error"]
     cm = np.zeros((N_OPERATORS, N_OPERATORS + 1), int)
     for t_, d in zip(true, decs, strict=True):
@@ -313,6 +316,9 @@ def evaluate(model: IntentModel, data: Path | str | None, est_config: dict[str, 
             "macro_f1_ci95": bootstrap_ci(pred, true, tab.trajectory[idx]),
             "outcomes": outcomes,
             "coverage": (outcomes["correct"] + outcomes["wrong"] + outcomes["early"]) / idx.size,
+            "free_motion_s": free_s,
+            "false_commits_per_hour": (outcomes["early"] / (free_s / 3600.0)
+                                       if free_s > 0 else None),
             "committed_accuracy": (outcomes["correct"] / len(committed)) if committed else None,
             "latency_ms": {"median": float(np.median(lat)) if lat.size else None,
                            "p95": float(np.percentile(lat, 95)) if lat.size else None,
@@ -384,7 +390,8 @@ def summary_text(res: dict[str, Any]) -> str:
         f"{what})",
         f"  episode macro-F1 {e['macro_f1']:.3f} [95% CI {lo:.3f}, {hi:.3f}]  "
         f"accuracy {e['accuracy']:.3f}  coverage {e['coverage']:.3f}",
-        f"  outcomes {e['outcomes']}",
+        f"  outcomes {e['outcomes']}; false commits in free motion "
+        f"{e['outcomes']['early']} in {e.get('free_motion_s', 0.0) / 60:.1f} min",
         f"  latency from onset: median {e['latency_ms']['median']} ms, "
         f"p95 {e['latency_ms']['p95']} ms",
         f"  window macro-F1 {w.get('macro_f1', float('nan')):.3f} over {w.get('steps')} steps; "
