@@ -21,11 +21,13 @@ from rest_push import rest_push_stream
 SCHEMA = json.loads((SCHEMAS / "intent.schema.json").read_text())
 
 
-def _run(revise: bool) -> tuple[list[dict], list[dict]]:
+def _run(revise: bool, engines: tuple[str, ...] = ("model", "rule")
+         ) -> tuple[list[dict], list[dict]]:
     import tatic_core as tc
     from tatic import models
 
-    cfg = load_config(None, {"service": {"engine": "rule"}, "revise": {"enabled": revise}})
+    cfg = load_config(None, {"service": {"engine": "rule"},
+                            "revise": {"enabled": revise, "engines": list(engines)}})
     d = Daemon(cfg)
     d.task = Task.from_json(load_scenario().task_message())
     sent: list[dict] = []
@@ -58,7 +60,9 @@ def test_a_slow_that_firms_up_is_revised_to_a_stop_and_the_robot_holds():
     assert any(c["kind"] == "hold" for c in sent)  # the robot acts on the latest decision
 
 
-def test_without_revisions_the_commit_stands():
-    events, sent = _run(revise=False)
+@pytest.mark.parametrize("revise, engines", [(False, ("model", "rule")), (True, ("model",))])
+def test_without_revisions_the_commit_stands(revise: bool, engines: tuple[str, ...]):
+    # Off, or on only for the model engine (`[revise] engines`) while the rule engine decides.
+    events, sent = _run(revise=revise, engines=engines)
     assert [e["phase"] for e in events if e["phase"] in ("commit", "revise")] == ["commit"]
     assert not any(c["kind"] == "hold" for c in sent)

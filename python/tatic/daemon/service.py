@@ -43,6 +43,7 @@ from tatic.estimation.config import load_estimator_config_robot, split_robot
 from tatic.features.estimated import load_robot
 from tatic.features.online import SemanticInput
 from tatic.intent.decision import COMMIT, ONSET, RELEASE, ReviseRule
+from tatic.intent.rules import RuleEngine
 from tatic.pipeline import Block, Pipeline
 from tatic.planner import Task
 from tatic.protocol import wire
@@ -190,6 +191,11 @@ class Daemon:
     @property
     def engine(self) -> Any:
         return self._engine
+
+    @property
+    def engine_kind(self) -> str:
+        """"rule" for the rule baseline, else "model" (what `[revise] engines` names)."""
+        return "rule" if isinstance(self._engine, RuleEngine) else "model"
 
     @engine.setter
     def engine(self, engine: Any) -> None:
@@ -765,7 +771,8 @@ class Daemon:
                   onset_stamp=ep.onset_stamp, acted=eff.acted, note=eff.note,
                   segment=self.mission.segment if self.mission else None)
         ep.decision_seq = self.intent_seq - 1  # the event just emitted
-        ep.revise = ReviseRule(self.cfg.revise, OPERATORS, d.operator, d.probs)
+        ep.revise = (ReviseRule(self.cfg.revise, OPERATORS, d.operator, d.probs)
+                     if self.cfg.revise.applies_to(self.engine_kind) else None)
 
     def _act(self, k: int, out: Any, fs: Any, rec: Any) -> Any:
         """Adapt the motion to operator k (a commit or a revision): the adapter's effect,

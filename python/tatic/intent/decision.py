@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tatic.errors import TaticError
 from tatic.features.segment import ONSET, RELEASE, ContactSegmenter, segments
 
 __all__ = ["COMMIT", "FINAL_OPERATORS", "ONSET", "RELEASE", "UNCERTAIN", "CommitRule",
@@ -100,6 +101,16 @@ class ReviseParams:
     steps: int = 5  # ... for this many consecutive semantic steps (100 ms at 50 Hz)
     smoothing: float = 0.5  # EMA gain per step, as the commit rule's
     max_revisions: int = 1  # per contact episode
+    engines: tuple[str, ...] = ("model", "rule")  # which engines' commits may be revised
+
+    def validate(self, where: str) -> None:
+        bad = [e for e in self.engines if e not in ("model", "rule")]
+        if bad:
+            raise TaticError(f"config: [{where}] engines: unknown {bad}; known: model, rule")
+
+    def applies_to(self, engine: str) -> bool:
+        """Whether commits of this engine kind ("model" or "rule") may be revised."""
+        return self.enabled and engine in self.engines
 
 
 # A Stop is never revised away (its hold ends only with the resume gesture), nor a Switch (the
