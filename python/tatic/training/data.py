@@ -91,12 +91,62 @@ def _part_of(manifest: dict[str, Any], entry: dict[str, Any]) -> str:
     return str(entry.get("part", "test"))
 
 
-def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
-          progress: bool = True) -> Table:
+_WORKER_ROBOT: dict[str, Any] = {}
+
+
+def _episode(path: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    """One episode file: its stateless feature blocks, frames, detector flags and labels."""
     import h5py
 
-    from tatic.features.estimated import config_fingerprint
     from tatic.pipeline import episode_features, read_recording
+
+    if robot is None:  # a worker process: the default robot, built once per process
+        from tatic.features.estimated import default_robot
+
+        robot = _WORKER_ROBOT.setdefault("panda", default_robot())
+    ef = episode_features(read_recording(path), spec, robot, est_config)
+    with h5py.File(path, "r") as f:
+        tr = f["truth"].attrs
+        lab = {"on": int(tr["onset"]), "off": int(tr["offset"]),
+               "hold": int(tr.get("hold_start", -1)), "person": int(tr.get("person", -1)),
+               "op": int(tr["operator_index"]),
+               # An imported recording has labels but no true direction or parameters: NaN
+               # (absent), which scoring skips (tatic.record.importer).
+               "direction": (f["truth/direction"][:].astype(float)
+                             if "direction" in f["truth"] else np.full(3, np.nan)),
+               "magnitude": float(tr.get("magnitude", np.nan)),
+               "speed": float(tr.get("speed_scale", np.nan)),
+               "safety": float(tr.get("safety_margin", np.nan)),
+               "target": int(tr.get("target", -1))}
+    # The cache holds the stateless blocks.
+    return ef.x_all[:, :len(spec.base_names)], ef.E, ef.contact, lab
+
+
+def _episodes(paths: list[Path], spec: FeatureSpec, est_config: dict[str, Any]
+              ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]]:
+    return [_episode(p, spec, est_config, None) for p in paths]
+
+
+def feature_workers(n_episodes: int, workers: int | None) -> int:
+    """Processes for a feature build: `workers`, else $TATIC_FEATURE_WORKERS, else every core
+    (at most 8); one for small datasets, where starting processes costs more than it saves."""
+    if workers is None:
+        env = os.environ.get("TATIC_FEATURE_WORKERS", "")
+        if env.strip().isdigit():
+            workers = int(env)
+        else:
+            workers = min(os.cpu_count() or 1, 8) if n_episodes >= 200 else 1
+    return max(1, min(int(workers), n_episodes))
+
+
+def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any = None,
+          progress: bool = True, workers: int = 1) -> Table:
+    """Features + labels of every episode file of `data`, in manifest order. With `workers`
+    > 1 (and the default robot) episodes are fitted in that many processes, in contiguous
+    chunks: the same numbers as one process, since each episode is computed alone. `robot`
+    None: the shipped default robot."""
+    from tatic.features.estimated import config_fingerprint
 
     m = _manifest(data)
     entries = [e for e in m["episodes"] if (data / e["file"]).is_file()]
@@ -110,24 +160,26 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
     start = [0]
     stride = spec.semantic_stride
     t0 = time.time()
-    for n, e in enumerate(entries, 1):
-        path = data / e["file"]
-        rec = read_recording(path)
-        ef = episode_features(rec, spec, robot, est_config)
-        with h5py.File(path, "r") as f:
-            tr = f["truth"].attrs
-            on, off = int(tr["onset"]), int(tr["offset"])
-            hold = int(tr.get("hold_start", -1))
-            cols["person"].append(int(tr.get("person", -1)))
-            cols["op"].append(int(tr["operator_index"]))
-            # An imported recording has labels but no true direction or parameters: NaN
-            # (absent), which scoring skips (tatic.record.importer).
-            cols["direction"].append(f["truth/direction"][:].astype(float)
-                                     if "direction" in f["truth"] else np.full(3, np.nan))
-            cols["magnitude"].append(float(tr.get("magnitude", np.nan)))
-            cols["speed"].append(float(tr.get("speed_scale", np.nan)))
-            cols["safety"].append(float(tr.get("safety_margin", np.nan)))
-            cols["target"].append(int(tr.get("target", -1)))
+    paths = [data / e["file"] for e in entries]
+
+    def results() -> Any:
+        if workers <= 1 or robot is not None:
+            for pth in paths:
+                yield _episode(pth, spec, est_config, robot)
+            return
+        from concurrent.futures import ProcessPoolExecutor
+
+        chunk = 25
+        groups = [paths[i:i + chunk] for i in range(0, len(paths), chunk)]
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for res in pool.map(_episodes, groups, [spec] * len(groups),
+                                [est_config] * len(groups)):
+                yield from res
+
+    for n, (e, (x, E, contact, lab)) in enumerate(zip(entries, results(), strict=True), 1):
+        for k in ("person", "op", "direction", "magnitude", "speed", "safety", "target"):
+            cols[k].append(lab[k])
+        on, off, hold = lab["on"], lab["off"], lab["hold"]
         cols["part"].append(_part_of(m, e))
         cols["trajectory"].append(int(e["trajectory"]))
         # Step t covers samples [t S, (t+1) S).
@@ -137,15 +189,15 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
         # simulated hold starts): later samples show the hold the daemon's Stop would cause.
         cut = min(off, hold) if hold >= 0 else off
         cols["cut_step"].append(cut // stride)
-        xs.append(ef.x_all[:, :len(spec.base_names)])  # the cache holds the stateless blocks
-        es.append(ef.E)
-        cs.append(ef.contact)
-        start.append(start[-1] + ef.x_all.shape[0])
+        xs.append(x)
+        es.append(E)
+        cs.append(contact)
+        start.append(start[-1] + x.shape[0])
         if progress and (n % 25 == 0 or n == len(entries)):
             rate = n / max(time.time() - t0, 1e-9)
             print(f"\r  features {data.name}: {n}/{len(entries)} episodes "
-                  f"({rate:.1f}/s)", end="\n" if n == len(entries) else "",
-                  file=sys.stderr, flush=True)
+                  f"({rate:.1f}/s, {workers} process{'es' if workers > 1 else ''})",
+                  end="\n" if n == len(entries) else "", file=sys.stderr, flush=True)
     meta = {"data": str(data), "fingerprint": dataset_fingerprint(data),
             "representation": spec.representation, "feature_version": FEATURE_VERSION,
             "estimator_fingerprint": config_fingerprint(est_config),
@@ -170,10 +222,12 @@ def build(data: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: Any,
 
 
 def load_table(data: str | Path, spec: FeatureSpec, est_config: dict[str, Any],
-               robot: Any = None, progress: bool = True, use_cache: bool = True) -> Table:
-    """Features + labels of a dataset directory, from the cache when it is current."""
+               robot: Any = None, progress: bool = True, use_cache: bool = True,
+               workers: int | None = None) -> Table:
+    """Features + labels of a dataset directory, from the cache when it is current; a build
+    runs in `feature_workers(...)` processes (the default robot only)."""
     import tatic_core
-    from tatic.features.estimated import config_fingerprint, default_robot
+    from tatic.features.estimated import config_fingerprint
 
     d = Path(data)
     key = hashlib.sha256(json.dumps(
@@ -187,7 +241,9 @@ def load_table(data: str | Path, spec: FeatureSpec, est_config: dict[str, Any],
         meta = json.loads(str(z["meta"]))
         fields = {k: z[k] for k in z.files if k not in ("meta", "names")}
         return _with_acc(Table(names=list(z["names"]), meta=meta, **fields), spec)
-    tab = build(d, spec, est_config, robot if robot is not None else default_robot(), progress)
+    n_ep = len(_manifest(d)["episodes"]) if (d / "manifest.json").is_file() else 0
+    nw = feature_workers(max(n_ep, 1), workers) if robot is None else 1
+    tab = build(d, spec, est_config, robot, progress, workers=nw)
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npz")
