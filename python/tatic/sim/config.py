@@ -98,6 +98,10 @@ class LayoutConfig:
     start_lateral: float = 0.04  # |y| jitter of the start part, m
     goal_forward: Range = (-0.02, 0.12)  # candidate parts along x, m
     goal_lateral: Range = (0.16, 0.26)  # |y| of each candidate, one on either side, m
+    # Probability that both candidates lie on the same side (the second's side drawn as the
+    # first's): then a committed segment heads toward both, as in a cell whose next parts sit
+    # together. 0 in benchmark v3 (its candidates always flank the start's axis).
+    goal_same_side: float = 0.0
     ood_start_offset: Range = (-0.16, -0.08)  # OOD: a new arrangement of the same task
     ood_goal_forward: Range = (0.0, 0.16)
     ood_goal_lateral: Range = (0.14, 0.26)
@@ -126,7 +130,7 @@ class LayoutConfig:
             _check_range(where, name, getattr(self, name))
         if self.components < 4:
             raise TaticError(f"config: {where}.components must be >= 4")
-        for name in ("ambiguous_fraction", "single_fraction"):
+        for name in ("ambiguous_fraction", "single_fraction", "goal_same_side"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise TaticError(f"config: {where}.{name} must be in [0, 1]")
 
@@ -448,7 +452,16 @@ def load_config(path: str | Path | None = None) -> GeneratorConfig:
     return tconfig.from_dict(GeneratorConfig, _rename_yield(data))
 
 
+# Keys added after benchmark v3 was frozen, with the value that reproduces v3: left out of a
+# config's dict (and so of its fingerprint) at that value, so v3's configs keep their
+# fingerprints (fd952833756e1157 for the shipped one).
+_LATER_KEYS: dict[tuple[str, str], Any] = {("layout", "goal_same_side"): 0.0}
+
+
 def config_to_dict(cfg: GeneratorConfig) -> dict[str, Any]:
     d = tconfig.to_dict(cfg)
     d["human"]["yield"] = d["human"].pop("yield_")
+    for (section, key), v3 in _LATER_KEYS.items():
+        if d.get(section, {}).get(key) == v3:
+            del d[section][key]
     return d

@@ -94,6 +94,9 @@ def _template(cfg: LayoutConfig, split: str, rng: np.random.Generator) -> Array 
     pts[0] = rng.uniform(*so), rng.uniform(-cfg.start_lateral, cfg.start_lateral)
     pts[1] = rng.uniform(*gf), rng.uniform(*gl)
     pts[2] = rng.uniform(*gf), -rng.uniform(*gl)
+    # Drawn only when enabled, so that v3's draws (goal_same_side = 0) are unchanged.
+    if cfg.goal_same_side > 0.0 and rng.uniform() < cfg.goal_same_side:
+        pts[2, 1] = -pts[2, 1]  # both on one side; min_separation is checked below
     for i in range(3, k):
         for _ in range(50):
             p = rng.uniform(-1.0, 1.0, 2) * np.asarray(cfg.component_spread)
