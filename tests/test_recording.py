@@ -259,3 +259,30 @@ def test_record_cli_records_a_live_session(short_run, tmp_path) -> None:
     assert c[f"{P}/task"] >= 1 and c[f"{P}/command"] > 0 and c[f"{P}/status"] >= 3
     raw = [m.data for m in read(out, [f"{P}/state"])]
     assert raw == [m.data for m in msgs if m.topic.endswith("/state")]  # in order, intact
+
+
+def test_replay_score_rereads_the_recorded_pushes(short_run, tmp_path) -> None:
+    """`tatic replay --score`: a demo run's pushes re-read offline, scored as the closed-loop
+    judge scores commits; with the recorded engine it reads every push as the run did."""
+    from tatic.record.rescore import rescore
+
+    summary = json.loads((short_run / "summary.json").read_text())
+    same = rescore([str(short_run)])
+    assert same["corrections"] == len(summary["corrections"]) == 2
+    assert [r["replayed"] for r in same["rows"]] == [r["recorded"] for r in same["rows"]]
+    assert [r["recorded"] for r in same["rows"]] == [
+        c["committed"] if c["phase"] == "commit" else ("uncertain" if c["committed"] else "none")
+        for c in summary["corrections"]]
+    assert same["commit_accuracy"]["value"] == pytest.approx(summary["commit_accuracy"])
+    assert same["only_replayed_right"] == same["only_recorded_right"] == 0
+    other = rescore([str(short_run / "demo.mcap")], engine="model")
+    assert other["recorded_engine"] == summary["model_id"] != other["model_id"]
+    assert [r["intended"] for r in other["rows"]] == ["guide", "yield"]
+    out = tmp_path / "score"
+    ok = subprocess.run([sys.executable, "-m", "tatic", "replay", "--score", str(short_run),
+                         "--out", str(out)], capture_output=True, text=True)
+    assert ok.returncode == 0 and "commit accuracy" in ok.stdout, ok.stdout + ok.stderr
+    assert json.loads((out / "rescore.json").read_text())["schema"] == "tatic.rescore/1"
+    two = subprocess.run([sys.executable, "-m", "tatic", "replay", str(short_run / "demo.mcap"),
+                          str(short_run / "demo.mcap")], capture_output=True, text=True)
+    assert two.returncode == 2 and "several only with --score" in two.stderr, two.stderr

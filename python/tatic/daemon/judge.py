@@ -83,6 +83,20 @@ def nominal_at(sim: dict[str, Any], seg: int, sigma: Array) -> Array | None:
     return np.stack([np.interp(sigma, sg, p[:, i]) for i in range(3)], axis=-1)
 
 
+def decision_for(corr: dict[str, Any], decisions: list[dict[str, Any]],
+                 jp: JudgeParams | None = None) -> dict[str, Any] | None:
+    """The decision event (commit or uncertain) of the contact episode a scripted correction
+    caused: the first whose episode started between t_on - match_before_s and
+    t_off + match_after_s."""
+    jp = jp or JudgeParams()
+    t_on = float(corr["t_on"])
+    t_off = float(corr.get("t_off", t_on))
+    return next((e for e in decisions
+                 if e["phase"] in ("commit", "uncertain")
+                 and t_on - jp.match_before_s <= float(e.get("onset_stamp", e["stamp"]))
+                 <= t_off + jp.match_after_s), None)
+
+
 def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
           params: JudgeParams | None = None) -> dict[str, Any]:
     jp = params or JudgeParams()
@@ -99,9 +113,7 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
         t_on = float(corr["t_on"])
         t_off = float(corr.get("t_off", t_on))
         op = corr["operator"]
-        ev = next((e for e in decisions
-                   if t_on - jp.match_before_s <= float(e.get("onset_stamp", e["stamp"]))
-                   <= t_off + jp.match_after_s), None)
+        ev = decision_for(corr, decisions, jp)
         res: dict[str, Any] = {"index": corr["index"], "intended": op, "t_on": t_on,
                                "t_off": t_off, "committed": None, "phase": None,
                                "correct": False, "adapted": False, "detail": {}}

@@ -31,11 +31,38 @@ def run_record(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_replay(args: argparse.Namespace) -> int:
-    from tatic.record.replay import replay
+def run_rescore(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tatic.record.rescore import markdown, rescore
 
     t0 = time.monotonic()
-    r = replay(args.recording, args.config, args.engine, args.model)
+    res = rescore(args.recording, args.config, args.engine, args.model)
+    text = markdown(res)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "rescore.json").write_text(json.dumps(res, indent=1) + "\n")
+        (out / "rescore.md").write_text(text)
+    print(text, end="")
+    print(f"tatic replay --score: {res['corrections']} pushes of {res['runs']} runs re-read in "
+          f"{time.monotonic() - t0:.1f} s" + (f"; wrote {args.out}/rescore.json" if args.out
+                                              else ""), flush=True)
+    return 0
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    from tatic.errors import TaticError
+    from tatic.record.replay import replay
+
+    if args.score:
+        return run_rescore(args)
+    if len(args.recording) != 1:
+        raise TaticError("tatic replay takes one recording (several only with --score)")
+    if args.out:
+        raise TaticError("--out goes with --score")
+    t0 = time.monotonic()
+    r = replay(args.recording[0], args.config, args.engine, args.model)
     if args.events:
         with open(args.events, "w") as fh:
             for ev in r.replayed:
@@ -71,11 +98,18 @@ def register(subparsers: Any) -> None:
                               description="Feed a recording's state and task through the "
                               "daemon's pipeline (offline, in order) and check that the intent "
                               "events come out as recorded. Exit 1 if they differ.")
-    r.add_argument("recording", help="an .mcap file from `tatic record` or `tatic demo`")
+    r.add_argument("recording", nargs="+",
+                   help="an .mcap file from `tatic record` or `tatic demo`; with --score, "
+                        "tatic demo runs (their directories, or a `--seeds` evaluation's OUT)")
     r.add_argument("--config", help="daemon TOML config (as the recorded daemon had)")
     r.add_argument("--engine", choices=("auto", "model", "rule"),
                    help="intent engine (default: the recording's, else auto)")
     r.add_argument("--model", help="intent model file (default: the recording's, else the "
                    "shipped one)")
     r.add_argument("--events", help="also write the replayed events to this JSON-lines file")
+    r.add_argument("--score", action="store_true",
+                   help="re-read the recorded pushes of tatic demo runs with this engine/model "
+                        "and score each commit against the scripted correction (sim.json), "
+                        "beside the recording's own reads: commit accuracy only, offline")
+    r.add_argument("--out", help="with --score: write rescore.json and rescore.md here")
     r.set_defaults(handler=run_replay)
