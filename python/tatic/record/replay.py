@@ -75,7 +75,8 @@ def offline_daemon(path: str | Path, config: str | None = None, engine: str | No
     prefix = meta.get("prefix", "tatic/arm0")
     svc: dict[str, Any] = {**_robot_overrides(prefix), "log_events": ""}
     # The daemon's own choice, when the recording names it (the demo does), unless overridden.
-    eng = engine or meta.get("engine") or None
+    eng = engine or ("model" if model else None) or meta.get("engine") or None  # a named
+    # model is run even where the recording's engine was the rule baseline
     mdl = model if model is not None else (meta.get("model") or None)
     if eng:
         svc["engine"] = eng
