@@ -88,8 +88,9 @@ def run_demo(args: argparse.Namespace) -> int:
     elif args.resume:
         print("tatic demo: error: --resume goes with --seeds", file=sys.stderr)
         return 2
-    # A named model is run by the model engine; naming it with --engine rule is a mistake.
-    engine = args.engine or ("model" if args.model else "rule")
+    # The shipped TCN by default (ahead of the rule engine in the closed loop, docs/daemon.md);
+    # a named model is run by the model engine, and naming it with --engine rule is a mistake.
+    engine = args.engine or "model"
     if args.model and engine == "rule":
         print("tatic demo: error: --model needs --engine model or auto", file=sys.stderr)
         return 2
@@ -146,12 +147,12 @@ def register(subparsers: Any) -> None:
                    "with --seed S, tatic-out/demo-NAME for --scenario NAME.toml, so that "
                    "each run keeps its report)")
     d.add_argument("--engine", choices=("auto", "model", "rule"), default=None,
-                   help="the daemon's intent engine: rule (default; model if --model is "
-                   "given) = the rule engine fitted "
-                   "on benchmark v3's estimated features; model = the shipped TCN (trained "
-                   "on benchmark v3; offline 0.84-0.85, closed loop 0.75 of commits right "
-                   "against the rule engine's 0.83 over 80 corrections: docs/daemon.md); "
-                   "auto = the model if it loads, else the rule")
+                   help="the daemon's intent engine: model (default) = the shipped TCN "
+                   "(trained on 20,000 simulated episodes; closed loop on fresh seeds 0.93 of "
+                   "commits right, success 0.88, against the rule engine's 0.88 / 0.78 over "
+                   "40 corrections: docs/daemon.md); rule = the rule engine fitted on "
+                   "benchmark v3's estimated features; auto = the model if it loads, else "
+                   "the rule")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
     d.add_argument("--robot", choices=("sim", "franky-sim"), default="sim",
                    help="sim (default): tatic sim's simulated Panda, lockstep; franky-sim: "

@@ -125,7 +125,7 @@ def _reusable(d: Path, prov: dict[str, Any]) -> bool:
 
 
 def run(first_seed: int, n_seeds: int, out: str, scenario: str | None = None,
-        engine: str = "rule", model: str | None = None, robot: str = "sim",
+        engine: str = "model", model: str | None = None, robot: str = "sim",
         resume: bool = False) -> int:
     """Run `n_seeds` demos (seeds first_seed ...), each in OUT/seed-S, then pool them into
     OUT/closed_loop.{json,md}. A run that fails is reported and stops the evaluation (a

@@ -250,7 +250,7 @@ class _Robot:
 
 
 def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
-         ignore_commands: bool = False, engine: str = "rule", model: str | None = None,
+         ignore_commands: bool = False, engine: str = "model", model: str | None = None,
          sim_timeout_s: float = 400.0, video: bool = False, robot: str = "sim") -> int:
     t0 = time.monotonic()
     from tatic.extras import require
