@@ -19,7 +19,8 @@ def test_shipped_model_loads_and_matches_the_runtime_feature_spec() -> None:
     assert model.temperature > 0 and 0 < model.abstain_threshold < 1
     card = json.loads((SHIPPED_DIR / f"{SHIPPED_NAME}.json").read_text())
     assert 0.60e6 < card["architecture"]["parameters"] < 0.66e6
-    assert card["training"]["data"]["split"] in ("id", "train+val")
+    # Trained on training splits (an ID split whole as validation): never on OOD or persons.
+    assert set(card["training"]["data"]["split"].split("+")) <= {"id", "train", "val"}
     assert card["estimator"]["fingerprint"]
     out = model.stream().step(model.mean)
     assert out.probs.shape == (5,) and abs(out.probs.sum() - 1) < 1e-9
