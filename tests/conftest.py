@@ -43,3 +43,31 @@ def short_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp / "demo"
     assert demo(str(scen), None, str(out), quiet=True, engine="rule") == 0
     return out
+
+
+SMALL_ID = """
+[dataset]
+id_trajectories = 3
+episodes_per_trajectory = 2
+[trajectory]
+min_motion_s = 2.6
+pre_roll_s = 0.3
+post_roll_s = 0.2
+[human]
+contact_duration = [0.8, 1.2]
+"""
+
+
+@pytest.fixture(scope="session")
+def small_id(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real generated ID split of 6 short episodes (3 trajectories x 2), read-only: shared
+    by the tests that score or featurize a small dataset."""
+    from tatic.cli import main
+
+    root = tmp_path_factory.mktemp("small")
+    cfg = root / "small.toml"
+    cfg.write_text(SMALL_ID)
+    out = root / "id"
+    assert main(["dataset", "generate", "--split", "id", "--out", str(out), "--config",
+                 str(cfg), "--quiet"]) == 0
+    return out

@@ -12,28 +12,10 @@ from tatic.cli import main
 
 pytest.importorskip("tatic_core")
 
-SMALL = """
-[dataset]
-id_trajectories = 3
-episodes_per_trajectory = 2
-[trajectory]
-min_motion_s = 2.6
-pre_roll_s = 0.3
-post_roll_s = 0.2
-[human]
-contact_duration = [0.8, 1.2]
-"""
-
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("eval")
-    cfg = root / "small.toml"
-    cfg.write_text(SMALL)
-    out = root / "id"
-    assert main(["dataset", "generate", "--split", "id", "--out", str(out), "--config",
-                 str(cfg), "--quiet"]) == 0
-    return out
+def data(small_id: Path) -> Path:
+    return small_id
 
 
 def test_evaluate_scores_every_episode(data: Path, tmp_path: Path,
