@@ -25,6 +25,8 @@ from tatic.daemon.judge import JudgeParams, decision_for
 from tatic.errors import TaticError
 from tatic.taxonomy import OPERATORS
 
+NOT_SCORED = "the robot's motion in a recording is the recorded engine's"
+
 
 def run_dirs(paths: list[str]) -> list[Path]:
     """Each path: a run directory (demo.mcap + sim.json), a closed-loop evaluation's output
@@ -97,7 +99,7 @@ def rescore(paths: list[str], config: str | None = None, engine: str | None = No
                                    for r in rows),
         "per_operator": per_op, "rows": rows,
         "note": "commit accuracy on the recorded pushes (offline); adaptation is not scored: "
-                "the robot's motion in a recording is the recorded engine's",
+                + NOT_SCORED,
     }
 
 
@@ -107,7 +109,7 @@ def markdown(res: dict[str, Any]) -> str:
     lines = [
         f"Re-read of {n} recorded pushes ({res['runs']} closed-loop runs; simulated) by "
         f"`{res['model_id']}`, beside the recording's own engine (`{res['recorded_engine']}`). "
-        "Commit accuracy only: " + res["note"].split(": ", 1)[1] + ".",
+        f"Commit accuracy only: {NOT_SCORED}.",
         "",
         "| | commit accuracy | 95 % Wilson |",
         "|---|---|---|",
