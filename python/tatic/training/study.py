@@ -142,9 +142,12 @@ def trees_at_deadline(model: Any, info: dict[str, Any], spec: FeatureSpec, test:
 
 def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out: Path,
         sizes: tuple[int, ...], cfg: Any, est_config: dict[str, Any],
-        threads: int | None = None, trees_engine: bool = True) -> dict[str, Any]:
+        threads: int | None = None, trees_engine: bool = True,
+        tcn: Path | None = None) -> dict[str, Any]:
     """The learning curve; every scikit-learn fit runs on `threads` threads (None: the TCN
-    config's `threads`; 0: every core)."""
+    config's `threads`; 0: every core). `tcn`: an already-trained TCN (for example the shipped
+    one) scored instead of training one; only with a single size, which must be the number
+    of episodes it was trained on, so that its trees are trained on the same episodes."""
     from tatic.intent import api
     from tatic.training.baselines import classify, fit_classifier
     from tatic.training.train import train
@@ -167,17 +170,32 @@ def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out
         "schema": "tatic.study/1", "simulated": True,
         "train": [str(d) for d in train_dirs], "val": str(val_dir),
         "tests": {k: str(p) for k, p in tests.items()}, "rows": []}
+    if tcn is not None and len(sizes) != 1:
+        raise TaticError("study: --tcn scores one trained model; give a single --sizes")
     for n in sizes:
         n_eff = min(n, len(big))
         tab = concat([select(big, np.arange(n_eff), "train"), val])
         row: dict[str, Any] = {"train_episodes": n_eff}
-        t1 = time.time()
-        path = out / f"tcn_{n_eff}"
-        card = train(None, path, cfg, est_config=est_config, tab=tab,
-                     log=lambda m, n=n_eff: _log(f"  [n={n}] {m}"))
-        row["tcn_train_s"] = time.time() - t1
-        row["tcn_card"] = {k: card.get(k) for k in ("epochs_run", "best_epoch", "temperature")
-                           if k in card}
+        if tcn is None:
+            t1 = time.time()
+            path = out / f"tcn_{n_eff}"
+            card = train(None, path, cfg, est_config=est_config, tab=tab,
+                         log=lambda m, n=n_eff: _log(f"  [n={n}] {m}"))
+            row["tcn_train_s"] = time.time() - t1
+            row["tcn_card"] = {k: card.get(k) for k in
+                               ("epochs_run", "best_epoch", "temperature") if k in card}
+        else:
+            path = tcn
+            card = json.loads(api.paths(tcn)[1].read_text())
+            trained_on = card.get("training", {}).get("data", {}).get("episodes")
+            # The card counts its validation split too: training episodes = that - len(val).
+            if trained_on is not None and int(trained_on) - len(val) != n_eff:
+                raise TaticError(f"study: --tcn {tcn} was trained on "
+                                 f"{int(trained_on) - len(val)} episodes (its card), not the "
+                                 f"{n_eff} given here; the trees must see the same ones")
+            row["tcn_given"] = str(tcn)
+            row["tcn_card"] = {"model_id": card.get("model_id"),
+                               "best_epoch": card.get("training", {}).get("best_epoch")}
         model = api.load(path, estimator_config=est_config)
         t2 = time.time()
         trees, horizon, info = fit_classifier(tab, spec, "trees", seed=cfg.seed,
@@ -306,6 +324,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--estimator-config")
     p.add_argument("--no-trees-engine", action="store_true",
                    help="skip training and scoring the streaming trees engine")
+    p.add_argument("--tcn", type=Path, help="score this trained TCN (a model path as `tatic "
+                   "evaluate --model` takes) instead of training one; one --sizes only")
     p.add_argument("--threads", type=int, help="threads of every scikit-learn fit (default: "
                    "the [train] config's threads, 1; 0: every core)")
     a = p.parse_args(argv)
@@ -320,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     sizes = tuple(10**9 if s.strip() == "all" else int(s) for s in a.sizes.split(","))
     cfg = load_config(a.config, {"epochs": a.epochs} if a.epochs else None)
     res = run(a.train, a.val, tests, a.out, sizes, cfg, _est_config(a.estimator_config),
-              threads=a.threads, trees_engine=not a.no_trees_engine)
+              threads=a.threads, trees_engine=not a.no_trees_engine, tcn=a.tcn)
     print(markdown(res))
     return 0
 
