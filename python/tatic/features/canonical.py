@@ -57,17 +57,25 @@ def so3_log(r: Array) -> Array:
     return th / (2.0 * np.sin(th)) * v
 
 
+def cross3(a: Array, b: Array) -> Array:
+    """a x b of two 3-vectors: np.cross's own products and differences, in the same order
+    (so the same bits), without its general-shape machinery, which costs ~10x more on one
+    pair (this runs three times per semantic step, in the daemon's feature step too)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def raw_basis(e1: Array, r_ee: Array | None, p: CanonicalParams) -> Array | None:
     """Eq. 12-13: orthonormal basis from a forward axis; None when degenerate."""
     a = Z_HAT
-    if np.linalg.norm(np.cross(Z_HAT, e1)) <= p.eps_cross:
+    if np.linalg.norm(cross3(Z_HAT, e1)) <= p.eps_cross:
         a = (r_ee @ E_Y) if r_ee is not None else E_Y
-    c = np.cross(a, e1)
+    c = cross3(a, e1)
     n = float(np.linalg.norm(c))
     if n < p.degenerate_tol:
         return None
     e2 = c / n
-    e3 = np.cross(e1, e2)
+    e3 = cross3(e1, e2)
     return np.column_stack([e1, e2, e3])
 
 

@@ -100,12 +100,14 @@ def _episode(path: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: A
     import h5py
 
     from tatic.pipeline import episode_features, read_recording
+    from tatic.pipeline.oracle import is_oracle, truth_features
 
     if robot is None:  # a worker process: the default robot, built once per process
         from tatic.features.estimated import default_robot
 
         robot = _WORKER_ROBOT.setdefault("panda", default_robot())
-    ef = episode_features(read_recording(path), spec, robot, est_config)
+    ef = (truth_features(path, spec, robot) if is_oracle(est_config)
+          else episode_features(read_recording(path), spec, robot, est_config))
     with h5py.File(path, "r") as f:
         tr = f["truth"].attrs
         lab = {"on": int(tr["onset"]), "off": int(tr["offset"]),
