@@ -89,7 +89,8 @@ def _check_command(msg: dict[str, Any] | None) -> None:
         assert np.all(np.diff(t) >= 0) and t[0] >= 0
         assert np.all(np.isfinite(p)) and np.abs(p).max() <= wire.MAX_ABS_POSITION
         assert quat.shape == (4,) and abs(np.linalg.norm(quat) - 1.0) < 1e-9
-        assert isinstance(msg["segment"], int)
+        assert isinstance(msg["segment"], int) and 0 <= msg["segment"] <= wire.INT32_MAX
+        assert isinstance(msg["goal"], int) and -1 <= msg["goal"] <= wire.INT32_MAX
         for c, r in msg["keep_out"]:
             assert c.shape == (3,) and np.all(np.isfinite(c)) and 0 < r < 2
     if msg["kind"] == "speed":
@@ -130,8 +131,52 @@ def test_command_parser_path_arrays(arr: list[list[float]], key: str) -> None:
 
 
 def test_command_corpus() -> None:
-    for data in _corpus("command"):
-        _check_command(wire.parse_command(data))
+    data = _corpus("command")
+    assert data  # the corpus is there (a renamed file would make this test vacuous)
+    for d in data:
+        _check_command(wire.parse_command(d))
+
+
+@pytest.fixture(scope="module")
+def robot_scene():
+    from tatic.sim.config import load_config
+    from tatic.sim.scene import build_scene
+
+    return build_scene(load_config())
+
+
+def _run_on_robot(scene: Any, msg: dict[str, Any] | None) -> None:
+    """What the parser accepts, the robot can act on: `tatic sim`'s executor applies it and
+    ticks, and the tick's state record (int32 segment, finite references) can be written."""
+    if msg is None:
+        return
+    from tatic.sim.robot.executor import Executor, ExecutorConfig
+    from tatic.sim.scene import READY_Q
+
+    ex = Executor(scene, READY_Q, 0.001, ExecutorConfig())
+    ex.apply(msg)
+    for _ in range(3):
+        ex.step()
+    rec = wire.empty_states(1)
+    rec[0]["segment"] = ex.segment
+    rec[0]["x_ref"], rec[0]["v_ref"] = ex.x_ref, ex.v_ref
+    rec[0]["sigma"], rec[0]["speed"] = ex.sigma, ex.speed
+    assert np.all(np.isfinite(ex.q_ref)) and np.all(ex.q_ref >= ex.lo - 1e-12) \
+        and np.all(ex.q_ref <= ex.hi + 1e-12)
+    assert bool(wire.valid_mask(rec)[0])
+
+
+@FUZZ
+@given(st.sampled_from(range(len(COMMANDS))), st.sampled_from(
+    ["segment", "goal", "sigma", "t", "p", "quat", "keep_out", "scale"]), JSON)
+def test_an_accepted_command_runs_on_the_robot(robot_scene, i: int, key: str,
+                                               value: Any) -> None:
+    _run_on_robot(robot_scene, wire.parse_command(json.dumps(_mutate(COMMANDS[i], key, value))))
+
+
+def test_command_corpus_runs_on_the_robot(robot_scene) -> None:
+    for d in _corpus("command"):
+        _run_on_robot(robot_scene, wire.parse_command(d))
 
 
 # ---------------------------------------------------------------------- task parser

@@ -156,6 +156,7 @@ def command(kind: str, seq: int, stamp: float, robot: str, **body: Any) -> dict[
             "kind": kind, **body}
 
 
+INT32_MAX = 2**31 - 1
 MAX_COMMAND_BYTES = 1 << 20  # a path of a few hundred waypoints is ~20 kB
 MAX_WAYPOINTS = 10_000
 MAX_ABS_POSITION = 10.0  # m: no waypoint or zone of a real cell is this far from the base
@@ -228,7 +229,11 @@ def parse_command(payload: bytes | str) -> dict[str, Any] | None:
 
 
 def _parse_path(msg: dict[str, Any]) -> dict[str, Any] | None:
-    if not _is_int(msg.get("segment")) or not _is_int(msg.get("goal", -1)):
+    seg, goal = msg.get("segment"), msg.get("goal", -1)
+    # Both go into the robot's own int32 state fields (segment) and logs: a segment past
+    # int32 was accepted here and then raised inside the robot's tick (`tatic sim` died).
+    if not _is_int(seg) or not 0 <= seg <= INT32_MAX or not _is_int(goal) \
+            or not -1 <= goal <= INT32_MAX:
         return None
     sig = _floats(msg.get("sigma"), (-1,))
     if sig is None or not 2 <= sig.size <= MAX_WAYPOINTS:
