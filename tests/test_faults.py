@@ -87,16 +87,25 @@ def _scenario(tmp_path: Path, seconds: float) -> Path:
     return scen
 
 
-def _daemon(ep: str) -> subprocess.Popen:
+def _daemon(ep: str, task: Path | None = None) -> subprocess.Popen:
+    extra = ["--task", str(task)] if task is not None else []
     p = subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep, "--engine",
-                          "rule"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                          "rule", *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
     assert "tatic daemon" in p.stdout.readline()
     return p
 
 
 def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None:
-    """Realtime mode. Kill -9 mid-segment; restart; the arm must not drive on."""
+    """Realtime mode. Kill -9 mid-segment; restart; the arm must not drive on.
+
+    The restarted daemon is given the task as a file (`--task`, as under systemd), so it
+    plans a mission at once and sends its first path while the robot is latched. That path
+    must neither move the held arm nor, after the resume, make it jump: it is a new segment
+    for the robot, planned from where the hand is."""
     scen = _scenario(tmp_path, 14.0)
+    task_file = tmp_path / "task.json"
+    task_file.write_text(json.dumps(load_scenario(scen).task_message()))
     ep = endpoint(free_port())
     first = _daemon(ep)
     # This test listens too, and the sim connects to it directly: peers do not forward each
@@ -135,7 +144,7 @@ def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None
         t_kill = last_stamp[0]  # the robot's clock when the daemon died
         assert t_kill > 1.0, "no state reached this test"
         time.sleep(1.0)
-        second = _daemon(ep)
+        second = _daemon(ep, task_file)
         deadline = time.monotonic() + 30
         st: dict = {}
         while not any("watchdog" in x for x in st.get("degraded", [])):
@@ -179,12 +188,27 @@ def test_daemon_killed_then_restarted_the_arm_stays_held(tmp_path: Path) -> None
     v = np.linalg.norm(rows[:, [cols.index(f"vref_{a}") for a in "xyz"]], axis=1)
     still = held & (t >= t_hold + 1.0)  # the speed ramps down within the stop ramp
     assert still.sum() > 1000 and v[still].max() < 1e-3
-    assert np.ptp(sigma[still]) < 1e-6  # no progress along the path while held
+    seg = rows[:, cols.index("segment")]
+    for k in np.unique(seg[still]):  # no progress along any path while held (the new
+        assert np.ptp(sigma[still & (seg == k)]) < 1e-6  # daemon's path starts at 0)
+    xref = rows[:, [cols.index(f"xref_{a}") for a in "xyz"]]
+    # The reference itself stood still, whatever path the new daemon sent meanwhile.
+    assert np.ptp(xref[held & (t >= t_hold + 0.2)], axis=0).max() < 1e-4
     assert t_second < t_res  # that stillness covered time with the new daemon up
-    # Recovery: after the resume the arm goes on with its segment. (Later, on a loaded
+    # The new daemon's path came while the robot was latched, as a segment the robot had
+    # not run (its own numbering continues the robot's, never restarts at 1).
+    seg_at_kill = int(seg[t <= t_kill][-1])
+    new_paths = [c for c in summary["commands"] if c["kind"] == "path" and c["t"] > t_hold]
+    assert new_paths and new_paths[0]["t"] < t_res, summary["commands"]
+    assert all(c["segment"] > seg_at_kill for c in new_paths), (seg_at_kill, new_paths)
+    # Recovery: after the resume the arm goes on, from where it stood, without a jump (a
+    # path's own speed ramps up from rest; the IK's cap is 1 m/s). (Later, on a loaded
     # machine, a heartbeat late by 200 ms may latch the watchdog again: the person taps again.)
+    after = (t > t_res) & (t < t_res + 0.3)
     assert np.all(wd[(t > t_res + 0.01) & (t < t_res + 0.1)] == 0.0)
-    assert sigma[-1] > sigma[still][-1] + 1e-3
+    assert v[after].max() < 0.3, v[after].max()
+    moved = np.linalg.norm(xref[-1] - xref[still][-1])
+    assert moved > 1e-2 or sigma[-1] > sigma[still][-1] + 1e-3, moved
 
 
 def test_sim_killed_the_daemon_holds_then_adopts_the_restarted_robot(tmp_path: Path) -> None:

@@ -73,6 +73,7 @@ class Counters:
     resumes: int = 0
     stale_holds: int = 0
     robot_watchdog_holds: int = 0  # the robot reported its watchdog hold; held until taps
+    inherited_holds: int = 0  # a stream began with the robot moving/held on another's path
     stream_restarts: int = 0  # the robot's seq/clock went back and a new stream was adopted
     commands: int = 0
 
@@ -532,6 +533,11 @@ class Daemon:
         assert self.task is not None
         m = Mission(self.task, self.cfg.planner, self.cfg.adapt, self.cfg.service.dwell_s)
         m.quat = np.asarray(rec["quat_ee"], float)
+        # Number this mission's segments after the one the robot reports, never from 1 again:
+        # a robot takes a path for the segment it is running as an update that keeps its
+        # progress, so a restarted daemon's first path (planned from where the hand is) would
+        # be read at the old progress, a jump ahead along the new path on resume.
+        m.segment = max(0, int(rec["segment"]))
         self.mission = m
         nxt = m.next_segment(np.asarray(rec["x_ref"], float), float(rec["stamp"]))
         if nxt is not None:
@@ -578,6 +584,9 @@ class Daemon:
                         self._enter_stale(f"state stream gap of {gap_ms:.0f} ms")
             flags = int(rec["flags"])
             self.lockstep = bool(flags & wire.FLAG_LOCKSTEP)
+            if self.last_seq is None and flags & (wire.FLAG_MOVING | wire.FLAG_HOLD) \
+                    and not flags & wire.FLAG_WATCHDOG:
+                self._inherited_motion(stamp, flags)
             self.last_seq, self.last_stamp, self.last_rec = seq, stamp, rec
             self.last_valid_wall = time.monotonic()
             if flags & wire.FLAG_WATCHDOG:
@@ -621,6 +630,22 @@ class Daemon:
             self._enter_stale("the robot's state stream restarted (seq or clock went back)")
         return True
 
+    def _inherited_motion(self, stamp: float, flags: int) -> None:
+        """The first record of a stream (this daemon's start, or an adopted restart) shows the
+        robot moving or held on a path this daemon never sent: a previous daemon's, killed or
+        hung mid-segment, beside a robot without a latched watchdog (a lockstep robot, another
+        driver). A restarted daemon starts in hold: as after a Stop, only the explicit gesture
+        (two taps) or an operator's resume lets the arm go on; never state flowing again. (A
+        robot that reports its own watchdog hold is handled per record, _robot_watchdog.)"""
+        if self.adapter.hold.active:
+            return
+        self.adapter.hold.engage(stamp)
+        self.c.inherited_holds += 1
+        what = "moving" if flags & wire.FLAG_MOVING else "held"
+        self.degraded["inherited"] = (f"the robot was {what} on a path this daemon did not "
+                                      "send (a restart?): held, tap twice to resume")
+        self.send({"kind": "hold", "reason": "inherited motion"})
+
     def _robot_watchdog(self, stamp: float) -> None:
         """The robot reports its own watchdog hold (it lost this daemon, or a previous one):
         hold as after a Stop, so that only the explicit gesture (two taps) or a resume ends
@@ -663,6 +688,7 @@ class Daemon:
         for stamp, eta_bar in zip(blk.stamps.tolist(), blk.eta_bars.tolist(), strict=True):
             for cmd in self.adapter.sample(stamp, eta_bar):
                 self._resumed_at = stamp
+                self.degraded.pop("inherited", None)
                 # The person's gesture: an explicit resume, the one kind that also ends the
                 # robot's latched watchdog hold (an automatic "fresh state" resume does not).
                 self.send({**cmd, "explicit": True})

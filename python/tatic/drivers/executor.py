@@ -187,6 +187,15 @@ class Executor:
         if self.sigma >= 1.0 - 1e-9 and self._arrived_seg != self.segment and self.segment >= 0:
             self._arrived_seg = self.segment
             self.arrivals += 1
+        if self.holding():
+            # Held at a standstill, the reference stays exactly where it stopped, whatever
+            # path arrives meanwhile. A path re-read at the kept progress (a restarted daemon's
+            # first segment, a rogue or buggy sender) would otherwise drive the IK toward it
+            # at up to `max_tcp_step` per tick while the arm is said to be held; and the null
+            # space's posture pull would keep moving the elbow. The path applies on resume.
+            self.qd_ref = np.zeros(self.n)
+            self.v_ref = np.zeros(3)
+            return
         x_des = np.array([np.interp(self.sigma, self.sig, self.p[:, i]) for i in range(3)])
         self._ik(x_des)
         x_new, _ = self.fk(self.q_ref)
