@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tatic.adapt.cbf import barrier_rows, filter_step
+from tatic.errors import TaticError
 
 Array = NDArray[np.float64]
 _EYE6 = np.eye(6)
@@ -48,6 +49,20 @@ class ExecutorConfig:
     # path runs at <= 0.6 m/s; a reference the CBF holds away from its path (a Yield's zone
     # still over the path) would otherwise ask for one huge step, whose per-tick clip left
     # the barrier (a 2 m/s spike back into the zone)
+    # The arm's own body, kept out of by the control points whatever path comes: capsules
+    # (ax, ay, az, bx, by, bz, radius) in the robot's base frame, always in the CBF. A path
+    # is the daemon's; the robot side must still never drive its hand into its own base (a
+    # real FR3 stops on its self-collision reflex; franky-sim lets the hand press into the
+    # base, which reads as a lasting push, docs/franka.md). Empty: no such zone.
+    self_capsules: tuple[tuple[float, ...], ...] = ()
+    reach: float = 1.2  # m: no control point is farther than this from any joint's axis, so
+    # a joint step dq moves none of them more than reach * sum|dq| (FR3 and Panda: <= 1.16)
+
+    def validate(self, where: str = "executor") -> None:
+        for i, c in enumerate(self.self_capsules):
+            if len(c) != 7 or not c[6] > 0:
+                raise TaticError(f"config: {where}.self_capsules[{i}] needs ax, ay, az, bx, "
+                                 "by, bz, radius > 0")
 
 
 class Kinematics(Protocol):
@@ -132,6 +147,20 @@ class Executor:
         self.first_sigma: dict[int, Array] = {}
         self.arrivals = 0
         self._arrived_seg = -1
+        # (a, b - a, 1 / |b - a|^2, radius) of each capsule of the arm's own body.
+        self.capsules = [(np.asarray(c[:3], float), np.subtract(c[3:6], c[:3]),
+                          1.0 / max(float(np.sum(np.subtract(c[3:6], c[:3]) ** 2)), 1e-12),
+                          float(c[6])) for c in cfg.self_capsules]
+        self._radii = np.asarray(kin.radii, float)
+        # How far the control points may still move before a capsule can come within
+        # cbf_activate of them: the capsules are checked again only then (the check costs
+        # five forward kinematics per tick on the Franka driver's Python loop).
+        self._cap_slack = -1.0
+        kin.forward(self.q_ref)
+        pts0 = kin.points()
+        self._same_as_earlier = {i for i in range(len(pts0)) for j in range(i)
+                                 if self._radii[i] == self._radii[j]
+                                 and np.array_equal(pts0[i], pts0[j])}
 
     def fk(self, q: Array) -> tuple[Array, Array]:
         return self.kin.fk(q)
@@ -199,8 +228,14 @@ class Executor:
         q = self.q_ref
         kin.forward(q)
         pc, rc = kin.tcp()
-        e_rot = 0.5 * (np.cross(rc[:, 0], self.r_des[:, 0]) + np.cross(rc[:, 1], self.r_des[:, 1])
-                       + np.cross(rc[:, 2], self.r_des[:, 2]))
+        # Sum over the three axes of cross(rc[:, i], r_des[:, i]), written out: the same
+        # products and sums as np.cross, in the same order (bit-identical), at a fraction of
+        # its cost (three np.cross calls were 0.2 ms of a 0.3 ms tick in the Franka driver,
+        # which runs this at 1 kHz in Python).
+        a, b = rc, self.r_des
+        cr = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                       a[0] * b[1] - a[1] * b[0]])
+        e_rot = 0.5 * (cr[:, 0] + cr[:, 1] + cr[:, 2])
         e_pos = x_des - pc
         n_pos = float(np.linalg.norm(e_pos))
         if n_pos > self.cfg.max_tcp_step:
@@ -208,7 +243,7 @@ class Executor:
         e = np.concatenate([e_pos, e_rot])
         j = kin.tcp_jacobian()
         dq = self._dls(j, e, self.cfg.posture_gain * (kin.rest - q), q)
-        if self.zones:
+        if self.zones or (self.capsules and self._cap_slack <= 0.0):
             dq = self._cbf(dq)
         # Scaled, not clipped per joint: a clip turns the step and can undo the barrier; a
         # uniform scale keeps its direction (outside a zone, a shorter step stays outside).
@@ -216,6 +251,8 @@ class Executor:
         if peak > self.cfg.max_joint_step:
             dq *= self.cfg.max_joint_step / peak
         q_new = np.clip(q + dq, self.lo, self.hi)
+        if self.capsules:
+            self._cap_slack -= self.cfg.reach * float(np.abs(q_new - q).sum())
         self.qd_ref = (q_new - q) / self.dt
         self.q_ref = q_new
 
@@ -253,20 +290,42 @@ class Executor:
 
     def _cbf(self, dq: Array) -> Array:
         kin = self.kin
+        c = self.cfg
         pts = kin.points()
         rows_a, rows_b = [], []
+        jacs: dict[int, Array] = {}
+
+        def row(i: int, centre: Array, radius: float) -> None:
+            if i not in jacs:
+                jacs[i] = kin.point_jacobian(i)
+            a, bb = barrier_rows(pts[i:i + 1], jacs[i][None, :, :], centre, radius,
+                                 c.cbf_gamma, c.cbf_activate, c.cbf_recover,
+                                 c.cbf_exit_speed * self.dt)
+            rows_a.append(a)
+            rows_b.append(bb)
+
         for centre, radius in self.zones:
             for i, r in enumerate(kin.radii):
-                h = float(np.linalg.norm(pts[i] - centre)) - (radius + r + self.cfg.cbf_margin)
-                if h >= self.cfg.cbf_activate:
+                h = float(np.linalg.norm(pts[i] - centre)) - (radius + r + c.cbf_margin)
+                if h < c.cbf_activate:
+                    row(i, centre, radius + r + c.cbf_margin)
+        if self.capsules:
+            self._cap_slack = np.inf
+        # A capsule of the arm's own body: for each control point, the ball at the capsule's
+        # axis point nearest to it has the capsule's distance and outward normal there, so
+        # the same barrier law serves both.
+        for a, ab, inv, radius in self.capsules:
+            s = np.clip((pts - a) @ ab * inv, 0.0, 1.0)
+            near = a + s[:, None] * ab
+            reach = radius + self._radii + c.cbf_margin
+            h = np.linalg.norm(pts - near, axis=1) - reach
+            for i in np.flatnonzero(h < c.cbf_activate).tolist():
+                # Two control points on one spot (the FR3's Joint5 and Joint6 frames share
+                # their origin) would give the same row twice: once is the same constraint.
+                if i in self._same_as_earlier:
                     continue
-                jac = kin.point_jacobian(i)
-                a, bb = barrier_rows(pts[i:i + 1], jac[None, :, :], centre,
-                                     radius + r + self.cfg.cbf_margin, self.cfg.cbf_gamma,
-                                     self.cfg.cbf_activate, self.cfg.cbf_recover,
-                                     self.cfg.cbf_exit_speed * self.dt)
-                rows_a.append(a)
-                rows_b.append(bb)
+                row(i, near[i], float(reach[i]))
+            self._cap_slack = min(self._cap_slack, float(h.min()) - c.cbf_activate)
         if not rows_a:
             return dq
         return filter_step(dq, np.vstack(rows_a), np.concatenate(rows_b))

@@ -21,6 +21,14 @@ FR3_Q_MAX = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
 FR3_READY_Q = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 LIMIT_MARGIN = 0.05  # rad kept from each limit by the reference, as in tatic sim
 
+# The FR3's own base and shoulder as a capsule the control points keep out of (the executor's
+# self_capsules: x, y, z of both ends, radius; m, base frame). franky-sim's collision meshes
+# (Franka's): link0 reaches 0.156 m from the axis at the floor, link1's joint-2 housing 0.13 m
+# at z 0.25-0.39. The radius adds what the control points' own radii leave out of the hand:
+# it is 0.2 m wide, and its edge sits 0.104 m from the flange point (radius 0.06), so the
+# flange point keeps 0.13 + 0.104 + the barrier margin from the axis.
+FR3_BODY_CAPSULES = ((0.0, 0.0, 0.0, 0.0, 0.0, 0.333, 0.17),)
+
 # Control points kept out of keep-out zones: (libfranka frame name, radius of the arm there).
 # libfranka's frame JointK sits on joint K's axis, i.e. on link K; EndEffector is the TCP.
 CONTROL_POINTS = (("EndEffector", 0.02), ("Flange", 0.06), ("Joint7", 0.05),

@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tatic.drivers.executor import Executor, ExecutorConfig, mat_to_quat
-from tatic.drivers.fr3 import FR3_Q_MAX, FR3_Q_MIN, FR3_READY_Q, FrankyKinematics
+from tatic.drivers.fr3 import FR3_BODY_CAPSULES, FR3_Q_MAX, FR3_Q_MIN, FR3_READY_Q, FrankyKinematics
 from tatic.errors import TaticError
 from tatic.protocol import wire
 from tatic.protocol.net import Security, TlsConfig, check_endpoint, open_session
@@ -112,7 +112,8 @@ class FrankaConfig:
     rest: tuple[float, ...] = tuple(float(v) for v in FR3_READY_Q)
     network: DriverNetConfig = field(default_factory=DriverNetConfig)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
-    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    executor: ExecutorConfig = field(
+        default_factory=lambda: ExecutorConfig(self_capsules=FR3_BODY_CAPSULES))
 
     def validate(self, where: str = "driver") -> None:
         if not self.robot_ip:
