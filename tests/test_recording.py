@@ -79,6 +79,79 @@ def test_replay_detects_a_different_config(short_run, tmp_path) -> None:
     assert not r.identical
 
 
+def _fresh_daemon(ep: str):
+    from tatic.daemon.config import load_config
+    from tatic.daemon.service import Daemon
+
+    d = Daemon(load_config(None, {"service": {"engine": "rule"}, "network": {"listen": [ep]}}))
+    d.start()
+    return d
+
+
+@pytest.mark.parametrize("pace", ["lockstep", "realtime"])
+def test_replay_into_a_running_daemon_reproduces_the_stream(short_run, pace) -> None:
+    """`tatic replay --connect`: the recorded task and state, put on the daemon's keys over
+    Zenoh as the robot put them, into a freshly started daemon with the recorded engine. In
+    lockstep (every message acknowledged) and at the recorded pace (here 4x faster, nothing
+    waited for), its published intent stream is the recorded one, and it processed every
+    recorded record once."""
+    from tatic.protocol.net import endpoint, free_port
+    from tatic.record.live import live_replay
+
+    path = short_run / "demo.mcap"
+    ep = endpoint(free_port())
+    d = _fresh_daemon(ep)
+    try:
+        r = live_replay(path, [], [ep], pace=pace, speed=4.0, timeout_s=30.0)
+        counters = d.status()["counters"]
+    finally:
+        d.stop()
+    assert r.fresh and r.model_id == "rule-baseline/1" and r.unacked == 0
+    assert r.recorded and r.identical, r.mismatches
+    assert [e["seq"] for e in r.replayed] == [e["seq"] for e in r.recorded]
+    n_rec = sum(len(wire.decode_state(m.data)) for m in read(path, [f"{P}/state"]))
+    assert counters["processed"] == n_rec and counters["queue_drops"] == 0
+
+
+def test_replay_into_a_daemon_cli(short_run, tmp_path) -> None:
+    """The CLI into a `tatic daemon` process: exit 0 when the stream is reproduced, 1 when the
+    daemon runs another engine (its commits differ), one line when no daemon answers."""
+    from tatic.protocol.net import endpoint, free_port
+
+    def daemon(ep: str, engine: str) -> subprocess.Popen[str]:
+        return subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep,
+                                 "--engine", engine], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, text=True)
+
+    def replay_cli(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "tatic", "replay",
+                               str(short_run / "demo.mcap"), *args], capture_output=True,
+                              text=True, timeout=300)
+
+    runs = {}
+    for engine in ("rule", "model"):
+        ep = endpoint(free_port())
+        proc = daemon(ep, engine)
+        try:
+            runs[engine] = replay_cli("--connect", ep, "--timeout", "60",
+                                      "--events", str(tmp_path / f"{engine}.jsonl"))
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)
+    ok, other = runs["rule"], runs["model"]
+    assert ok.returncode == 0 and "identical" in ok.stdout, ok.stdout + ok.stderr
+    assert "the recording's daemon ran engine rule" in ok.stdout
+    assert other.returncode == 1 and "DIFFERENT" in other.stdout, other.stdout + other.stderr
+    rec = [json.loads(m.data) for m in read(short_run / "demo.mcap", [f"{P}/intent"])]
+    got = [json.loads(x) for x in (tmp_path / "rule.jsonl").read_text().splitlines()]
+    assert compare(rec, got) == []
+    none = replay_cli("--connect", endpoint(free_port()), "--timeout", "2")
+    assert none.returncode == 2 and len(none.stderr.strip().splitlines()) == 1, none.stderr
+    assert "no daemon answered" in none.stderr
+    mixed = replay_cli("--connect", endpoint(free_port()), "--engine", "rule")
+    assert mixed.returncode == 2 and "--engine" in mixed.stderr, mixed.stderr
+
+
 def test_compare_ignores_only_wall_clock_fields() -> None:
     a = [{"seq": 0, "stamp": 1.0, "latency_ms": 1.0, "confidence": 0.9, "stream": "ab"}]
     assert compare(a, [dict(a[0], latency_ms=7.0, stream="cd")]) == []

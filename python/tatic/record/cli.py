@@ -51,16 +51,53 @@ def run_rescore(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_live_replay(args: argparse.Namespace) -> int:
+    from tatic.errors import TaticError
+    from tatic.record.live import live_replay
+    from tatic.record.mcap_file import read_metadata
+
+    given = [f"--{k}" for k in ("config", "engine", "model") if getattr(args, k)]
+    if given:
+        raise TaticError(f"{', '.join(given)}: the running daemon's own apply when replaying "
+                         "into it (--connect/--listen); start it with the recording's")
+    path = args.recording[0]
+    meta = read_metadata(path)
+    if meta.get("engine"):
+        print(f"tatic replay: the recording's daemon ran engine {meta['engine']}"
+              + (f", model {meta['model']}" if meta.get("model") else ""), flush=True)
+    r = live_replay(path, args.listen or [], args.connect or [], args.pace, args.speed,
+                    args.timeout, progress=lambda s: print(s, flush=True))
+    if args.events:
+        with open(args.events, "w") as fh:
+            for ev in r.replayed:
+                fh.write(json.dumps(ev, separators=(",", ":")) + "\n")
+    verdict = "identical to the recording (apart from latency_ms, stream)" if r.identical else \
+        f"DIFFERENT from the recording: {len(r.mismatches)} difference(s)"
+    print(f"tatic replay: {r.states} state messages fed ({r.pace}), {len(r.replayed)} intent "
+          f"events from the daemon, {verdict}; {r.wall_s:.1f} s"
+          + (f"; {r.unacked} message(s) not acknowledged" if r.unacked else ""), flush=True)
+    for line in r.mismatches[:10]:
+        print(f"  {line}", flush=True)
+    return 0 if r.identical or not r.recorded else 1
+
+
 def run_replay(args: argparse.Namespace) -> int:
     from tatic.errors import TaticError
     from tatic.record.replay import replay
 
+    live = bool(args.connect or args.listen)
     if args.score:
+        if live:
+            raise TaticError("--score replays offline: drop --connect/--listen")
         return run_rescore(args)
     if len(args.recording) != 1:
         raise TaticError("tatic replay takes one recording (several only with --score)")
     if args.out:
         raise TaticError("--out goes with --score")
+    if live:
+        return run_live_replay(args)
+    if args.pace != "lockstep" or args.speed != 1.0:
+        raise TaticError("--pace and --speed go with --connect/--listen (a running daemon)")
     t0 = time.monotonic()
     r = replay(args.recording[0], args.config, args.engine, args.model)
     if args.events:
@@ -93,11 +130,14 @@ def register(subparsers: Any) -> None:
     p.add_argument("--status-period", type=float, default=1.0,
                    help="poll the daemon's status every this many seconds (0: never)")
     p.set_defaults(handler=run_record)
-    r = subparsers.add_parser("replay", help="run the daemon's pipeline offline on a "
-                              "recording and compare the intent streams",
+    r = subparsers.add_parser("replay", help="feed a recording to the daemon's pipeline "
+                              "(offline, or a running daemon) and compare the intent streams",
                               description="Feed a recording's state and task through the "
-                              "daemon's pipeline (offline, in order) and check that the intent "
-                              "events come out as recorded. Exit 1 if they differ.")
+                              "daemon's pipeline and check that the intent events come out as "
+                              "recorded; exit 1 if they differ. Offline by default (the "
+                              "daemon's code in this process, in order, as fast as it runs); "
+                              "with --connect/--listen, into a running `tatic daemon` over "
+                              "Zenoh, as the robot would, in lockstep or in real time.")
     r.add_argument("recording", nargs="+",
                    help="an .mcap file from `tatic record` or `tatic demo`; with --score, "
                         "tatic demo runs (their directories, or a `--seeds` evaluation's OUT)")
@@ -107,6 +147,20 @@ def register(subparsers: Any) -> None:
     r.add_argument("--model", help="intent model file (default: the recording's, else the "
                    "shipped one)")
     r.add_argument("--events", help="also write the replayed events to this JSON-lines file")
+    r.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help="replay into the running daemon at this endpoint (repeatable): it "
+                        "gets the recorded task and state on the recording's prefix, and "
+                        "its own config, engine and model apply (start it fresh, as recorded)")
+    r.add_argument("--listen", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help="listen endpoint for a daemon that connects (repeatable)")
+    r.add_argument("--pace", choices=("lockstep", "realtime"), default="lockstep",
+                   help="into a running daemon: lockstep (default) waits for the daemon's "
+                        "ack of every state message; realtime sends at the recorded arrival "
+                        "times, without waiting")
+    r.add_argument("--speed", type=float, default=1.0,
+                   help="with --pace realtime: this many times the recorded pace (default 1)")
+    r.add_argument("--timeout", type=float, default=20.0,
+                   help="into a running daemon: seconds to wait for it to answer (default 20)")
     r.add_argument("--score", action="store_true",
                    help="re-read the recorded pushes of tatic demo runs with this engine/model "
                         "and score each commit against the scripted correction (sim.json), "
