@@ -183,7 +183,8 @@ def test_recorder_writes_a_bad_state_message_raw_only(tmp_path) -> None:
 
 def test_runtime_profile_replays_in_a_fresh_venv(short_run, tmp_path) -> None:
     """`pip install .`'s dependencies alone (no simulator, no torch) run the daemon with the
-    shipped model and replay a recording, in a venv that sees nothing of this environment."""
+    shipped model and replay a recording, offline and through a `tatic daemon` process, in a
+    venv that sees nothing of this environment."""
     import os
     import shutil
     import tomllib
@@ -224,6 +225,21 @@ def test_runtime_profile_replays_in_a_fresh_venv(short_run, tmp_path) -> None:
     assert model.stdout.split()[1] == "0"  # the shipped model, not degraded to the rule
     rep = run("-m", "tatic", "replay", str(short_run / "demo.mcap"))
     assert rep.returncode == 0 and "identical" in rep.stdout, rep.stdout + rep.stderr
+    # ... and through a `tatic daemon` process of the runtime profile, fed over Zenoh.
+    from tatic.protocol.net import endpoint, free_port
+
+    ep = endpoint(free_port())
+    daemon = subprocess.Popen([py, "-m", "tatic", "daemon", "--listen", ep, "--engine", "rule"],
+                              env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        live = run("-m", "tatic", "replay", str(short_run / "demo.mcap"), "--connect", ep,
+                   "--timeout", "60")
+    finally:
+        daemon.terminate()
+        _, err = daemon.communicate(timeout=30)
+    assert live.returncode == 0 and "identical" in live.stdout, live.stdout + live.stderr
+    assert daemon.returncode == 0, err
     demo_cmd = run("-m", "tatic", "demo", "--out", str(tmp_path / "d"))
     assert demo_cmd.returncode == 2 and "'sim' extra" in demo_cmd.stderr
 
