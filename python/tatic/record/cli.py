@@ -141,11 +141,11 @@ def register(subparsers: Any) -> None:
     r.add_argument("recording", nargs="+",
                    help="an .mcap file from `tatic record` or `tatic demo`; with --score, "
                         "tatic demo runs (their directories, or a `--seeds` evaluation's OUT)")
-    r.add_argument("--config", help="daemon TOML config (as the recorded daemon had)")
+    r.add_argument("--config", help="offline: daemon TOML config (as the recorded daemon had)")
     r.add_argument("--engine", choices=("auto", "model", "rule"),
-                   help="intent engine (default: the recording's, else auto)")
-    r.add_argument("--model", help="intent model file (default: the recording's, else the "
-                   "shipped one)")
+                   help="offline: intent engine (default: the recording's, else auto)")
+    r.add_argument("--model", help="offline: intent model file (default: the recording's, else "
+                   "the shipped one)")
     r.add_argument("--events", help="also write the replayed events to this JSON-lines file")
     r.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT",
                    help="replay into the running daemon at this endpoint (repeatable): it "
