@@ -113,6 +113,35 @@ def test_replay_into_a_running_daemon_reproduces_the_stream(short_run, pace) -> 
     assert counters["processed"] == n_rec and counters["queue_drops"] == 0
 
 
+def test_a_realtime_recording_replays_at_its_pace(tmp_path) -> None:
+    """A realtime robot's records carry no lockstep flag: the daemon acknowledges none of them
+    and holds on wall-clock staleness, so `auto` sends them at their recorded pace, and an
+    explicit lockstep is refused before anything is sent."""
+    from tatic.errors import TaticError
+    from tatic.protocol.net import endpoint, free_port
+    from tatic.record.live import live_replay
+
+    path = tmp_path / "rt.mcap"
+    rec = McapRecorder(path, P)
+    for k in range(10):
+        recs = wire.empty_states(5)
+        recs["seq"] = np.arange(5 * k, 5 * k + 5)
+        recs["stamp"] = 0.001 * (recs["seq"] + 1)
+        rec.write(f"{P}/state", wire.encode_state(recs))
+    rec.close()
+    with pytest.raises(TaticError, match="--pace realtime"):
+        live_replay(path, [], [endpoint(free_port())], pace="lockstep", timeout_s=1.0)
+    ep = endpoint(free_port())
+    d = _fresh_daemon(ep)
+    try:
+        r = live_replay(path, [], [ep], timeout_s=20.0, quiet_s=0.2)
+        processed = d.status()["counters"]["processed"]
+    finally:
+        d.stop()
+    assert r.pace == "realtime" and r.states == 10 and r.identical
+    assert processed == 50
+
+
 def test_replay_into_a_daemon_cli(short_run, tmp_path) -> None:
     """The CLI into a `tatic daemon` process: exit 0 when the stream is reproduced, 1 when the
     daemon runs another engine (its commits differ), one line when no daemon answers."""

@@ -96,7 +96,7 @@ def run_replay(args: argparse.Namespace) -> int:
         raise TaticError("--out goes with --score")
     if live:
         return run_live_replay(args)
-    if args.pace != "lockstep" or args.speed != 1.0:
+    if args.pace != "auto" or args.speed != 1.0:
         raise TaticError("--pace and --speed go with --connect/--listen (a running daemon)")
     t0 = time.monotonic()
     r = replay(args.recording[0], args.config, args.engine, args.model)
@@ -153,10 +153,11 @@ def register(subparsers: Any) -> None:
                         "its own config, engine and model apply (start it fresh, as recorded)")
     r.add_argument("--listen", action="append", metavar="tcp/127.0.0.1:PORT",
                    help="listen endpoint for a daemon that connects (repeatable)")
-    r.add_argument("--pace", choices=("lockstep", "realtime"), default="lockstep",
-                   help="into a running daemon: lockstep (default) waits for the daemon's "
-                        "ack of every state message; realtime sends at the recorded arrival "
-                        "times, without waiting")
+    r.add_argument("--pace", choices=("auto", "lockstep", "realtime"), default="auto",
+                   help="into a running daemon: lockstep waits for the daemon's ack of every "
+                        "state message (a lockstep robot's recording, e.g. tatic demo's); "
+                        "realtime sends at the recorded arrival times, without waiting; auto "
+                        "(default): the recording's own")
     r.add_argument("--speed", type=float, default=1.0,
                    help="with --pace realtime: this many times the recorded pace (default 1)")
     r.add_argument("--timeout", type=float, default=20.0,

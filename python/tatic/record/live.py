@@ -31,7 +31,7 @@ from tatic.errors import TaticError
 from tatic.record.mcap_file import RAW_STATE_ENCODING, read, read_metadata
 from tatic.record.replay import compare
 
-PACES = ("lockstep", "realtime")
+PACES = ("auto", "lockstep", "realtime")
 
 
 @dataclass
@@ -136,11 +136,22 @@ def _last_seq(payload: bytes) -> int | None:
     return int(recs["seq"][ok][-1]) if ok.any() else None
 
 
+def _lockstep_recording(payload: bytes) -> bool:
+    from tatic.protocol import wire
+
+    try:
+        recs = wire.decode_state(payload)
+    except wire.DecodeError:
+        return False
+    return bool(len(recs)) and bool(int(recs["flags"][0]) & wire.FLAG_LOCKSTEP)
+
+
 def live_replay(path: str | Path, listen: list[str], connect: list[str],
-                pace: str = "lockstep", speed: float = 1.0, timeout_s: float = 20.0,
+                pace: str = "auto", speed: float = 1.0, timeout_s: float = 20.0,
                 quiet_s: float = 1.0, progress: Any = None) -> LiveResult:
     """Feed the recording to the daemon reachable on `listen`/`connect` and compare its intent
-    stream with the recorded one."""
+    stream with the recorded one. `pace` auto: lockstep for a lockstep robot's recording (its
+    records carry the lockstep flag), else realtime."""
     from tatic.protocol import wire
     from tatic.protocol.net import open_session
 
@@ -164,6 +175,14 @@ def live_replay(path: str | Path, listen: list[str], connect: list[str],
     states = sum(m.topic == state_key for m in feed)
     if states == 0:
         raise TaticError(f"{path} holds no {state_key} messages to replay")
+    lockstep_rec = _lockstep_recording(next(m.data for m in feed if m.topic == state_key))
+    if pace == "auto":
+        pace = "lockstep" if lockstep_rec else "realtime"
+    elif pace == "lockstep" and not lockstep_rec:
+        # A daemon acknowledges only a lockstep robot's messages, and holds a realtime one
+        # whose state goes stale on the wall clock: waiting on it would change what it does.
+        raise TaticError(f"{path} is a realtime robot's recording: replay it with --pace "
+                         "realtime (the daemon acknowledges only lockstep robots)")
 
     z = open_session(listen, connect)
     lis = _Daemon(z, prefix)
