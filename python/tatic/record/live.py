@@ -106,7 +106,8 @@ class _Daemon:
         return True
 
     def wait_quiet(self, quiet_s: float, at_least: int, timeout: float) -> None:
-        """Until `at_least` events have come and none for `quiet_s`, or `timeout`."""
+        """Until no event has come for `quiet_s` with `at_least` in, or for `3 quiet_s` with
+        fewer (a daemon that emits fewer than recorded), or `timeout`."""
         deadline = time.monotonic() + timeout
         with self.cv:
             n, last = len(self.events), time.monotonic()
@@ -115,8 +116,18 @@ class _Daemon:
                 now = time.monotonic()
                 if len(self.events) != n:
                     n, last = len(self.events), now
-                elif n >= at_least and now - last >= quiet_s:
+                elif now - last >= (quiet_s if n >= at_least else 3 * quiet_s):
                     return
+
+    def wait_received(self, target: int, timeout: float) -> None:
+        """Until the daemon's status counts `target` state records received (it counts and
+        processes a message under one lock), or `timeout`."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            st = self.status()
+            if st is not None and int((st.get("counters") or {}).get("received", 0)) >= target:
+                return
+            time.sleep(0.05)
 
     def close(self) -> None:
         for s in self.subs:
@@ -134,6 +145,15 @@ def _last_seq(payload: bytes) -> int | None:
         return None
     _, ok = wire.check(recs)
     return int(recs["seq"][ok][-1]) if ok.any() else None
+
+
+def _n_records(payload: bytes) -> int:
+    from tatic.protocol import wire
+
+    try:
+        return len(wire.decode_state(payload))
+    except wire.DecodeError:
+        return 0
 
 
 def _lockstep_recording(payload: bytes) -> bool:
@@ -196,7 +216,10 @@ def live_replay(path: str | Path, listen: list[str], connect: list[str],
                                  f"s (is `tatic daemon` running on that endpoint and prefix?)")
             time.sleep(0.1)
             st = lis.status()
-        fresh = int((st.get("counters") or {}).get("processed", 0)) == 0
+        counters = st.get("counters") or {}
+        fresh = int(counters.get("processed", 0)) == 0
+        target = int(counters.get("received", 0)) + sum(
+            _n_records(m.data) for m in feed if m.topic == state_key)
         model_id = st.get("model_id")
         if progress:
             progress(f"tatic replay: daemon {model_id} on {prefix}"
@@ -230,6 +253,9 @@ def live_replay(path: str | Path, listen: list[str], connect: list[str],
                     raise TaticError(f"the daemon stopped answering (no heartbeat for "
                                      f"{timeout_s:.0f} s after state seq {last})")
                 unacked += 1  # it lives, but skipped these records (duplicates, out of order)
+        # Realtime: the daemon may still be working through its queue. Then the events in
+        # flight.
+        lis.wait_received(target, max(timeout_s, 10 * (time.monotonic() - t0)))
         lis.wait_quiet(quiet_s, len(recorded), timeout_s)
         wall = time.monotonic() - t0
         with lis.cv:
