@@ -79,6 +79,108 @@ def test_replay_detects_a_different_config(short_run, tmp_path) -> None:
     assert not r.identical
 
 
+def _fresh_daemon(ep: str):
+    from tatic.daemon.config import load_config
+    from tatic.daemon.service import Daemon
+
+    d = Daemon(load_config(None, {"service": {"engine": "rule"}, "network": {"listen": [ep]}}))
+    d.start()
+    return d
+
+
+@pytest.mark.parametrize("pace", ["lockstep", "realtime"])
+def test_replay_into_a_running_daemon_reproduces_the_stream(short_run, pace) -> None:
+    """`tatic replay --connect`: the recorded task and state, put on the daemon's keys over
+    Zenoh as the robot put them, into a freshly started daemon with the recorded engine. In
+    lockstep (every message acknowledged) and at the recorded pace (here 4x faster, nothing
+    waited for), its published intent stream is the recorded one, and it processed every
+    recorded record once."""
+    from tatic.protocol.net import endpoint, free_port
+    from tatic.record.live import live_replay
+
+    path = short_run / "demo.mcap"
+    ep = endpoint(free_port())
+    d = _fresh_daemon(ep)
+    try:
+        r = live_replay(path, [], [ep], pace=pace, speed=4.0, timeout_s=30.0)
+        counters = d.status()["counters"]
+    finally:
+        d.stop()
+    assert r.fresh and r.model_id == "rule-baseline/1" and r.unacked == 0
+    assert r.recorded and r.identical, r.mismatches
+    assert [e["seq"] for e in r.replayed] == [e["seq"] for e in r.recorded]
+    n_rec = sum(len(wire.decode_state(m.data)) for m in read(path, [f"{P}/state"]))
+    assert counters["processed"] == n_rec and counters["queue_drops"] == 0
+
+
+def test_a_realtime_recording_replays_at_its_pace(tmp_path) -> None:
+    """A realtime robot's records carry no lockstep flag: the daemon acknowledges none of them
+    and holds on wall-clock staleness, so `auto` sends them at their recorded pace, and an
+    explicit lockstep is refused before anything is sent."""
+    from tatic.errors import TaticError
+    from tatic.protocol.net import endpoint, free_port
+    from tatic.record.live import live_replay
+
+    path = tmp_path / "rt.mcap"
+    rec = McapRecorder(path, P)
+    for k in range(10):
+        recs = wire.empty_states(5)
+        recs["seq"] = np.arange(5 * k, 5 * k + 5)
+        recs["stamp"] = 0.001 * (recs["seq"] + 1)
+        rec.write(f"{P}/state", wire.encode_state(recs))
+    rec.close()
+    with pytest.raises(TaticError, match="--pace realtime"):
+        live_replay(path, [], [endpoint(free_port())], pace="lockstep", timeout_s=1.0)
+    ep = endpoint(free_port())
+    d = _fresh_daemon(ep)
+    try:
+        r = live_replay(path, [], [ep], timeout_s=20.0, quiet_s=0.2)
+        processed = d.status()["counters"]["processed"]
+    finally:
+        d.stop()
+    assert r.pace == "realtime" and r.states == 10 and r.identical
+    assert processed == 50
+
+
+def test_replay_into_a_daemon_cli(short_run, tmp_path) -> None:
+    """The CLI into a `tatic daemon` process: exit 0 when the stream is reproduced, 1 when the
+    daemon runs another engine (its commits differ), one line when no daemon answers."""
+    from tatic.protocol.net import endpoint, free_port
+
+    def daemon(ep: str, engine: str) -> subprocess.Popen[str]:
+        return subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep,
+                                 "--engine", engine], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, text=True)
+
+    def replay_cli(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "tatic", "replay",
+                               str(short_run / "demo.mcap"), *args], capture_output=True,
+                              text=True, timeout=300)
+
+    runs = {}
+    for engine in ("rule", "model"):
+        ep = endpoint(free_port())
+        proc = daemon(ep, engine)
+        try:
+            runs[engine] = replay_cli("--connect", ep, "--timeout", "60",
+                                      "--events", str(tmp_path / f"{engine}.jsonl"))
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)
+    ok, other = runs["rule"], runs["model"]
+    assert ok.returncode == 0 and "identical" in ok.stdout, ok.stdout + ok.stderr
+    assert "the recording's daemon ran engine rule" in ok.stdout
+    assert other.returncode == 1 and "DIFFERENT" in other.stdout, other.stdout + other.stderr
+    rec = [json.loads(m.data) for m in read(short_run / "demo.mcap", [f"{P}/intent"])]
+    got = [json.loads(x) for x in (tmp_path / "rule.jsonl").read_text().splitlines()]
+    assert compare(rec, got) == []
+    none = replay_cli("--connect", endpoint(free_port()), "--timeout", "2")
+    assert none.returncode == 2 and len(none.stderr.strip().splitlines()) == 1, none.stderr
+    assert "no daemon answered" in none.stderr
+    mixed = replay_cli("--connect", endpoint(free_port()), "--engine", "rule")
+    assert mixed.returncode == 2 and "--engine" in mixed.stderr, mixed.stderr
+
+
 def test_compare_ignores_only_wall_clock_fields() -> None:
     a = [{"seq": 0, "stamp": 1.0, "latency_ms": 1.0, "confidence": 0.9, "stream": "ab"}]
     assert compare(a, [dict(a[0], latency_ms=7.0, stream="cd")]) == []
@@ -110,7 +212,8 @@ def test_recorder_writes_a_bad_state_message_raw_only(tmp_path) -> None:
 
 def test_runtime_profile_replays_in_a_fresh_venv(short_run, tmp_path) -> None:
     """`pip install .`'s dependencies alone (no simulator, no torch) run the daemon with the
-    shipped model and replay a recording, in a venv that sees nothing of this environment."""
+    shipped model and replay a recording, offline and through a `tatic daemon` process, in a
+    venv that sees nothing of this environment."""
     import os
     import shutil
     import tomllib
@@ -151,6 +254,21 @@ def test_runtime_profile_replays_in_a_fresh_venv(short_run, tmp_path) -> None:
     assert model.stdout.split()[1] == "0"  # the shipped model, not degraded to the rule
     rep = run("-m", "tatic", "replay", str(short_run / "demo.mcap"))
     assert rep.returncode == 0 and "identical" in rep.stdout, rep.stdout + rep.stderr
+    # ... and through a `tatic daemon` process of the runtime profile, fed over Zenoh.
+    from tatic.protocol.net import endpoint, free_port
+
+    ep = endpoint(free_port())
+    daemon = subprocess.Popen([py, "-m", "tatic", "daemon", "--listen", ep, "--engine", "rule"],
+                              env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        live = run("-m", "tatic", "replay", str(short_run / "demo.mcap"), "--connect", ep,
+                   "--timeout", "60")
+    finally:
+        daemon.terminate()
+        _, err = daemon.communicate(timeout=30)
+    assert live.returncode == 0 and "identical" in live.stdout, live.stdout + live.stderr
+    assert daemon.returncode == 0, err
     demo_cmd = run("-m", "tatic", "demo", "--out", str(tmp_path / "d"))
     assert demo_cmd.returncode == 2 and "'sim' extra" in demo_cmd.stderr
 
