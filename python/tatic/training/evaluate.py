@@ -184,8 +184,15 @@ def _cos(a: np.ndarray, b: np.ndarray) -> float:
 def params_metrics(tab: Table, streams: list[Streamed], decs: list[EpisodeDecision],
                    rep: str, e2e: bool) -> dict[str, Any]:
     """Parameter accuracy at the decision step. GT-filtered: every true-class episode with a
-    detected contact (the operator is taken as known); E2E: only correct commits."""
-    acc: dict[str, list[Any]] = {"dir": [], "mag": [], "spd": [], "saf": [], "tgt": []}
+    detected contact (the operator is taken as known); E2E: only correct commits.
+
+    `*_final`: the Guide direction and magnitude and the Slow speed scale read at the last
+    step of the contact episode on which the detector still flags the push. The daemon's
+    adaptation follows these heads while the push lasts (`tatic.adapt.layer.update`), so
+    that is the value the robot ends on; a Yield margin and a Switch target are taken once,
+    at the commit."""
+    acc: dict[str, list[Any]] = {"dir": [], "mag": [], "spd": [], "saf": [], "tgt": [],
+                                 "dir_f": [], "mag_f": [], "spd_f": []}
     for s, d in zip(streams, decs, strict=True):
         i = s.episode
         if d.seg < 0 or (e2e and d.outcome != "correct"):
@@ -195,13 +202,22 @@ def params_metrics(tab: Table, streams: list[Streamed], decs: list[EpisodeDecisi
         t = d.step
         op = int(tab.op[i])
         step_abs = int(tab.start[i]) + a + t
+        n_out = len(out["op"])
+        flagged = np.flatnonzero(tab.contact[int(tab.start[i]) + a:int(tab.start[i]) + a + n_out])
+        t_f = max(t, int(flagged[-1])) if flagged.size else t
         if op == GUIDE:
             dt = tab.E[step_abs].T @ tab.direction[i] if rep == "canonical" else tab.direction[i]
             acc["dir"].append(_cos(out["dir"][t], dt))
+            # The frame moves on with the path: the truth in the frame of the final step.
+            s_f = int(tab.start[i]) + a + t_f
+            dt_f = tab.E[s_f].T @ tab.direction[i] if rep == "canonical" else tab.direction[i]
+            acc["dir_f"].append(_cos(out["dir"][t_f], dt_f))
             if np.isfinite(tab.magnitude[i]):
                 acc["mag"].append((float(out["mag"][t]) - tab.magnitude[i]) ** 2)
+                acc["mag_f"].append((float(out["mag"][t_f]) - tab.magnitude[i]) ** 2)
         elif op == SLOW and np.isfinite(tab.speed[i]):
             acc["spd"].append((float(out["spd"][t]) - tab.speed[i]) ** 2)
+            acc["spd_f"].append((float(out["spd"][t_f]) - tab.speed[i]) ** 2)
         elif op == YIELD and np.isfinite(tab.safety[i]):
             acc["saf"].append((float(out["saf"][t]) - tab.safety[i]) ** 2)
         elif op == SWITCH:
@@ -219,7 +235,10 @@ def params_metrics(tab: Table, streams: list[Streamed], decs: list[EpisodeDecisi
     return {"guide_direction_cos": float(np.mean(acc["dir"])) if acc["dir"] else None,
             "guide_magnitude_rmse": rmse(acc["mag"]), "slow_speed_rmse": rmse(acc["spd"]),
             "yield_safety_rmse": rmse(acc["saf"]), "switch_target_f1": tgt_f1,
-            "counts": {k: len(v) for k, v in acc.items()}}
+            "guide_direction_cos_final": float(np.mean(acc["dir_f"])) if acc["dir_f"] else None,
+            "guide_magnitude_rmse_final": rmse(acc["mag_f"]),
+            "slow_speed_rmse_final": rmse(acc["spd_f"]),
+            "counts": {k: len(v) for k, v in acc.items() if not k.endswith("_f")}}
 
 
 def window_level(tab: Table, streams: list[Streamed], temperature: float,
