@@ -25,6 +25,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import zenoh
 
 from tatic.daemon.guard import DropLog
 from tatic.errors import TaticError
@@ -112,7 +113,8 @@ class RobotProcess:
         self.daemon_alive = False
         self.seq = 0
         self.k = 0
-        self.counts = {"commands": 0, "rejected": 0, "ignored": 0, "watchdog_holds": 0}
+        self.counts = {"commands": 0, "rejected": 0, "ignored": 0, "watchdog_holds": 0,
+                       "state_resends": 0}
         self.drops = DropLog("tatic sim")
         self.jitter: list[float] = []
         self.rows: list[np.ndarray] = []
@@ -253,7 +255,12 @@ class RobotProcess:
         p = c.key_prefix
         z = open_session(c.network.listen, c.network.connect)
         try:
-            pub = z.declare_publisher(f"{p}/state")
+            # Lockstep has no deadline to keep, so a full transmit queue waits rather than
+            # dropping the block the whole run then waits for; real time drops, as a robot's
+            # 1 kHz stream must never stall.
+            cc = (zenoh.CongestionControl.BLOCK if c.mode == "lockstep"
+                  else zenoh.CongestionControl.DROP)
+            pub = z.declare_publisher(f"{p}/state", congestion_control=cc)
             self._subs = [z.declare_subscriber(f"{p}/command", self._on_command)]
             self._alive = z.liveliness().declare_subscriber(f"{p}/alive/daemon", self._on_alive,
                                                            history=True)
@@ -270,14 +277,24 @@ class RobotProcess:
             z.close()
         return self._write(wall)
 
-    def _wait_ack(self, seq: int) -> bool:
-        deadline = time.monotonic() + self.cfg.ack_timeout_s
+    def _wait_ack(self, seq: int, pub: Any = None, payload: bytes | None = None) -> bool:
+        """Wait for the daemon to acknowledge `seq`. With `payload`, the block is published
+        again every RESEND_S without an answer: a block lost on the way (a loaded machine)
+        would otherwise stall the lockstep run until the timeout. The daemon drops the copies
+        it already has (by seq) and its heartbeats repeat the ack, so a lost ack heals too."""
+        start = time.monotonic()
+        deadline = start + self.cfg.ack_timeout_s
+        resend = start + RESEND_S
         with self.ack_cv:
             while self.ack < seq:
-                left = deadline - time.monotonic()
-                if left <= 0:
+                now = time.monotonic()
+                if now >= deadline:
                     return False
-                self.ack_cv.wait(left)
+                if payload is not None and now >= resend:
+                    pub.put(payload)
+                    self.counts["state_resends"] += 1
+                    resend = now + RESEND_S
+                self.ack_cv.wait(min(deadline, resend) - now)
         return True
 
     def _daemon_has_task(self, z: Any, task_id: str) -> bool:
@@ -309,8 +326,9 @@ class RobotProcess:
         # Then one step at rest; the daemon answers it with the first path.
         while True:
             recs = np.concatenate([self._tick() for _ in range(c.stride)])
-            pub.put(wire.encode_state(recs))
-            if not self._wait_ack(int(recs["seq"][-1])):
+            payload = wire.encode_state(recs)
+            pub.put(payload)
+            if not self._wait_ack(int(recs["seq"][-1]), pub, payload):
                 raise TaticError(f"no answer from a daemon on {c.key_prefix} within "
                                  f"{c.ack_timeout_s:.0f} s (is `tatic daemon` running?)")
             if any(m["kind"] == "path" for m in self.cmds):
@@ -322,8 +340,9 @@ class RobotProcess:
         while not self.finished():
             self._apply_commands()
             recs = np.concatenate([self._tick() for _ in range(c.stride)])
-            pub.put(wire.encode_state(recs))
-            if not self._wait_ack(int(recs["seq"][-1])):
+            payload = wire.encode_state(recs)
+            pub.put(payload)
+            if not self._wait_ack(int(recs["seq"][-1]), pub, payload):
                 self.ex.watchdog = True
                 self.counts["watchdog_holds"] += 1
                 raise TaticError("the daemon stopped answering (lockstep ack timeout)")
@@ -396,6 +415,8 @@ class RobotProcess:
             (self.out / "sim.json").write_text(json.dumps(summary, indent=1))
         return summary
 
+
+RESEND_S = 1.0  # lockstep: publish a block again after this long without its ack
 
 LOG_COLUMNS = (["t", "segment", "sigma", "speed", "hold", "watchdog", "human_link", "zone_r",
                 "goal", "arrivals"]
