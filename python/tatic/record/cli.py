@@ -156,7 +156,8 @@ def register(subparsers: Any) -> None:
     r.add_argument("--pace", choices=("auto", "lockstep", "realtime"), default="auto",
                    help="into a running daemon: lockstep waits for the daemon's ack of every "
                         "state message (a lockstep robot's recording, e.g. tatic demo's); "
-                        "realtime sends at the recorded arrival times, without waiting; auto "
+                        "realtime sends at the pace of the robot's clock (the records' stamps), "
+                        "without waiting; auto "
                         "(default): the recording's own")
     r.add_argument("--speed", type=float, default=1.0,
                    help="with --pace realtime: this many times the recorded pace (default 1)")

@@ -10,7 +10,8 @@ collects what the daemon publishes on `{prefix}/intent`. Two paces:
   is confirmed through the daemon's status (`task_id`) before the next state, as the simulator
   does at its start. For a freshly started daemon with the recorded config, engine and model,
   the intent stream comes out as recorded (apart from `latency_ms` and `stream`).
-- `realtime`: the messages go out at their recorded arrival times (scaled by `speed`), with no
+- `realtime`: the state messages go out at the pace of the robot's clock (their records'
+  `stamp`, times `1/speed`), the task messages in their recorded place between them, with no
   waiting on the daemon: what a live robot's stream looks like to it. The daemon may then drop
   (a full queue) or hold on stale state, so the stream can differ; the comparison says where.
 
@@ -156,6 +157,16 @@ def _n_records(payload: bytes) -> int:
         return 0
 
 
+def _first_stamp(payload: bytes) -> float | None:
+    from tatic.protocol import wire
+
+    try:
+        recs = wire.decode_state(payload)
+    except wire.DecodeError:
+        return None
+    return float(recs["stamp"][0]) if len(recs) else None
+
+
 def _lockstep_recording(payload: bytes) -> bool:
     from tatic.protocol import wire
 
@@ -229,10 +240,18 @@ def live_replay(path: str | Path, listen: list[str], connect: list[str],
                      + (f" x{speed:g}" if pace == "realtime" and speed != 1 else ""))
         confirmed = st.get("task_id")
         unacked = 0
-        t0, log0 = time.monotonic(), feed[0].log_time
+        t0 = time.monotonic()
+        anchor: tuple[float, float] | None = None  # (wall, robot clock) the pace runs from
         for m in feed:
-            if pace == "realtime":
-                due = t0 + (m.log_time - log0) / 1e9 / speed
+            stamp = _first_stamp(m.data) if pace == "realtime" and m.topic == state_key \
+                else None
+            if stamp is not None:
+                # The robot's clock sets the pace (a lockstep recording's arrival times are
+                # the simulator's speed, not the robot's); a clock that steps back (a robot
+                # restart) starts the pace afresh.
+                if anchor is None or stamp < anchor[1]:
+                    anchor = (time.monotonic(), stamp)
+                due = anchor[0] + (stamp - anchor[1]) / speed
                 if due > time.monotonic():
                     time.sleep(due - time.monotonic())
             if m.topic == task_key:
