@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tatic.cli import _build_parser
@@ -95,3 +96,55 @@ def test_a_failed_correction_never_has_an_empty_detail_cell() -> None:
     assert "abstained" in detail_text(dict(base, phase="uncertain"))
     assert "no decision" in detail_text(dict(base, committed=None, phase=None))
     assert "not performed" in detail_text(dict(base, t_on=None, committed=None))
+
+
+def _timeline(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, hold: bool, v_ref: float):
+    """The report's timeline figure of a synthetic 4 s run (a 20 N push from 1 s to 2 s, one
+    commit), kept open for inspection."""
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from tatic.daemon.judge import Log
+    from tatic.daemon.report import _timeline_figure
+
+    cols = ["t", "hold", "speed"] + [f"{k}_{a}" for k in ("force", "vref") for a in "xyz"]
+    t = np.arange(0.0, 4.0, 0.001)
+    rows = np.zeros((t.size, len(cols)))
+    rows[:, 0], rows[:, 2], rows[:, 6] = t, 1.0, v_ref
+    push = (t >= 1.0) & (t < 2.0)
+    rows[push, 3] = 20.0
+    if hold:
+        rows[t >= 2.5, 1] = 1.0
+    probs = {"guide": 0.9, "yield": 0.05, "slow": 0.03, "stop": 0.01, "switch": 0.01}
+    contacts = [{"stamp": float(s), "probs": probs, "force": [19.0, 0.0, 0.0]}
+                for s in np.arange(1.0, 2.0, 0.02)]
+    events = [{"phase": "commit", "operator": "guide", "stamp": 1.3}]
+    kept: list = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: kept.append(fig))
+    _timeline_figure(tmp_path, Log(rows, cols), contacts, events, {"corrections": []})
+    assert (tmp_path / "timeline.png").is_file()
+    fig, = kept
+    fig.canvas.draw()
+    return fig
+
+
+def test_timeline_legends_sit_beside_the_commit_labels_and_hold_only_when_held(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    fig = _timeline(tmp_path, monkeypatch, hold=False, v_ref=0.1)
+    post, _, speed = fig.axes[:3]
+    r = fig.canvas.get_renderer()
+    for ax in (post, speed):
+        # Outside the axes: no commit label above the posteriors can hide under a legend.
+        assert ax.get_legend().get_window_extent(r).x0 >= ax.get_window_extent(r).x1
+    assert any(t.get_text() == "C:guide" for t in post.texts)
+    assert "hold" not in [t.get_text() for t in speed.get_legend().get_texts()]
+    held = _timeline(tmp_path, monkeypatch, hold=True, v_ref=0.1).axes[2]
+    assert "hold" in [t.get_text() for t in held.get_legend().get_texts()]
+
+
+def test_timeline_speed_axis_fits_the_reference_speed(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    # |v_ref| = 0.5 m/s is 2.5 on the axis's 0.2 m/s scale: above the old fixed clip of 1.5.
+    speed = _timeline(tmp_path, monkeypatch, hold=False, v_ref=0.5).axes[2]
+    assert speed.get_ylim()[1] >= 2.5
+    assert not any("clipped" in t.get_text() for t in speed.get_legend().get_texts())
