@@ -57,8 +57,13 @@ class ExecutorConfig:
     self_capsules: tuple[tuple[float, ...], ...] = ()
     reach: float = 1.2  # m: no control point is farther than this from any joint's axis, so
     # a joint step dq moves none of them more than reach * sum|dq| (FR3 and Panda: <= 1.16)
+    capsule_every: int = 5  # ticks: near a capsule its barrier rows are rebuilt this often and
+    # reused in between (the points move <= 3 mm in 5 ms; a rebuild costs five forward
+    # kinematics and a Jacobian per near point, on the Franka driver's 1 kHz Python loop)
 
     def validate(self, where: str = "executor") -> None:
+        if self.capsule_every < 1:
+            raise TaticError(f"config: {where}.capsule_every must be >= 1")
         for i, c in enumerate(self.self_capsules):
             if len(c) != 7 or not c[6] > 0:
                 raise TaticError(f"config: {where}.self_capsules[{i}] needs ax, ay, az, bx, "
@@ -156,6 +161,8 @@ class Executor:
         # cbf_activate of them: the capsules are checked again only then (the check costs
         # five forward kinematics per tick on the Franka driver's Python loop).
         self._cap_slack = -1.0
+        self._cap_rows: tuple[Array, Array] | None = None  # the capsules' rows, while near
+        self._cap_age = 0
         kin.forward(self.q_ref)
         pts0 = kin.points()
         self._same_as_earlier = {i for i in range(len(pts0)) for j in range(i)
@@ -243,8 +250,10 @@ class Executor:
         e = np.concatenate([e_pos, e_rot])
         j = kin.tcp_jacobian()
         dq = self._dls(j, e, self.cfg.posture_gain * (kin.rest - q), q)
-        if self.zones or (self.capsules and self._cap_slack <= 0.0):
-            dq = self._cbf(dq)
+        cap = self._capsule_rows() if self.capsules else None
+        if self.zones or cap is not None:
+            dq = self._cbf(dq, cap)
+        self._cap_age += 1
         # Scaled, not clipped per joint: a clip turns the step and can undo the barrier; a
         # uniform scale keeps its direction (outside a zone, a shorter step stays outside).
         peak = float(np.max(np.abs(dq)))
@@ -288,32 +297,49 @@ class Executor:
         """World positions of the control points at the pose of the last forward() (m, 3)."""
         return self.kin.points()
 
-    def _cbf(self, dq: Array) -> Array:
-        kin = self.kin
+    def _row(self, pts: Array, jac: Array, i: int, centre: Array,
+             radius: float) -> tuple[Array, Array]:
         c = self.cfg
+        return barrier_rows(pts[i:i + 1], jac[None, :, :], centre, radius, c.cbf_gamma,
+                            c.cbf_activate, c.cbf_recover, c.cbf_exit_speed * self.dt)
+
+    def _cbf(self, dq: Array, cap: tuple[Array, Array] | None) -> Array:
+        kin = self.kin
+        rows_a, rows_b = [], []
+        if self.zones:
+            pts = kin.points()
+            m = self.cfg.cbf_margin
+            for centre, radius in self.zones:
+                for i, r in enumerate(kin.radii):
+                    h = float(np.linalg.norm(pts[i] - centre)) - (radius + r + m)
+                    if h >= self.cfg.cbf_activate:
+                        continue
+                    a, bb = self._row(pts, kin.point_jacobian(i), i, centre, radius + r + m)
+                    rows_a.append(a)
+                    rows_b.append(bb)
+        if cap is not None:
+            rows_a.append(cap[0])
+            rows_b.append(cap[1])
+        if not rows_a:
+            return dq
+        return filter_step(dq, np.vstack(rows_a), np.concatenate(rows_b))
+
+    def _capsule_rows(self) -> tuple[Array, Array] | None:
+        """The barrier rows of the arm's own capsules at the pose of the last forward():
+        rebuilt every `capsule_every` ticks while a control point is within cbf_activate of
+        one and reused in between; none while all are clear, and the capsules are not looked
+        at again until the points may have moved that far (`reach`)."""
+        c = self.cfg
+        if self._cap_slack > 0.0:
+            return None
+        if self._cap_rows is not None and self._cap_age < c.capsule_every:
+            return self._cap_rows
+        kin = self.kin
         pts = kin.points()
         rows_a, rows_b = [], []
-        jacs: dict[int, Array] = {}
-
-        def row(i: int, centre: Array, radius: float) -> None:
-            if i not in jacs:
-                jacs[i] = kin.point_jacobian(i)
-            a, bb = barrier_rows(pts[i:i + 1], jacs[i][None, :, :], centre, radius,
-                                 c.cbf_gamma, c.cbf_activate, c.cbf_recover,
-                                 c.cbf_exit_speed * self.dt)
-            rows_a.append(a)
-            rows_b.append(bb)
-
-        for centre, radius in self.zones:
-            for i, r in enumerate(kin.radii):
-                h = float(np.linalg.norm(pts[i] - centre)) - (radius + r + c.cbf_margin)
-                if h < c.cbf_activate:
-                    row(i, centre, radius + r + c.cbf_margin)
-        if self.capsules:
-            self._cap_slack = np.inf
-        # A capsule of the arm's own body: for each control point, the ball at the capsule's
-        # axis point nearest to it has the capsule's distance and outward normal there, so
-        # the same barrier law serves both.
+        slack = np.inf
+        # For each control point, the ball at the capsule's axis point nearest to it has the
+        # capsule's distance and outward normal there, so one barrier law serves both.
         for a, ab, inv, radius in self.capsules:
             s = np.clip((pts - a) @ ab * inv, 0.0, 1.0)
             near = a + s[:, None] * ab
@@ -324,8 +350,11 @@ class Executor:
                 # their origin) would give the same row twice: once is the same constraint.
                 if i in self._same_as_earlier:
                     continue
-                row(i, near[i], float(reach[i]))
-            self._cap_slack = min(self._cap_slack, float(h.min()) - c.cbf_activate)
-        if not rows_a:
-            return dq
-        return filter_step(dq, np.vstack(rows_a), np.concatenate(rows_b))
+                ra, rb = self._row(pts, kin.point_jacobian(i), i, near[i], float(reach[i]))
+                rows_a.append(ra)
+                rows_b.append(rb)
+            slack = min(slack, float(h.min()) - c.cbf_activate)
+        self._cap_slack = slack
+        self._cap_age = 0
+        self._cap_rows = (np.vstack(rows_a), np.concatenate(rows_b)) if rows_a else None
+        return self._cap_rows
