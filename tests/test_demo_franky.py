@@ -47,6 +47,8 @@ def test_demo_on_franky_sim_marks_the_fr3_and_gives_its_accuracy(tmp_path):
     assert wall < BOUND_S
     # The run's robot, and the robot the engine was made on.
     assert sim["robot"] == "fr3" and sim["arm"] == "franky-sim"
+    # The arm never touched itself (a real FR3's self-collision reflex; franky-sim has none).
+    assert sim["self_contact"]["ticks"] == 0, sim["self_contact"]
     assert s["robot"] == {"run": "fr3", "arm": "franky-sim, driven by tatic driver franka",
                           "engine_made_on": "panda", "same_robot": False}
     assert "franky-sim's FR3" in s["data"] and "not a hardware result" in s["data"]

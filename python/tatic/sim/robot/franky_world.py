@@ -302,6 +302,12 @@ class FrankyWorld:
         self._n_done = 0
         self._idle_since: float | None = None
         self.finished_at: float | None = None
+        # The arm touching itself (franky-sim's collision meshes; the two fingers aside):
+        # a real FR3 stops on its self-collision reflex there, franky-sim does not, and the
+        # lasting contact reads as a push. (first robot time, ticks, the bodies first seen.)
+        self.self_contact: dict[str, Any] = {"first_t": None, "ticks": 0, "bodies": None}
+        self._arm_bodies = np.zeros(0, np.int64)
+        self._finger_bodies = np.zeros(0, np.int64)
         self._next_report = 0.0
         self._t0 = time.monotonic()
         self._t_end: float | None = None
@@ -342,6 +348,7 @@ class FrankyWorld:
             d.xfrc_applied[body, 3:] = np.cross(p - d.xipos[body], f)
             force = f
             link = int(np.flatnonzero(self.geom.link_body == body)[0])
+        self._check_self_contact(m, d, t)
         pts = d.xpos[self._cp_bodies]
         self.rows.append((float(ms), *force, float(link), *pts.reshape(-1)))
         self._events(h)
@@ -359,6 +366,26 @@ class FrankyWorld:
             self._next_report = t + 2.0
             print(f"sim: robot t={t:5.1f} s  corrections done {len(h.log)}/"
                   f"{len(self.sc.correction)}", flush=True)
+
+    def _check_self_contact(self, m: mujoco.MjModel, d: mujoco.MjData, t: float) -> None:
+        """Count the ticks on which the last step left two of the arm's bodies in contact."""
+        if d.ncon == 0 or not self._arm_bodies.size:
+            return
+        geoms = np.asarray(d.contact.geom[:d.ncon])
+        b = m.geom_bodyid[geoms]
+        arm = np.isin(b, self._arm_bodies).all(axis=1)
+        fingers = np.isin(b, self._finger_bodies).all(axis=1)
+        hit = np.flatnonzero(arm & ~fingers)
+        if not hit.size:
+            return
+        sc = self.self_contact
+        sc["ticks"] += 1
+        if sc["first_t"] is None:
+            sc["first_t"] = t
+            sc["bodies"] = [m.body(int(x)).name.removeprefix(BODY_PREFIX) for x in b[hit[0]]]
+            print(f"sim: the arm touches itself ({' on '.join(sc['bodies'])}) at robot t="
+                  f"{t:.3f} s: a real FR3 would stop on its self-collision reflex here",
+                  flush=True)
 
     def _events(self, h: ScenarioHuman) -> None:
         acting = h.act is not None and h.act.idx >= 0
@@ -419,6 +446,12 @@ class FrankyWorld:
                 self.geom = fr3_geometry(m)
                 self._hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY,
                                                BODY_PREFIX + "hand")
+                names = [m.body(i).name for i in range(m.nbody)]
+                self._arm_bodies = np.array([i for i, n in enumerate(names)
+                                             if n.startswith(BODY_PREFIX)], np.int64)
+                self._finger_bodies = np.array([i for i, n in enumerate(names)
+                                                if n.startswith(BODY_PREFIX)
+                                                and n.endswith("_finger")], np.int64)
                 self._cp_bodies = np.array([mujoco.mj_name2id(
                     m, mujoco.mjtObj.mjOBJ_BODY, BODY_PREFIX + n) for n, _ in
                     CONTROL_POINTS[1:]])
@@ -542,7 +575,8 @@ class FrankyWorld:
             "jitter_ms": None, "ignore_commands": False,
             "corrections": h.log, "scenario": self.sc.scenario.name,
             "scripted": [c.operator for c in self.sc.correction],
-            "recoveries": h.recoveries, "task": self.task, "commands": commands,
+            "recoveries": h.recoveries, "self_contact": self.self_contact,
+            "task": self.task, "commands": commands,
             "first_paths": first_paths, "first_sigma": first_sigma,
             "control_points": [{"name": n, "radius": r} for n, r in CONTROL_POINTS],
         }
