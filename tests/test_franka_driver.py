@@ -9,6 +9,7 @@ the test slower, never wrong. Skipped only when the `franka` extra is not instal
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import threading
@@ -498,3 +499,49 @@ def test_the_watchdog_latch_ends_only_on_an_explicit_resume():
     recs = run(1.3, 300)
     assert not np.any(recs["flags"] & (wire.FLAG_WATCHDOG | wire.FLAG_HOLD))
     assert recs["speed"][-1] > 0.0 and recs["sigma"][-1] > frozen
+
+
+def test_the_arms_reflex_stops_the_driver_for_good():
+    """The arm's own reflex (franky-sim fires it on SIGUSR1 as an FR3 does: the motion aborted
+    with libfranka's reflex status, the state in reflex mode with `joint_reflex` set): the
+    driver stops with exit 3 and one line, its last state record says held, not moving; a
+    new driver refuses the arm while it reports the error (a person must clear it)."""
+    pytest.importorskip("franky_sim", reason="franky-sim is not installed")
+    server = subprocess.Popen([sys.executable, str(HERE / "franky_server.py")],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    side = driver = None
+    try:
+        first = server.stdout.readline()
+        assert first.startswith("READY "), first + server.stderr.read()
+        ip = first.split()[1]
+        assert ip.startswith("127."), ip  # loopback only
+        ep = endpoint(free_port())
+        side = Daemonside(ep)
+        driver = start_driver(ip, ep)
+        side.wait(lambda r: True, 60.0, "the first state record")
+        side.wait_robot_time(0.3)
+        server.send_signal(signal.SIGUSR1)
+        assert server.stdout.readline().strip() == "REFLEX"
+        rc = driver.wait(timeout=30)
+        err = driver.stderr.read().strip().splitlines()
+        assert rc == 3, err
+        assert len(err) == 1 and "stopped on its own reflex" in err[0], err
+        assert "joint_reflex" in err[0] and "not restarting" in err[0], err
+        time.sleep(0.2)
+        last = side.latest()
+        assert int(last["flags"]) & (wire.FLAG_HOLD | wire.FLAG_WATCHDOG) == 3
+        assert int(last["flags"]) & wire.FLAG_MOVING == 0
+        # The error stays until a person clears it: a new driver will not take the arm.
+        again = subprocess.run([sys.executable, "-m", "tatic", "driver", "franka",
+                                "--robot-ip", ip, "--realtime", "ignore", "--connect", ep,
+                                "--quiet"], capture_output=True, text=True, timeout=60)
+        err = again.stderr.strip().splitlines()
+        assert again.returncode == 3, again.stderr
+        assert len(err) == 1 and "the arm reports errors" in err[0], err
+    finally:
+        for p in (driver, server):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(10)
+        if side is not None:
+            side.close()

@@ -169,9 +169,14 @@ def connect(cfg: FrankaConfig) -> Any:
         if isinstance(exc, franky.RealtimeException):
             raise TaticError(f"{exc} (run on the controller PC's real-time kernel, or set "
                              "realtime = \"ignore\" for a simulator)")
-        raise DriverFault(f"no Franka robot at {cfg.robot_ip}: {exc}", EXIT_CONNECTION)
+        raise DriverFault(f"no Franka robot at {cfg.robot_ip}: {_line(exc)}", EXIT_CONNECTION)
     raise DriverFault(f"no Franka robot answered at {cfg.robot_ip} within "
                       f"{cfg.connect_timeout_s:.0f} s", EXIT_CONNECTION)
+
+
+def _line(exc: BaseException) -> str:
+    """libfranka's exception text on one line (its reflex message spans two)."""
+    return "; ".join(part.strip() for part in str(exc).splitlines() if part.strip())
 
 
 def _is_reflex(exc: BaseException) -> bool:
@@ -243,10 +248,10 @@ class FrankaDriver:
             self.robot.join_motion(0.5)  # the motion is over: this raises its exception, if any
         except Exception as exc:
             if _is_reflex(exc):
-                raise DriverFault(f"the arm stopped on its own reflex ({exc}); a person must "
-                                  "check the arm and clear the error; not restarting",
+                raise DriverFault(f"the arm stopped on its own reflex ({_line(exc)}); a person "
+                                  "must check the arm and clear the error; not restarting",
                                   EXIT_REFLEX) from None
-            raise DriverFault(f"lost the arm at {self.cfg.robot_ip} ({exc})",
+            raise DriverFault(f"lost the arm at {self.cfg.robot_ip} ({_line(exc)})",
                               EXIT_CONNECTION) from None
         raise DriverFault(f"the arm's control loop ended on its own at {self.cfg.robot_ip}",
                           EXIT_CONNECTION)
@@ -429,4 +434,4 @@ class FrankaDriver:
             self.robot.join_motion(5.0)
         except Exception as exc:  # the stop itself failed: same classification as in the loop
             code = EXIT_REFLEX if _is_reflex(exc) else EXIT_CONNECTION
-            raise DriverFault(f"the arm did not stop cleanly ({exc})", code) from None
+            raise DriverFault(f"the arm did not stop cleanly ({_line(exc)})", code) from None
