@@ -6,7 +6,8 @@ the scenario's simulated person correcting every few seconds, over loopback Zeno
 The sim plays the shipped scenario with seed 0, 1, 2, ... one after the other (each run is a
 new robot stream for the same daemon, which stays up the whole time). Every `poll_s` the
 daemon's RSS (/proc) and status are sampled. The report: RSS growth after the warm-up,
-samples dropped (queue drops, malformed, gaps), samples late (processed > 20 ms after
+samples dropped (queue drops, malformed, non-finite), samples lost on the way (seq holes),
+gaps, samples late (processed > 20 ms after
 arrival), the semantic step's p99 per poll, commits, and the longest time `processed` did
 not grow while state was due (a stall;
 not counted in the first SIM_START_S of each sim run). docs/reliability.md ("Soak") says how
@@ -94,7 +95,8 @@ def soak(seconds: float, poll_s: float = 2.0, warmup_s: float = 5.0) -> dict[str
         "rss_growth_mb": round(after[-1]["rss_mb"] - after[0]["rss_mb"], 2),
         "rss_max_mb": max(p["rss_mb"] for p in polls),
         "processed": c["processed"], "dropped": c["queue_drops"] + c["malformed"]
-        + c["nonfinite"], "gaps": c["gaps"], "late": c["late"], "commits": c["commits"],
+        + c["nonfinite"], "lost": c.get("lost", 0), "gaps": c["gaps"], "late": c["late"],
+        "commits": c["commits"],
         "stream_restarts": c["stream_restarts"],
         "step_p99_ms_max": max(p99, default=None),
         "health_failed": any(p["health"] == "failed" for p in polls),

@@ -105,3 +105,22 @@ def test_offset_and_drift_between_clocks_change_nothing(rig) -> None:
     c = d.c
     assert c.processed == 2000 and c.gaps == c.out_of_order == c.late == 0
     assert _kinds(sent) == [] and np.isfinite(d.status()["uptime_s"])
+
+
+def test_records_lost_without_a_gap_are_counted(rig) -> None:
+    """A hole in seq shorter than stale_ms holds nothing (no gap) but is counted `lost`, so a
+    soak or a fleet run can show "0 samples lost"; duplicates and a restart count nothing."""
+    d, sent, r = rig
+    _feed(d, r, 5)
+    assert d.c.lost == 0
+    r.seq += 7
+    r.t += 7e-3  # 7 records never arrived (7 ms: no gap)
+    _feed(d, r, 5)
+    assert d.c.lost == 7 and d.c.gaps == 0 and "hold" not in _kinds(sent)
+    one = wire.encode_state(r.records(1))
+    d._message(0.0, one)
+    d._message(0.0, one)  # the same record again
+    assert d.c.duplicate == 1 and d.c.lost == 7
+    r.seq, r.t = 0, 0.0  # a restarted robot: a new stream, nothing lost
+    _feed(d, r, 5)
+    assert d.c.stream_restarts == 1 and d.c.lost == 7

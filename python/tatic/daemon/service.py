@@ -65,6 +65,7 @@ class Counters:
     duplicate: int = 0
     out_of_order: int = 0
     gaps: int = 0  # stamp jumps > stale_ms between consecutive valid samples
+    lost: int = 0  # records missing by seq within a stream (lost on the way, or never sent)
     late: int = 0  # processed more than one semantic step after arrival
     semantic_steps: int = 0
     commits: int = 0
@@ -573,6 +574,10 @@ class Daemon:
                     if not self._new_stream(seq, stamp):
                         self.c.out_of_order += 1
                         continue
+                elif seq > self.last_seq + 1:
+                    # A hole shorter than stale_ms is no gap and holds nothing, but samples
+                    # were lost: counted, so that "0 samples lost" can be measured.
+                    self.c.lost += seq - self.last_seq - 1
                 if self.last_stamp is not None and \
                         stamp - self.last_stamp > self.cfg.service.stale_ms / 1000.0:
                     # A hole in the stream: the observer's integration and the window are no
