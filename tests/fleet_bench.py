@@ -6,10 +6,11 @@
 One Zenoh router (`python -m tatic.daemon.router`), N `tatic daemon`s (`--robot armK`, rule
 engine, client mode) and one light replay process that plays a recorded state stream (the
 `tatic/arm0/state` messages of a `tatic demo` recording; make one with `tatic demo --out DIR`)
-to every `tatic/armK/state` at the nominal 1 kHz, one record per message as `tatic sim` sends
-in real time, paced in 10 ms chunks by the wall clock. The recording's task goes to each
-prefix first. Past the recording's end it plays again with seq and stamps shifted on, so each
-daemon sees one continuous stream.
+to every `tatic/armK/state` at the nominal 1 kHz, paced by the wall clock, one record a
+message as `tatic sim` sends in real time; behind the clock (descheduled), what is due goes
+out together, up to 20 records a message, as `tatic sim` does (`--single`: never). The
+recording's task goes to each prefix first. Past the recording's end it plays again with seq
+and stamps shifted on, so each daemon sees one continuous stream.
 
 Reported per robot: records sent, received, processed, shed (`queue_drops`), gaps, late,
 stale holds, semantic-step p99 and the daemon's CPU (share of one core, from /proc); the
@@ -54,6 +55,7 @@ from tatic.record.mcap_file import read
 import zenoh
 path, ep, n, seconds = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
 cc = zenoh.CongestionControl.BLOCK if sys.argv[5] == "block" else zenoh.CongestionControl.DROP
+batch = sys.argv[6] == "batch"
 rec = read_states(path, "tatic/arm0").rec.copy()
 rec["flags"] &= ~np.uint32(wire.FLAG_LOCKSTEP)  # real-time form: one record a message
 task = next(m.data for m in read(path, ["tatic/arm0/task"]))
@@ -68,18 +70,23 @@ span_t = float(rec["stamp"][-1] - rec["stamp"][0]) + 1e-3
 sent, i, loop = 0, 0, 0
 t0 = time.monotonic()
 while time.monotonic() - t0 < seconds:
-    for _ in range(10):
-        if i == len(rec):
-            i, loop = 0, loop + 1
-        r = rec[i:i + 1].copy()
-        r["seq"] += loop * span_seq
-        r["stamp"] += loop * span_t
-        data = wire.encode_state(r)
-        for p in pubs:
-            p.put(data)
-        i += 1
-        sent += 1
-    time.sleep(max(0.0, t0 + sent / 1000.0 - time.monotonic()))
+    # One record a message while on time; behind the clock, what is due goes out together
+    # (up to 20, one semantic step), as tatic sim does.
+    due = int((time.monotonic() - t0) * 1000.0) - sent
+    if due <= 0:
+        time.sleep(max(0.0, t0 + (sent + 1) / 1000.0 - time.monotonic()))
+        continue
+    m = min(due, 20, len(rec) - i) if batch else 1
+    r = rec[i:i + m].copy()
+    r["seq"] += loop * span_seq
+    r["stamp"] += loop * span_t
+    data = wire.encode_state(r)
+    for p in pubs:
+        p.put(data)
+    i += m
+    sent += m
+    if i == len(rec):
+        i, loop = 0, loop + 1
 print(json.dumps({"sent": sent, "wall_s": time.monotonic() - t0}), flush=True)
 time.sleep(2.0)
 '''
@@ -100,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", type=int, default=4)
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--json", help="write the report here")
+    ap.add_argument("--single", action="store_true",
+                    help="always one record a message, even when behind the clock (a burst "
+                         "of puts on catching up)")
     ap.add_argument("--block", action="store_true",
                     help="the replayer's publishers block on congestion instead of dropping "
                          "(Zenoh's default, and tatic sim's, is to drop): tells loss at the "
@@ -127,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
             assert "tatic daemon" in line and "error" not in line, line
         z = open_session(connect=[ep], mode="client")
         rep = subprocess.Popen([sys.executable, "-c", REPLAY, a.recording, ep, str(a.robots),
-                                str(a.seconds), "block" if a.block else "drop"],
+                                str(a.seconds), "block" if a.block else "drop",
+                                "single" if a.single else "batch"],
                                stdout=subprocess.PIPE, text=True)
         procs.append(rep)
         assert rep.stdout.readline().strip() == "replaying"
@@ -165,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
                         "loadavg_1min_max": max(load, default=os.getloadavg()[0])},
             "recording": a.recording, "wall_s": round(wall, 1),
             "publisher_congestion_control": "block" if a.block else "drop",
+            "catch_up": "single" if a.single else "batch",
         }
         for r in robots:
             print(f"{r['robot']}: sent {r['sent']} received {r['received']} processed "

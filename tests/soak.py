@@ -69,7 +69,9 @@ def soak(seconds: float, poll_s: float = 2.0, warmup_s: float = 5.0) -> dict[str
             polls.append({"t": round(time.monotonic() - t0, 2), "due": due,
                           "rss_mb": rss_mb(daemon.pid),
                           "health": st["health"], "counters": st["counters"],
-                          "step_p99_ms": st["step_ms"]["p99"]})
+                          "step_p50_ms": st["step_ms"]["p50"],
+                          "step_p99_ms": st["step_ms"]["p99"],
+                          "commit_latency_p50_ms": st["commit_latency_ms"]["p50"]})
     finally:
         for p in (sim, daemon):
             if p is not None and p.poll() is None:

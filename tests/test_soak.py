@@ -6,12 +6,17 @@ kept copy of each 1 kHz message would be ~0.4 MB/s); the minutes-long soak measu
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from soak import soak
+from soak_plot import plot
 
 
-def test_a_short_soak_has_no_stall_and_no_memory_growth() -> None:
+def test_a_short_soak_has_no_stall_and_no_memory_growth(tmp_path: Path) -> None:
     rep = soak(16.0, poll_s=1.0, warmup_s=5.0)
     print({k: v for k, v in rep.items() if k != "timeline"})
     assert not rep["health_failed"]
     assert rep["processed"] > 0 and rep["longest_stall_s"] <= 1.5, rep["timeline"]
     assert rep["rss_growth_mb"] < 20.0, rep["timeline"]
+    plot(rep, tmp_path / "soak.png")  # the plot of a real timeline renders
+    assert (tmp_path / "soak.png").stat().st_size > 10_000

@@ -2,8 +2,9 @@
 
 It publishes `{prefix}/state` (tatic.state/1, tatic.protocol.wire) and the cell's task, consumes
 `{prefix}/command`, and plays a scenario's simulated person. Two clocks:
-- realtime: 1 kHz paced to the wall clock, one state record per message; the tick jitter is
-  measured and reported. A watchdog holds the arm when commands (heartbeats included) stop
+- realtime: 1 kHz paced to the wall clock, one state record per message (`realtime_batch`);
+  behind the clock, the due ticks' records go out together, up to `stride` a message. The
+  tick jitter is measured and reported. A watchdog holds the arm when commands (heartbeats included) stop
   for `watchdog_ms` or the daemon's liveliness token disappears. The watchdog hold latches:
   it ends only on an explicit `resume` command, never because commands came back (a daemon
   killed during a person's Stop must not let the arm drive on when it, or another, returns).
@@ -360,12 +361,19 @@ class RobotProcess:
                     time.sleep(due - now - 0.001)
             self.jitter.append(now - due)
             batch.append(self._tick())
-            if len(batch) >= c.realtime_batch:
+            # Behind the clock (the process was descheduled), the ticks that are due run back
+            # to back: their records go out together, up to one semantic step a message,
+            # rather than as a burst of one-record puts that Zenoh's queue (drop, never block)
+            # sheds at the source (seen as `lost` at the daemon, on a loaded machine).
+            behind = time.monotonic() >= t0 + self.k * self.dt
+            if len(batch) >= c.realtime_batch and not (behind and len(batch) < c.stride):
                 pub.put(wire.encode_state(np.concatenate(batch)))
                 batch.clear()
             if self.progress and self.k % 2000 == 0:
                 print(f"sim: t={self.k * self.dt:5.1f} s  corrections done "
                       f"{len(self.human.log)}/{len(self.sc.correction)}", flush=True)
+        if batch:
+            pub.put(wire.encode_state(np.concatenate(batch)))
 
     def _write(self, wall: float) -> dict[str, Any]:
         rows = np.asarray(self.rows)
