@@ -4,10 +4,11 @@ It publishes `{prefix}/state` (tatic.state/1, tatic.protocol.wire) and the cell'
 `{prefix}/command`, and plays a scenario's simulated person. Two clocks:
 - realtime: 1 kHz paced to the wall clock, one state record per message (`realtime_batch`);
   behind the clock, the due ticks' records go out together, up to `stride` a message. The
-  tick jitter is measured and reported. A watchdog holds the arm when commands (heartbeats included) stop
-  for `watchdog_ms` or the daemon's liveliness token disappears. The watchdog hold latches:
-  it ends only on an explicit `resume` command, never because commands came back (a daemon
-  killed during a person's Stop must not let the arm drive on when it, or another, returns).
+  tick jitter is measured and reported. A watchdog holds the arm when commands (heartbeats
+  included) stop for `watchdog_ms` or the daemon's liveliness token disappears. The watchdog
+  hold latches: it ends only on an explicit `resume` command, never because commands came
+  back (a daemon killed during a person's Stop must not let the arm drive on when it, or
+  another, returns).
 - lockstep: a virtual clock. The sim sends one semantic step of samples (`stride`) in one
   message and advances only once the daemon has acknowledged the last of them (heartbeat
   `ack`), applying the commands that came before that acknowledgement. Same inputs, same run:
