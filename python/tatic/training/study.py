@@ -149,6 +149,7 @@ def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out
     one) scored instead of training one; only with a single size, which must be the number
     of episodes it was trained on, so that its trees are trained on the same episodes."""
     from tatic.intent import api
+    from tatic.pipeline.oracle import is_oracle
     from tatic.training.baselines import classify, fit_classifier
     from tatic.training.train import train
 
@@ -168,6 +169,7 @@ def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out
          + ", ".join(f"{k} {len(t)}" for k, t in test_tabs.items()) + ")")
     res: dict[str, Any] = {
         "schema": "tatic.study/1", "simulated": True,
+        "features": "ground truth" if is_oracle(est_config) else "estimated",
         "train": [str(d) for d in train_dirs], "val": str(val_dir),
         "tests": {k: str(p) for k, p in tests.items()}, "rows": []}
     if tcn is not None and len(sizes) != 1:
@@ -262,7 +264,8 @@ def run(train_dir: Path | list[Path], val_dir: Path, tests: dict[str, Path], out
 
 
 def markdown(res: dict[str, Any]) -> str:
-    lines = ["Simulated data (tatic's MuJoCo benchmark v3); estimated features; one decision per "
+    lines = [f"Simulated data (tatic's MuJoCo benchmark v3); {res.get('features', 'estimated')} "
+             "features; one decision per "
              "contact episode (misses, early commits and abstentions are errors). Macro-F1; "
              "Δ = TCN − trees with its 95 % paired-bootstrap interval over trajectories.", "",
              "| train episodes | test | TCN | trees at the TCN's deadline | Δ [95 % CI] | "
