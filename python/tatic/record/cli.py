@@ -67,18 +67,23 @@ def run_live_replay(args: argparse.Namespace) -> int:
               + (f", model {meta['model']}" if meta.get("model") else ""), flush=True)
     r = live_replay(path, args.listen or [], args.connect or [], args.pace, args.speed,
                     args.timeout, progress=lambda s: print(s, flush=True))
-    if args.events:
-        with open(args.events, "w") as fh:
-            for ev in r.replayed:
-                fh.write(json.dumps(ev, separators=(",", ":")) + "\n")
-    verdict = "identical to the recording (apart from latency_ms, stream)" if r.identical else \
-        f"DIFFERENT from the recording: {len(r.mismatches)} difference(s)"
+    verdict = _events_and_verdict(args.events, r)
     print(f"tatic replay: {r.states} state messages fed ({r.pace}), {len(r.replayed)} intent "
           f"events from the daemon, {verdict}; {r.wall_s:.1f} s"
           + (f"; {r.unacked} message(s) not acknowledged" if r.unacked else ""), flush=True)
     for line in r.mismatches[:10]:
         print(f"  {line}", flush=True)
     return 0 if r.identical or not r.recorded else 1
+
+
+def _events_and_verdict(events: str | None, r: Any) -> str:
+    """Write the replayed intent events (JSON lines) where --events asks; the verdict's words."""
+    if events:
+        with open(events, "w") as fh:
+            for ev in r.replayed:
+                fh.write(json.dumps(ev, separators=(",", ":")) + "\n")
+    return ("identical to the recording (apart from latency_ms, stream)" if r.identical else
+            f"DIFFERENT from the recording: {len(r.mismatches)} difference(s)")
 
 
 def run_replay(args: argparse.Namespace) -> int:
@@ -100,12 +105,7 @@ def run_replay(args: argparse.Namespace) -> int:
         raise TaticError("--pace and --speed go with --connect/--listen (a running daemon)")
     t0 = time.monotonic()
     r = replay(args.recording[0], args.config, args.engine, args.model)
-    if args.events:
-        with open(args.events, "w") as fh:
-            for ev in r.replayed:
-                fh.write(json.dumps(ev, separators=(",", ":")) + "\n")
-    verdict = "identical to the recording (apart from latency_ms, stream)" if r.identical else \
-        f"DIFFERENT from the recording: {len(r.mismatches)} difference(s)"
+    verdict = _events_and_verdict(args.events, r)
     print(f"tatic replay: {r.states} state messages, engine {r.model_id}, "
           f"{len(r.replayed)} intent events replayed, {verdict}; "
           f"{time.monotonic() - t0:.1f} s", flush=True)
