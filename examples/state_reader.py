@@ -69,6 +69,7 @@ def main() -> None:
     cfg = zenoh.Config()
     cfg.insert_json5("mode", '"peer"')
     cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("transport/shared_memory/enabled", "false")  # as tatic's sessions
     cfg.insert_json5("listen/endpoints", json.dumps([endpoint]))
     cfg.insert_json5("connect/endpoints", "[]")
     seen = {"n": 0, "last": None}

@@ -124,6 +124,13 @@ def session_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
         raise TaticError(f"Zenoh mode {mode!r}: one of {', '.join(MODES)}")
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
+    # Zenoh's shared memory (on by default since 1.x) carries every message over 3 KB, a
+    # state block among them, through a 16 MB pool per process; a peer maps each sender's
+    # pool and keeps it for its own lifetime (eclipse-zenoh/zenoh#2787), and the pools' files
+    # outlive their processes in /dev/shm. A daemon that meets a restarted robot process grew
+    # 16-20 MB per restart (docs/reliability.md, "Soak"). Messages here are kilobytes at
+    # 50 Hz: loopback TCP costs nothing measurable, so SHM is off for every tatic session.
+    cfg.insert_json5("transport/shared_memory/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
     if timestamping:  # Zenoh's advanced publisher (a history for late subscribers) needs it
