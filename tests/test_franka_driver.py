@@ -545,3 +545,43 @@ def test_the_arms_reflex_stops_the_driver_for_good():
                 p.wait(10)
         if side is not None:
             side.close()
+
+
+def test_bad_commands_are_counted_logged_rate_limited_and_never_raise():
+    """The driver's Zenoh command callback (the same defensive path as tatic sim's): garbage,
+    a sample whose payload cannot be read and a valid command after them. Nothing raises in
+    Zenoh's thread, each bad one is counted, one log line covers the burst, and the valid
+    command still queues."""
+    import io
+    from collections import deque
+
+    from tatic.daemon.guard import DropLog
+    from tatic.drivers.franka import FrankaDriver
+
+    class Sample:
+        def __init__(self, raw):
+            self.raw = raw
+
+        @property
+        def payload(self):
+            if self.raw is None:
+                raise RuntimeError("no payload")
+            return self
+
+        def to_bytes(self):
+            return self.raw
+
+    log = io.StringIO()
+    drv = FrankaDriver.__new__(FrankaDriver)  # its command callback only: no arm needed
+    drv.counts = {"rejected": 0}
+    drv.cmds = deque()
+    drv.last_cmd_wall = None
+    drv.drops = DropLog("tatic driver franka", stream=log)
+    for raw in (b"\xff\x00garbage", b"{}", b'{"schema": "tatic.command/1", "kind": "path"}', None):
+        drv._on_command(Sample(raw))
+    assert drv.counts["rejected"] == 4 and not drv.cmds and drv.last_cmd_wall is None
+    assert drv.drops.lines == 1 and "dropped a bad command" in log.getvalue()
+    good = {"schema": wire.COMMAND_SCHEMA, "kind": "hold", "reason": "test", "seq": 0, "stamp": 0.0}
+    import json
+    drv._on_command(Sample(json.dumps(good).encode()))
+    assert len(drv.cmds) == 1 and drv.cmds[0]["kind"] == "hold"

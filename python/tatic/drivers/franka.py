@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from tatic.daemon.guard import DropLog
 from tatic.drivers.executor import Executor, ExecutorConfig, mat_to_quat
 from tatic.drivers.fr3 import FR3_BODY_CAPSULES, FR3_Q_MAX, FR3_Q_MIN, FR3_READY_Q, FrankyKinematics
 from tatic.errors import TaticError
@@ -197,6 +198,7 @@ class FrankaDriver:
         self.counts = {"commands": 0, "rejected": 0, "watchdog_holds": 0, "states": 0,
                        "robot_gaps": 0, "stalled_ticks": 0, "resume_refused": 0,
                        "resume_not_explicit": 0}
+        self.drops = DropLog("tatic driver franka")
         self.tick: int | None = None  # last robot tick the executor has reached
         self.robot: Any = None
         self.motion: Any = None
@@ -258,9 +260,17 @@ class FrankaDriver:
 
     # ------------------------------------------------------------------ Zenoh side
     def _on_command(self, sample: Any) -> None:
-        msg = wire.parse_command(sample.payload.to_bytes())
+        # Zenoh's thread: any bytes are parsed totally, and nothing raised here may stop the
+        # command stream; a bad command is counted and logged (rate-limited), as in tatic sim.
+        try:
+            msg = wire.parse_command(sample.payload.to_bytes())
+        except Exception as exc:
+            msg, why = None, f"{type(exc).__name__}: {exc}"
+        else:
+            why = "not a well-formed tatic.command/1"
         if msg is None:
             self.counts["rejected"] += 1
+            self.drops.drop("command", why)
             return
         self.last_cmd_wall = time.monotonic()
         if msg["kind"] != "heartbeat":
