@@ -5,32 +5,16 @@ and the commands it publishes. Documented in docs/reliability.md ("Clocks")."""
 
 from __future__ import annotations
 
-import json
 import time
 
 import pytest
-from wire_robot import PREFIX, Robot, start_daemon, wait_alive
-
-from tatic.protocol.net import endpoint, free_port
-from tatic.sim.robot.scenario import load_scenario
+from wire_robot import Robot, wired_daemon
 
 
 @pytest.fixture
 def wired():
-    ep = endpoint(free_port())
-    proc = start_daemon(ep)
-    robot = None
-    try:
-        robot = Robot(ep)
-        wait_alive(robot)
-        robot.z.put(f"{PREFIX}/task", json.dumps(load_scenario().task_message()))
-        time.sleep(0.3)
+    with wired_daemon() as (robot, _):
         yield robot
-    finally:
-        if robot is not None:
-            robot.z.close()
-        proc.terminate()
-        proc.wait(15)
 
 
 def _feed(robot: Robot, steps: int) -> None:
@@ -48,17 +32,30 @@ def test_a_clock_jump_forward_holds_until_fresh_data(wired: Robot) -> None:
     assert _holds(wired) == []
     wired.t += 5.0  # the robot's clock steps 5 s forward; seq continues
     _feed(wired, 3)
+    assert wired.wait(lambda c: c["kind"] == "resume", timeout=5.0) is not None
     st = wired.status()["counters"]
     assert st["gaps"] == 1 and st["stream_restarts"] == 0
     assert [c["kind"] for c in _holds(wired)] == ["hold", "resume"]
+
+
+def _settled(robot: Robot, pred, timeout: float = 10.0) -> dict:
+    """The status counters once `pred` holds on them: after a restart the robot's ack wait can
+    be met by an ack of the old stream, so the daemon may still be processing."""
+    deadline = time.monotonic() + timeout
+    while True:
+        st = robot.status()["counters"]
+        if pred(st) or time.monotonic() > deadline:
+            return st
+        time.sleep(0.05)
 
 
 def test_a_restarted_robot_clock_is_a_new_stream_held_until_fresh(wired: Robot) -> None:
     _feed(wired, 30)
     wired.seq, wired.t = 0, 0.0  # a restarted robot: seq and clock from 0
     _feed(wired, 5)
-    st = wired.status()["counters"]
+    st = _settled(wired, lambda c: c["processed"] >= 30 * 20 + 5 * 20 - 19)
     assert st["stream_restarts"] == 1 and st["gaps"] == 0
+    assert wired.wait(lambda c: c["kind"] == "resume", timeout=5.0) is not None
     kinds = _holds(wired)
     assert [c["kind"] for c in kinds] == ["hold", "resume"]
     assert kinds[0]["reason"] == "stale"

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from wire_robot import PREFIX, Q0, Robot
+from wire_robot import PREFIX, Q0, Robot, wired_daemon
 
 from tatic.protocol import wire
 from tatic.protocol.net import endpoint, free_port, open_session
@@ -20,27 +20,8 @@ from tatic.sim.robot.scenario import load_scenario
 
 @pytest.fixture(scope="module")
 def daemon():
-    ep = endpoint(free_port())
-    proc = subprocess.Popen([sys.executable, "-m", "tatic", "daemon", "--listen", ep,
-                             "--engine", "rule"], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    robot = None
-    try:
-        first = proc.stdout.readline()
-        assert "tatic daemon" in first, first
-        robot = Robot(ep)
-        deadline = time.monotonic() + 20
-        while not list(robot.z.liveliness().get(f"{PREFIX}/alive/daemon")):
-            assert time.monotonic() < deadline, "daemon liveliness token never appeared"
-            time.sleep(0.1)
-        robot.z.put(f"{PREFIX}/task", json.dumps(load_scenario().task_message()))
-        time.sleep(0.3)
+    with wired_daemon() as (robot, _):
         yield robot
-    finally:
-        if robot is not None:
-            robot.z.close()
-        proc.terminate()
-        proc.wait(timeout=15)
 
 
 def _max_time(text: str, seconds: float) -> str:

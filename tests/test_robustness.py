@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from wire_robot import PREFIX, Robot, start_daemon, wait_alive
+from wire_robot import PREFIX, Robot, start_daemon, wired_daemon
 
 from tatic.protocol import wire
 from tatic.protocol.net import endpoint, free_port
@@ -56,25 +56,10 @@ def _status(robot: Robot, selector: str = f"{PREFIX}/status", **kw) -> dict | No
 
 @pytest.fixture(scope="module")
 def live():
-    ep = endpoint(free_port())
-    proc = start_daemon(ep)
-    robot = None
-    try:
-        robot = Robot(ep)
-        wait_alive(robot)
-        robot.z.put(f"{PREFIX}/task", _task())
-        deadline = time.monotonic() + 20
-        while not (_status(robot) or {}).get("task"):
-            assert time.monotonic() < deadline, "the daemon never took the task"
-            time.sleep(0.1)
+    with wired_daemon(_task()) as (robot, proc):
         robot.send(robot.records(20))
         assert robot.wait(lambda c: c["kind"] == "path") is not None
         yield robot, proc
-    finally:
-        if robot is not None:
-            robot.z.close()
-        proc.terminate()
-        proc.wait(timeout=15)
 
 
 def _push_and_commit(robot: Robot) -> dict:

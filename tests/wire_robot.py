@@ -3,11 +3,13 @@ all over a real Zenoh session on loopback."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -134,3 +136,37 @@ def wait_alive(robot: Robot, timeout: float = 20.0) -> None:
     while not list(robot.z.liveliness().get(f"{robot.prefix}/alive/daemon")):
         assert time.monotonic() < deadline, "daemon liveliness token never appeared"
         time.sleep(0.1)
+
+
+def has_task(robot: Robot, timeout: float = 20.0) -> None:
+    """Wait until the daemon's status shows the task it was given."""
+    deadline = time.monotonic() + timeout
+    while not robot.status().get("task"):
+        assert time.monotonic() < deadline, "the daemon never took the task"
+        time.sleep(0.1)
+
+
+@contextlib.contextmanager
+def wired_daemon(task: bytes | None = None, *extra: str
+                 ) -> Iterator[tuple[Robot, subprocess.Popen]]:
+    """A `tatic daemon` process (rule engine) on a free loopback port, a Robot on the wire
+    connected to it, and the task (default: the shipped scenario's) taken; stopped after."""
+    from tatic.protocol.net import endpoint, free_port
+    from tatic.sim.robot.scenario import load_scenario
+
+    ep = endpoint(free_port())
+    proc = start_daemon(ep, *extra)
+    robot = None
+    try:
+        robot = Robot(ep)
+        wait_alive(robot)
+        robot.z.put(f"{robot.prefix}/task",
+                    task if task is not None else json.dumps(load_scenario().task_message()))
+        has_task(robot)
+        yield robot, proc
+    finally:
+        if robot is not None:
+            robot.z.close()
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(15)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from typing import TextIO
+from typing import Any, TextIO
 
 
 class DropLog:
@@ -50,3 +50,16 @@ class DropLog:
     def counts(self) -> dict[str, int]:
         with self._lock:
             return dict(self._counts)
+
+
+def read_command(sample: Any) -> tuple[dict[str, Any] | None, str]:
+    """A robot's command callback, totally: the parsed command (`wire.parse_command`) or None
+    with why, never an exception (a sample whose payload cannot be read included), so nothing
+    raised in Zenoh's thread can stop the command stream."""
+    from tatic.protocol import wire
+
+    try:
+        msg = wire.parse_command(sample.payload.to_bytes())
+    except Exception as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+    return msg, "" if msg is not None else "not a well-formed tatic.command/1"

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tatic.daemon.guard import DropLog
+from tatic.daemon.guard import DropLog, read_command
 from tatic.drivers.executor import Executor, ExecutorConfig, mat_to_quat
 from tatic.drivers.fr3 import FR3_BODY_CAPSULES, FR3_Q_MAX, FR3_Q_MIN, FR3_READY_Q, FrankyKinematics
 from tatic.errors import TaticError
@@ -260,14 +260,7 @@ class FrankaDriver:
 
     # ------------------------------------------------------------------ Zenoh side
     def _on_command(self, sample: Any) -> None:
-        # Zenoh's thread: any bytes are parsed totally, and nothing raised here may stop the
-        # command stream; a bad command is counted and logged (rate-limited), as in tatic sim.
-        try:
-            msg = wire.parse_command(sample.payload.to_bytes())
-        except Exception as exc:
-            msg, why = None, f"{type(exc).__name__}: {exc}"
-        else:
-            why = "not a well-formed tatic.command/1"
+        msg, why = read_command(sample)  # Zenoh's thread: total, never raises
         if msg is None:
             self.counts["rejected"] += 1
             self.drops.drop("command", why)

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 import zenoh
 
-from tatic.daemon.guard import DropLog
+from tatic.daemon.guard import DropLog, read_command
 from tatic.errors import TaticError
 from tatic.protocol import wire
 from tatic.protocol.net import open_session
@@ -126,14 +126,7 @@ class RobotProcess:
 
     # ------------------------------------------------------------------ Zenoh side
     def _on_command(self, sample: Any) -> None:
-        # Zenoh's thread: any bytes are parsed totally (wire.parse_command), and nothing
-        # raised here may stop the command stream.
-        try:
-            msg = wire.parse_command(sample.payload.to_bytes())
-        except Exception as exc:
-            msg, why = None, f"{type(exc).__name__}: {exc}"
-        else:
-            why = "not a well-formed tatic.command/1"
+        msg, why = read_command(sample)  # Zenoh's thread: total, never raises
         if msg is None:
             self.counts["rejected"] += 1
             self.drops.drop("command", why)
