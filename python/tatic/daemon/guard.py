@@ -14,6 +14,8 @@ import threading
 import time
 from typing import Any, TextIO
 
+from tatic.protocol import wire
+
 
 class DropLog:
     def __init__(self, name: str, interval_s: float = 10.0, stream: TextIO | None = None) -> None:
@@ -56,8 +58,6 @@ def read_command(sample: Any) -> tuple[dict[str, Any] | None, str]:
     """A robot's command callback, totally: the parsed command (`wire.parse_command`) or None
     with why, never an exception (a sample whose payload cannot be read included), so nothing
     raised in Zenoh's thread can stop the command stream."""
-    from tatic.protocol import wire
-
     try:
         msg = wire.parse_command(sample.payload.to_bytes())
     except Exception as exc:
