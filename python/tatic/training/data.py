@@ -106,7 +106,7 @@ def _episode(path: Path, spec: FeatureSpec, est_config: dict[str, Any], robot: A
         from tatic.features.estimated import default_robot
 
         robot = _WORKER_ROBOT.setdefault("panda", default_robot())
-    ef = (truth_features(path, spec, robot) if is_oracle(est_config)
+    ef = (truth_features(path, spec, robot, est_config) if is_oracle(est_config)
           else episode_features(read_recording(path), spec, robot, est_config))
     with h5py.File(path, "r") as f:
         tr = f["truth"].attrs
