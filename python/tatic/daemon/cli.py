@@ -100,11 +100,12 @@ def run_demo(args: argparse.Namespace) -> int:
         first = args.seed if args.seed is not None else 0
         out = args.out or f"tatic-out/closed-loop-{engine}-seeds{first}-{first + args.seeds - 1}"
         return run(first, args.seeds, out, scenario=args.scenario, engine=engine,
-                   model=args.model, robot=args.robot, resume=args.resume)
+                   model=args.model, robot=args.robot, resume=args.resume,
+                   config=args.config)
     out = args.out if args.out is not None else default_out(args.scenario, args.seed, args.robot)
     return demo(args.scenario, args.seed, out, quiet=args.quiet,
                 ignore_commands=args.ignore_commands, engine=engine, model=args.model,
-                video=args.video, robot=args.robot)
+                video=args.video, robot=args.robot, config=args.config)
 
 
 _DAEMON_DESC = """the tatic service: state in, intent and commands out, over Zenoh.
@@ -154,6 +155,10 @@ def register(subparsers: Any) -> None:
                    "benchmark v3's estimated features; auto = the model if it loads, else "
                    "the rule")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
+    d.add_argument("--config", metavar="TOML",
+                   help="daemon config for the daemon, over the shipped defaults (as `tatic "
+                   "daemon --config`), e.g. a [revise] table to try in the closed loop; with "
+                   "--seeds it is part of what --resume checks")
     d.add_argument("--robot", choices=("sim", "franky-sim"), default="sim",
                    help="sim (default): tatic sim's simulated Panda, lockstep; franky-sim: "
                    "franky-sim's FR3 behind the libfranka protocol, driven by `tatic driver "

@@ -10,6 +10,7 @@ figure is the same on a loaded machine (lockstep). Simulated data: the report sa
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import sys
@@ -100,14 +101,17 @@ def markdown(res: dict[str, Any]) -> str:
 
 
 def _provenance(scenario: str | None, engine: str, model: str | None, robot: str,
-                seed: int) -> dict[str, Any]:
+                seed: int, config: str | None = None) -> dict[str, Any]:
     """What one run of the evaluation was made by: a resumed evaluation reuses a run only
     if all of it matches (another commit, engine, model or scenario is another figure)."""
     import tatic
     from tatic.provenance import git_commit
 
     g = git_commit()
-    return {"seed": seed, "scenario": str(Path(scenario).resolve()) if scenario else None,
+    # The daemon config by content: the same path edited between runs is another figure.
+    cfg = (hashlib.sha256(Path(config).read_bytes()).hexdigest()[:16] if config else None)
+    return {"seed": seed, "config": cfg,
+            "scenario": str(Path(scenario).resolve()) if scenario else None,
             "engine": engine, "model": str(Path(model).resolve()) if model else None,
             "robot": robot, "tatic": getattr(tatic, "__version__", None),
             "commit": g.get("commit") if g else None, "dirty": g.get("dirty") if g else None}
@@ -126,12 +130,13 @@ def _reusable(d: Path, prov: dict[str, Any]) -> bool:
 
 def run(first_seed: int, n_seeds: int, out: str, scenario: str | None = None,
         engine: str = "model", model: str | None = None, robot: str = "sim",
-        resume: bool = False) -> int:
+        resume: bool = False, config: str | None = None) -> int:
     """Run `n_seeds` demos (seeds first_seed ...), each in OUT/seed-S, then pool them into
     OUT/closed_loop.{json,md}. A run that fails is reported and stops the evaluation (a
     closed-loop figure with runs silently missing would be wrong). `resume`: a seed whose
-    run in OUT was made by the same commit (clean checkout), engine, model, scenario and
-    robot is reused, so an interrupted evaluation goes on where it stopped."""
+    run in OUT was made by the same commit (clean checkout), engine, model, scenario, robot
+    and daemon config (`config`, by content) is reused, so an interrupted evaluation goes on
+    where it stopped."""
     from tatic.daemon.demo import demo
 
     root = Path(out)
@@ -142,13 +147,13 @@ def run(first_seed: int, n_seeds: int, out: str, scenario: str | None = None,
     reused = 0
     for i, s in enumerate(seeds):
         d = root / f"seed-{s}"
-        prov = _provenance(scenario, engine, model, robot, s)
+        prov = _provenance(scenario, engine, model, robot, s, config)
         again = resume and _reusable(d, prov)
         if again:
             reused += 1
         else:
             code = demo(scenario, s, str(d), quiet=True, engine=engine, model=model,
-                        robot=robot)
+                        robot=robot, config=config)
             if code != 0:
                 print(f"tatic demo --seeds: seed {s} failed (exit {code}); see {d}",
                       file=sys.stderr)
@@ -167,6 +172,7 @@ def run(first_seed: int, n_seeds: int, out: str, scenario: str | None = None,
               f"{left:.0f} s left", file=sys.stderr, flush=True)
     res = pool(summaries)
     res.update(scenario=scenario or "the shipped scenario", seeds=seeds, engine=engine,
+               daemon_config=str(Path(config).resolve()) if config else None,
                reused_runs=reused,
                model_id=summaries[0].get("model_id") if summaries else None,
                wall_s=round(time.monotonic() - t0, 1),

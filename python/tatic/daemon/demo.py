@@ -251,7 +251,10 @@ class _Robot:
 
 def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
          ignore_commands: bool = False, engine: str = "model", model: str | None = None,
-         sim_timeout_s: float = 400.0, video: bool = False, robot: str = "sim") -> int:
+         sim_timeout_s: float = 400.0, video: bool = False, robot: str = "sim",
+         config: str | None = None) -> int:
+    """`config`: a daemon TOML config for the daemon (over the shipped defaults, as `tatic
+    daemon --config`), e.g. a `[revise]` table to try in the closed loop."""
     t0 = time.monotonic()
     from tatic.extras import require
 
@@ -266,6 +269,13 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
         if video:
             raise TaticError("--video re-renders tatic sim's Panda scene; not with --robot "
                              "franky-sim")
+        if config is not None:
+            raise TaticError("--config: with --robot franky-sim the demo writes the daemon's "
+                             "config itself (robot_model fr3); not both")
+    if config is not None:
+        from tatic.daemon.config import load_config
+
+        load_config(config)  # a bad config is one line here, not a daemon that never comes up
     if scenario is not None:
         _check_scenario(scenario)
     out_dir = Path(out)
@@ -282,6 +292,8 @@ def demo(scenario: str | None, seed: int | None, out: str, quiet: bool = False,
         dcfg = out_dir / "daemon.toml"
         dcfg.write_text(franky_sim_daemon_config(engine, model))
         dargs += ["--config", str(dcfg)]
+    elif config is not None:
+        dargs += ["--config", str(Path(config).resolve())]
     daemon = _spawn(dargs, out_dir / "daemon.log")
     pumps = [_pump(daemon, out_dir / "daemon.log", not quiet, "daemon")]
     events: list[bytes] = []

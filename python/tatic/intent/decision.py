@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tatic.errors import TaticError
 from tatic.features.segment import ONSET, RELEASE, ContactSegmenter, segments
+from tatic.taxonomy import OPERATORS
 
 __all__ = ["COMMIT", "FINAL_OPERATORS", "ONSET", "RELEASE", "UNCERTAIN", "CommitRule",
            "ContactSegmenter", "Decision", "DecisionParams", "ReviseParams", "ReviseRule",
@@ -102,11 +103,20 @@ class ReviseParams:
     smoothing: float = 0.5  # EMA gain per step, as the commit rule's
     max_revisions: int = 1  # per contact episode
     engines: tuple[str, ...] = ("model", "rule")  # which engines' commits may be revised
+    # The operators a decision may be revised into (empty: any). A revision into Guide, Yield
+    # or Slow reads a push whose context the arm's own reaction has already changed (a Guide
+    # moves the arm, which moves d_hw and the alignments); a Stop or a Switch is what a person
+    # pushing on against the wrong reaction most often meant.
+    into: tuple[str, ...] = ()
 
     def validate(self, where: str) -> None:
         bad = [e for e in self.engines if e not in ("model", "rule")]
         if bad:
             raise TaticError(f"config: [{where}] engines: unknown {bad}; known: model, rule")
+        bad = [o for o in self.into if o not in OPERATORS]
+        if bad:
+            raise TaticError(f"config: [{where}] into: unknown {bad}; known: "
+                             f"{', '.join(OPERATORS)}")
 
     def applies_to(self, engine: str) -> bool:
         """Whether commits of this engine kind ("model" or "rule") may be revised."""
@@ -147,7 +157,8 @@ class ReviseRule:
             return None
         k = int(np.argmax(self.p_bar))
         ok = (k != self.current and self.p_bar[k] >= p.threshold
-              and self.p_bar[k] - self.p_bar[self.current] >= p.margin)
+              and self.p_bar[k] - self.p_bar[self.current] >= p.margin
+              and (not p.into or self.ops[k] in p.into))
         self.run = self.run + 1 if ok and k == self._cand else int(ok)
         self._cand = k if ok else -1
         if self.run >= p.steps:

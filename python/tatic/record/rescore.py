@@ -54,6 +54,15 @@ def _read(ev: dict[str, Any] | None) -> str:
     return str(ev["operator"]) if ev["phase"] == "commit" else "uncertain"
 
 
+def _final(ev: dict[str, Any] | None, events: list[dict[str, Any]]) -> str:
+    """The decision a push ended with: its commit's last revision, as the judge reads it."""
+    if ev is None or ev["phase"] != "commit":
+        return _read(ev)
+    revs = [e for e in events if e["phase"] == "revise"
+            and e.get("onset_stamp") == ev.get("onset_stamp")]
+    return str(revs[-1]["operator"]) if revs else str(ev["operator"])
+
+
 def rescore(paths: list[str], config: str | None = None, engine: str | None = None,
             model: str | None = None) -> dict[str, Any]:
     from tatic.record.replay import replay
@@ -72,12 +81,15 @@ def rescore(paths: list[str], config: str | None = None, engine: str | None = No
             new = decision_for(corr, r.replayed, jp)
             old = decision_for(corr, r.recorded, jp)
             rows.append({"run": d.name, "index": corr["index"], "intended": corr["operator"],
-                         "recorded": _read(old), "replayed": _read(new)})
+                         "recorded": _read(old), "replayed": _read(new),
+                         "replayed_final": _final(new, r.replayed)})
     n = len(rows)
     if n == 0:
         raise TaticError("no scripted corrections in these runs")
     k_new = sum(r["replayed"] == r["intended"] for r in rows)
     k_old = sum(r["recorded"] == r["intended"] for r in rows)
+    k_fin = sum(r["replayed_final"] == r["intended"] for r in rows)
+    revised = [r for r in rows if r["replayed_final"] != r["replayed"]]
     per_op = {}
     for op in OPERATORS:
         rs = [r for r in rows if r["intended"] == op]
@@ -92,6 +104,12 @@ def rescore(paths: list[str], config: str | None = None, engine: str | None = No
         "corrections": n, "model_id": model_id, "recorded_engine": recorded_id,
         "commit_accuracy": {"value": k_new / n, "ci95": wilson(k_new, n), "k": k_new},
         "recorded_commit_accuracy": {"value": k_old / n, "ci95": wilson(k_old, n), "k": k_old},
+        # With a daemon config whose [revise] rule is on: the decision each push ended with,
+        # and how often a revision fixed a wrong commit or broke a right one (paired).
+        "final_accuracy": {"value": k_fin / n, "ci95": wilson(k_fin, n), "k": k_fin},
+        "revisions": {"n": len(revised),
+                      "fixed": sum(r["replayed_final"] == r["intended"] for r in revised),
+                      "broke": sum(r["replayed"] == r["intended"] for r in revised)},
         # Paired over the same pushes: where only one of the two reads them right.
         "only_replayed_right": sum(r["replayed"] == r["intended"] != r["recorded"]
                                    for r in rows),
@@ -117,6 +135,11 @@ def markdown(res: dict[str, Any]) -> str:
         f"| [{a['ci95'][0]:.3f}, {a['ci95'][1]:.3f}] |",
         f"| recorded (`{res['recorded_engine']}`) | {b['value']:.3f} ({b['k']}/{n}) "
         f"| [{b['ci95'][0]:.3f}, {b['ci95'][1]:.3f}] |",
+        "",
+        f"Replayed, the decision each push ended with (after revisions): "
+        f"{res['final_accuracy']['value']:.3f} ({res['final_accuracy']['k']}/{n}); "
+        f"{res['revisions']['n']} revised, {res['revisions']['fixed']} fixed a wrong commit, "
+        f"{res['revisions']['broke']} broke a right one.",
         "",
         f"Paired: {res['only_replayed_right']} pushes read right only by the replayed engine, "
         f"{res['only_recorded_right']} only by the recorded one.",

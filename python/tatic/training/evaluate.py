@@ -377,7 +377,8 @@ def revision_metrics(decs: list[EpisodeDecision], true: np.ndarray,
     final = np.array([d.final for d in decs])
     changed = final != pred
     return {"enabled": True, "params": {k: getattr(revise, k) for k in (
-                "threshold", "margin", "steps", "smoothing", "max_revisions")},
+                "threshold", "margin", "steps", "smoothing", "max_revisions")}
+            | {"into": list(revise.into)},
             "revised": int(changed.sum()),
             "fixed": int(np.sum(changed & (pred != true) & (final == true))),
             "broke": int(np.sum(changed & (pred == true) & (final != true))),
