@@ -123,3 +123,37 @@ def test_the_report_says_why(default_run):
     page = (default_run / "index.html").read_text()
     assert "<table>" in page and "<pre>" not in page and "<td></td>" not in page
     assert page.count("<tr class=") == len(s["corrections"])
+
+
+def test_the_judge_scores_the_final_decision_on_the_arms_motion(default_run):
+    """`final_success`: the decision a push ended with, scored on the executed motion as the
+    commit is. Re-judged on the run's own log: a right decision that arrives as a revision of
+    a wrong commit succeeds if the arm did what was meant; a revision away from a right commit
+    fails; `success` stays the commit's."""
+    import numpy as np
+
+    from tatic.daemon.judge import Log, decision_for, judge
+
+    sim = json.loads((default_run / "sim.json").read_text())
+    z = np.load(default_run / "sim_log.npz")
+    log = Log(z["rows"], [str(c) for c in z["columns"]])
+    events = _events(default_run)
+    base = judge(sim, log, events)
+    assert all(r["final_success"] == r["success"] for r in base["corrections"])
+    good = next(r for r in base["corrections"] if r["success"])
+    corr = next(c for c in sim["corrections"] if c["index"] == good["index"])
+    ev = decision_for(corr, [e for e in events if e["phase"] in ("commit", "uncertain")])
+    wrong = next(o for o in ("guide", "yield", "slow", "stop", "switch")
+                 if o != good["intended"])
+    # The same decision, at the same instant, as a revision of a wrong commit.
+    fixed = [dict(e, operator=wrong) if e is ev else e for e in events]
+    fixed.append(dict(ev, phase="revise", seq=ev["seq"] + 10_000, revises=ev["seq"]))
+    r = next(x for x in judge(sim, log, fixed)["corrections"] if x["index"] == good["index"])
+    assert not r["correct"] and not r["success"]
+    assert r["revised"] and r["final"] == good["intended"] and r["final_success"]
+    assert r["detail"]["scored_on"] == "revise"
+    # A right commit revised into a wrong operator: the commit succeeded, the push did not.
+    broke = events + [dict(ev, phase="revise", operator=wrong, seq=ev["seq"] + 10_000,
+                           revises=ev["seq"])]
+    r = next(x for x in judge(sim, log, broke)["corrections"] if x["index"] == good["index"])
+    assert r["success"] and not r["final_success"]

@@ -148,3 +148,31 @@ def test_timeline_speed_axis_fits_the_reference_speed(tmp_path: Path,
     speed = _timeline(tmp_path, monkeypatch, hold=False, v_ref=0.5).axes[2]
     assert speed.get_ylim()[1] >= 2.5
     assert not any("clipped" in t.get_text() for t in speed.get_legend().get_texts())
+
+
+def test_a_bad_daemon_config_fails_in_one_line_before_any_process(tmp_path: Path) -> None:
+    # `tatic demo --config`: the daemon's config is read before anything starts, so a typo in
+    # a [revise] table is one line, not a daemon that never comes up.
+    cfg = tmp_path / "daemon.toml"
+    cfg.write_text('[revise]\nenabled = true\ninto = ["stp"]\n')
+    out = tmp_path / "out"
+    with pytest.raises(TaticError, match="into: unknown") as exc:
+        demo(None, None, str(out), quiet=True, engine="rule", config=str(cfg))
+    assert "\n" not in str(exc.value)
+    assert not out.exists()
+    args = _build_parser().parse_args(["demo", "--seeds", "2", "--config", str(cfg)])
+    assert args.config == str(cfg)
+
+
+def test_the_closed_loop_resumes_only_runs_made_with_the_same_daemon_config(
+        tmp_path: Path) -> None:
+    from tatic.daemon.closed_loop import _provenance
+
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text("[revise]\nenabled = true\n")
+    b.write_text("[revise]\nenabled = false\n")
+    pa, pb = (_provenance(None, "model", None, "sim", 1, str(p)) for p in (a, b))
+    assert pa["config"] != pb["config"] and pa["config"] is not None
+    assert _provenance(None, "model", None, "sim", 1)["config"] is None
+    b.write_text(a.read_text())  # same content, another path: the same figure
+    assert _provenance(None, "model", None, "sim", 1, str(b))["config"] == pa["config"]

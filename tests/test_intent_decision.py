@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from tatic.intent.decision import (
     COMMIT,
@@ -93,3 +94,27 @@ def test_revise_rule_never_leaves_a_stop_or_a_switch_and_respects_its_budget():
     assert all(r.step(_p(2, 0.99)) is None for _ in range(30))  # budget spent
     off = ReviseRule(ReviseParams(enabled=False, steps=1), ops, 0, _p(0, 0.8))
     assert all(off.step(_p(1, 0.99)) is None for _ in range(10))
+
+
+def test_revise_rule_into_limits_the_operators_a_decision_may_become():
+    from tatic.daemon.config import load_config
+    from tatic.errors import TaticError
+    from tatic.intent.decision import ReviseParams, ReviseRule
+
+    ops = ("guide", "yield", "slow", "stop", "switch")
+    into = ReviseParams(enabled=True, steps=2, into=("stop", "switch"))
+    # A committed Guide that drifts toward Yield (the arm's own detour moved the context)
+    # stays a Guide; the same Guide drifting toward Switch is revised.
+    r = ReviseRule(into, ops, 0, _p(0, 0.8))
+    assert all(r.step(_p(1, 0.99)) is None for _ in range(30))
+    r = ReviseRule(into, ops, 0, _p(0, 0.8))
+    assert any(r.step(_p(4, 0.99)) == 4 for _ in range(10))
+    # A Slow the person pushes on against becomes a Stop, as without the limit.
+    r = ReviseRule(into, ops, 2, _p(2, 0.8))
+    assert any(r.step(_p(3, 0.99)) == 3 for _ in range(10))
+    # Empty (the default): any operator.
+    r = ReviseRule(ReviseParams(enabled=True, steps=2), ops, 0, _p(0, 0.8))
+    assert any(r.step(_p(1, 0.99)) == 1 for _ in range(10))
+    assert load_config(overrides={"revise": {"into": ["stop"]}}).revise.into == ("stop",)
+    with pytest.raises(TaticError, match="into: unknown"):
+        load_config(overrides={"revise": {"into": ["stp"]}})

@@ -393,6 +393,10 @@ def test_replay_score_rereads_the_recorded_pushes(short_run, tmp_path) -> None:
         for c in summary["corrections"]]
     assert same["commit_accuracy"]["value"] == pytest.approx(summary["commit_accuracy"])
     assert same["only_replayed_right"] == same["only_recorded_right"] == 0
+    # The shipped config revises nothing: each push ends with its commit.
+    assert [r["replayed_final"] for r in same["rows"]] == [r["replayed"] for r in same["rows"]]
+    assert same["revisions"] == {"n": 0, "fixed": 0, "broke": 0}
+    assert same["final_accuracy"]["k"] == same["commit_accuracy"]["k"]
     other = rescore([str(short_run / "demo.mcap")], engine="model")
     assert other["recorded_engine"] == summary["model_id"] != other["model_id"]
     assert [r["intended"] for r in other["rows"]] == ["guide", "yield"]

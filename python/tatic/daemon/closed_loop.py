@@ -64,6 +64,16 @@ def pool(summaries: list[dict[str, Any]]) -> dict[str, Any]:
         "success": _rate(sum(r["success"] for r in rows), n),
         "commit_accuracy": _rate(sum(r["correct"] for r in rows), n),
         "final_accuracy": _rate(sum(r.get("final") == r["intended"] for r in rows), n),
+        # Success of the decision each push ended with (after a revision): a Stop revised from
+        # a Slow succeeds if the arm then held in time. `success` stays scored on the commit.
+        "final_success": _rate(sum(bool(r.get("final_success", r["success"])) for r in rows),
+                               n),
+        "revisions": {
+            "n": sum(bool(r.get("revised")) for r in rows),
+            "fixed": sum(bool(r.get("revised")) and not r["correct"]
+                         and r.get("final") == r["intended"] for r in rows),
+            "broke": sum(bool(r.get("revised")) and r["correct"]
+                         and r.get("final") != r["intended"] for r in rows)},
         "not_performed": sum(not (r.get("detail") or {}).get("performed", True) for r in rows),
         "per_operator": per_op, "confusion": conf,
         "onset_to_commit_ms": {"p50": pct(0.5), "p95": pct(0.95), "n": len(lat)},
@@ -86,6 +96,11 @@ def markdown(res: dict[str, Any]) -> str:
              f"| success (committed right and adapted) | {ci(res['success'])} |",
              f"| commit accuracy | {ci(res['commit_accuracy'])} |",
              f"| final decision accuracy | {ci(res['final_accuracy'])} |",
+             f"| success of the final decision (after revisions) | "
+             f"{ci(res['final_success'])} |",
+             f"| revisions: fixed a wrong commit / broke a right one / all | "
+             f"{res['revisions']['fixed']} / {res['revisions']['broke']} / "
+             f"{res['revisions']['n']} |",
              f"| corrections never performed (run ended) | {res['not_performed']} |"]
     lat = res["onset_to_commit_ms"]
     if lat["p50"] is not None:

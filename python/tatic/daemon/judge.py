@@ -97,10 +97,13 @@ def decision_for(corr: dict[str, Any], decisions: list[dict[str, Any]],
                  <= t_off + jp.match_after_s), None)
 
 
-def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
-          params: JudgeParams | None = None) -> dict[str, Any]:
-    jp = params or JudgeParams()
-    decisions = [e for e in events if e["phase"] in ("commit", "uncertain")]
+def _adapted(op: str, ev: dict[str, Any], corr: dict[str, Any], sim: dict[str, Any],
+             log: Log, events: list[dict[str, Any]], jp: JudgeParams,
+             det: dict[str, Any]) -> bool:
+    """Whether the arm did what the person meant after decision event `ev` (a commit, or the
+    revision a push ended with), with what was measured in `det`."""
+    t_on = float(corr["t_on"])
+    t_off = float(corr.get("t_off", t_on))
     hw = sim["task"]["hw"]
     o_hw, r_hw = np.asarray(hw["centre"], float), float(hw["radius"])
     comps = {c["name"]: np.asarray(c["position"], float) for c in sim["task"]["components"]}
@@ -108,6 +111,80 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
     ee = log.vec("ee")
     vref = log.vec("vref")
     seg_col = log.col("segment")
+    adapted = False
+    tc = float(ev["stamp"])
+    k_c = log.at(tc)
+    seg = int(seg_col[k_c])
+    seg_end = log.t[np.flatnonzero(seg_col == seg)[-1]]
+    if op == "guide":
+        a, b = log.at(tc), log.at(min(t_off + 3.0, seg_end))
+        ks = np.arange(a, max(a + 1, b))
+        ks = ks[seg_col[ks] == seg]
+        nom = nominal_at(sim, seg, log.col("sigma")[ks]) if ks.size else None
+        if nom is not None:
+            dev = log.vec("xdes")[ks] - nom
+            d = np.asarray(corr["direction"], float)
+            j = int(np.argmax(dev @ d))
+            mag = float(np.linalg.norm(dev[j]))
+            cos = float(dev[j] @ d / max(mag, 1e-12))
+            det.update(displacement_m=round(mag, 4), cos_to_intended=round(cos, 3))
+            adapted = mag >= jp.guide_min_m and cos >= jp.guide_cos
+    elif op == "yield":
+        r = ev["params"].get("safety_radius") or 0.0
+        a = log.at(tc + jp.yield_settle_s)
+        ks = np.arange(a, log.at(seg_end) + 1)
+        pts = np.stack([log.vec(f"cp{i}")[ks] for i in range(len(radii))], axis=1)
+        clear = np.linalg.norm(pts - o_hw, axis=2) - np.asarray(radii)[None, :]
+        need = r_hw + float(r)
+        det.update(min_clearance_m=round(float(clear.min()), 4),
+                   required_m=round(need, 4))
+        adapted = bool(ks.size) and float(clear.min()) >= need - jp.yield_tol_m
+    elif op == "slow":
+        k = log.at(tc + 1.0)
+        ratio = float(log.col("speed")[k])
+        want = float(corr["speed_scale"])
+        det.update(executed_ratio=round(ratio, 3), intended_ratio=round(want, 3))
+        adapted = abs(ratio - want) <= jp.slow_tol
+    elif op == "stop":
+        ks = np.arange(k_c, log.at(tc + 1.0))
+        v = np.linalg.norm(vref[ks], axis=1)
+        still = np.flatnonzero(v < 1e-3)
+        t_zero = float(log.t[ks[still[0]]] - tc) if still.size else None
+        kh = log.at(t_off + jp.stop_hand_s)
+        hand = float(np.linalg.norm(ee[kh] - ee[kh - 20]) / (log.t[kh] - log.t[kh - 20]))
+        res_ev = _first(events, "resume", t_off)
+        moved_after = False
+        if res_ev is not None:
+            kr = np.arange(log.at(float(res_ev["stamp"])),
+                           log.at(float(res_ev["stamp"]) + 1.0))
+            moved_after = bool(np.any(np.linalg.norm(vref[kr], axis=1) > 0.005))
+        det.update(ref_zero_after_s=t_zero, hand_speed_mps=round(hand, 5),
+                   resumed=res_ev is not None, moved_after_resume=moved_after,
+                   taps=len(corr.get("taps", [])), tap_attempts=corr.get("attempts"))
+        adapted = (t_zero is not None and t_zero <= jp.stop_ref_s
+                          and hand < jp.stop_hand_mps and moved_after)
+    elif op == "switch":
+        k_on = log.at(t_on)
+        uncommitted = int(log.col("goal")[k_on]) == -1
+        target = comps.get(corr.get("target") or "")
+        arr = log.col("arrivals")
+        n0 = arr[k_c]
+        done = np.flatnonzero(arr > n0)
+        if target is not None and done.size:
+            end = ee[done[0]]
+            dist = float(np.linalg.norm((end - target)[:2]))
+        else:
+            dist = float("inf")
+        det.update(uncommitted_at_onset=uncommitted, end_to_target_m=round(dist, 4),
+                   target=corr.get("target"), committed_target=ev["params"]["target"])
+        adapted = uncommitted and dist <= jp.switch_tol_m
+    return bool(adapted)
+
+
+def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
+          params: JudgeParams | None = None) -> dict[str, Any]:
+    jp = params or JudgeParams()
+    decisions = [e for e in events if e["phase"] in ("commit", "uncertain")]
     out = []
     for corr in sim["corrections"]:
         t_on = float(corr["t_on"])
@@ -117,6 +194,7 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
         res: dict[str, Any] = {"index": corr["index"], "intended": op, "t_on": t_on,
                                "t_off": t_off, "committed": None, "phase": None,
                                "correct": False, "adapted": False, "detail": {}}
+        revs: list[dict[str, Any]] = []
         if ev is not None:
             res["committed"] = ev["operator"]
             res["phase"] = ev["phase"]
@@ -129,72 +207,17 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
             res["revised"] = bool(revs)
         det = res["detail"]
         if res["correct"]:
-            tc = float(ev["stamp"])
-            k_c = log.at(tc)
-            seg = int(seg_col[k_c])
-            seg_end = log.t[np.flatnonzero(seg_col == seg)[-1]]
-            if op == "guide":
-                a, b = log.at(tc), log.at(min(t_off + 3.0, seg_end))
-                ks = np.arange(a, max(a + 1, b))
-                ks = ks[seg_col[ks] == seg]
-                nom = nominal_at(sim, seg, log.col("sigma")[ks]) if ks.size else None
-                if nom is not None:
-                    dev = log.vec("xdes")[ks] - nom
-                    d = np.asarray(corr["direction"], float)
-                    j = int(np.argmax(dev @ d))
-                    mag = float(np.linalg.norm(dev[j]))
-                    cos = float(dev[j] @ d / max(mag, 1e-12))
-                    det.update(displacement_m=round(mag, 4), cos_to_intended=round(cos, 3))
-                    res["adapted"] = mag >= jp.guide_min_m and cos >= jp.guide_cos
-            elif op == "yield":
-                r = ev["params"].get("safety_radius") or 0.0
-                a = log.at(tc + jp.yield_settle_s)
-                ks = np.arange(a, log.at(seg_end) + 1)
-                pts = np.stack([log.vec(f"cp{i}")[ks] for i in range(len(radii))], axis=1)
-                clear = np.linalg.norm(pts - o_hw, axis=2) - np.asarray(radii)[None, :]
-                need = r_hw + float(r)
-                det.update(min_clearance_m=round(float(clear.min()), 4),
-                           required_m=round(need, 4))
-                res["adapted"] = bool(ks.size) and float(clear.min()) >= need - jp.yield_tol_m
-            elif op == "slow":
-                k = log.at(tc + 1.0)
-                ratio = float(log.col("speed")[k])
-                want = float(corr["speed_scale"])
-                det.update(executed_ratio=round(ratio, 3), intended_ratio=round(want, 3))
-                res["adapted"] = abs(ratio - want) <= jp.slow_tol
-            elif op == "stop":
-                ks = np.arange(k_c, log.at(tc + 1.0))
-                v = np.linalg.norm(vref[ks], axis=1)
-                still = np.flatnonzero(v < 1e-3)
-                t_zero = float(log.t[ks[still[0]]] - tc) if still.size else None
-                kh = log.at(t_off + jp.stop_hand_s)
-                hand = float(np.linalg.norm(ee[kh] - ee[kh - 20]) / (log.t[kh] - log.t[kh - 20]))
-                res_ev = _first(events, "resume", t_off)
-                moved_after = False
-                if res_ev is not None:
-                    kr = np.arange(log.at(float(res_ev["stamp"])),
-                                   log.at(float(res_ev["stamp"]) + 1.0))
-                    moved_after = bool(np.any(np.linalg.norm(vref[kr], axis=1) > 0.005))
-                det.update(ref_zero_after_s=t_zero, hand_speed_mps=round(hand, 5),
-                           resumed=res_ev is not None, moved_after_resume=moved_after,
-                           taps=len(corr.get("taps", [])), tap_attempts=corr.get("attempts"))
-                res["adapted"] = (t_zero is not None and t_zero <= jp.stop_ref_s
-                                  and hand < jp.stop_hand_mps and moved_after)
-            elif op == "switch":
-                k_on = log.at(t_on)
-                uncommitted = int(log.col("goal")[k_on]) == -1
-                target = comps.get(corr.get("target") or "")
-                arr = log.col("arrivals")
-                n0 = arr[k_c]
-                done = np.flatnonzero(arr > n0)
-                if target is not None and done.size:
-                    end = ee[done[0]]
-                    dist = float(np.linalg.norm((end - target)[:2]))
-                else:
-                    dist = float("inf")
-                det.update(uncommitted_at_onset=uncommitted, end_to_target_m=round(dist, 4),
-                           target=corr.get("target"), committed_target=ev["params"]["target"])
-                res["adapted"] = uncommitted and dist <= jp.switch_tol_m
+            res["adapted"] = _adapted(op, ev, corr, sim, log, events, jp, det)
+        # The decision the push ended with, scored the same way: a revision that fixed a wrong
+        # commit succeeds if the arm then did what was meant (a Stop revised from a Slow that
+        # holds in time); one that broke a right commit fails.
+        if not res.get("revised"):
+            res["final_success"] = bool(res["correct"] and res["adapted"])
+        elif res["final"] == op and not res["correct"]:
+            det["scored_on"] = "revise"
+            res["final_success"] = _adapted(op, revs[-1], corr, sim, log, events, jp, det)
+        else:
+            res["final_success"] = bool(res["final"] == op and res["adapted"])
         res["success"] = bool(res["correct"] and res["adapted"])
         out.append(res)
     # Corrections the person never got to make (the run ended first) count as failures.
@@ -213,6 +236,8 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
         "success_rate": (sum(r["success"] for r in out) / n) if n else None,
         "commit_accuracy": (sum(r["correct"] for r in out) / n) if n else None,
         "final_accuracy": (sum(r.get("final") == r["intended"] for r in out) / n) if n else None,
+        "final_success_rate": (sum(bool(r.get("final_success")) for r in out) / n) if n
+        else None,
         "revisions": {
             "n": sum(bool(r.get("revised")) for r in out),
             "fixed": sum(bool(r.get("revised")) and not r["correct"]
