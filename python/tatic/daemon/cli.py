@@ -149,9 +149,9 @@ def register(subparsers: Any) -> None:
                    "each run keeps its report)")
     d.add_argument("--engine", choices=("auto", "model", "rule"), default=None,
                    help="the daemon's intent engine: model (default) = the shipped TCN "
-                   "(trained on 20,000 simulated episodes; closed loop on fresh seeds 0.93 of "
-                   "commits right, success 0.88, against the rule engine's 0.88 / 0.78 over "
-                   "40 corrections: docs/daemon.md); rule = the rule engine fitted on "
+                   "(trained on 20,000 simulated episodes; closed loop on 300 corrections of "
+                   "fresh seeds 0.86 of commits right, success 0.82: docs/daemon.md); rule = "
+                   "the rule engine fitted on "
                    "benchmark v3's estimated features; auto = the model if it loads, else "
                    "the rule")
     d.add_argument("--model", help="intent model file for the daemon (default: the shipped one)")
