@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tatic.daemon.judge import revision_counts
 from tatic.taxonomy import OPERATORS
 
 Z95 = 1.959963984540054
@@ -68,12 +69,7 @@ def pool(summaries: list[dict[str, Any]]) -> dict[str, Any]:
         # a Slow succeeds if the arm then held in time. `success` stays scored on the commit.
         "final_success": _rate(sum(bool(r.get("final_success", r["success"])) for r in rows),
                                n),
-        "revisions": {
-            "n": sum(bool(r.get("revised")) for r in rows),
-            "fixed": sum(bool(r.get("revised")) and not r["correct"]
-                         and r.get("final") == r["intended"] for r in rows),
-            "broke": sum(bool(r.get("revised")) and r["correct"]
-                         and r.get("final") != r["intended"] for r in rows)},
+        "revisions": revision_counts(rows),
         "not_performed": sum(not (r.get("detail") or {}).get("performed", True) for r in rows),
         "per_operator": per_op, "confusion": conf,
         "onset_to_commit_ms": {"p50": pct(0.5), "p95": pct(0.95), "n": len(lat)},

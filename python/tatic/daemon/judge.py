@@ -181,6 +181,15 @@ def _adapted(op: str, ev: dict[str, Any], corr: dict[str, Any], sim: dict[str, A
     return bool(adapted)
 
 
+def revision_counts(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """Of judged corrections: how many were revised, and how many revisions fixed a wrong
+    commit or broke a right one."""
+    rev = [r for r in rows if r.get("revised")]
+    return {"n": len(rev),
+            "fixed": sum(not r["correct"] and r.get("final") == r["intended"] for r in rev),
+            "broke": sum(r["correct"] and r.get("final") != r["intended"] for r in rev)}
+
+
 def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
           params: JudgeParams | None = None) -> dict[str, Any]:
     jp = params or JudgeParams()
@@ -238,12 +247,7 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
         "final_accuracy": (sum(r.get("final") == r["intended"] for r in out) / n) if n else None,
         "final_success_rate": (sum(bool(r.get("final_success")) for r in out) / n) if n
         else None,
-        "revisions": {
-            "n": sum(bool(r.get("revised")) for r in out),
-            "fixed": sum(bool(r.get("revised")) and not r["correct"]
-                         and r.get("final") == r["intended"] for r in out),
-            "broke": sum(bool(r.get("revised")) and r["correct"]
-                         and r.get("final") != r["intended"] for r in out)},
+        "revisions": revision_counts(out),
         "onset_to_commit_ms": None if not lat else {
             "p50": round(1e3 * float(np.percentile(lat, 50)), 1),
             "p95": round(1e3 * float(np.percentile(lat, 95)), 1), "n": len(lat)},
