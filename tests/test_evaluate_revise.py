@@ -86,3 +86,17 @@ def test_revise_params_come_from_a_daemon_config(tmp_path: Path) -> None:
     with pytest.raises(TaticError, match="unknown key"):
         _revise_params(str(f))
     assert _revise_params(None) is None
+
+
+def test_revise_table_that_excludes_models_is_refused(tmp_path) -> None:
+    # `tatic evaluate --revise` runs the daemon's rule on a model's commits: a table whose
+    # engines leave the model out would score a rule the daemon never applies.
+    cfg = tmp_path / "d.toml"
+    cfg.write_text('[revise]\nenabled = false\nengines = ["rule"]\n')
+    with pytest.raises(TaticError, match="does not include"):
+        _revise_params(str(cfg))
+    cfg.write_text('[revise]\nenabled = false\ninto = ["stop"]\n')
+    got = _revise_params(str(cfg))
+    assert got.enabled and got.into == ("stop",)
+    shipped = _revise_params("default")
+    assert shipped.enabled and shipped.into == ("stop", "switch")

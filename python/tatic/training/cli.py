@@ -94,7 +94,13 @@ def _revise_params(arg: str | None) -> Any:
         raise TaticError(f"--revise: {p}: {exc}") from None
     if not isinstance(table, dict):
         raise TaticError(f"--revise: {p} has no [revise] table")
-    return dataclasses.replace(from_dict(ReviseParams, table, "revise"), enabled=True)
+    params = from_dict(ReviseParams, table, "revise")
+    # `tatic evaluate` scores a model: a table whose rule the daemon would not apply to a
+    # model's commits must not be run as if it did.
+    if "model" not in params.engines:
+        raise TaticError(f"--revise: {p}: [revise] engines = {list(params.engines)} does not "
+                         "include \"model\"; the daemon would not revise a model's commits")
+    return dataclasses.replace(params, enabled=True)
 
 
 def _evaluate(args: argparse.Namespace) -> int:
