@@ -34,12 +34,13 @@ def test_summaries_are_cut_at_the_true_onset(small_id: Path, tmp_path: Path,
     for k in (0, 3, 8):
         X, ok = summaries_at(truth, spec, k)
         # The truth's "detector" fires at the onset: every push has k + 1 steps by then
-        # (fewer only if it is shorter than that).
+        # (fewer only if it is released before that).
         assert ok.all()
         for i in range(len(truth)):
             _, s = contact_sequence(truth, i, spec.release_steps)
             assert s is not None and s.start_step == truth.onset_step[i]
-            assert X[i, -2] == min(k + 1, s.rows.stop - s.rows.start) and X[i, -1] == k
+            n = min(k + 1, s.rows.stop - s.rows.start, truth.cut_step[i] - s.start_step + 1)
+            assert X[i, -2] == n and X[i, -1] == k
         Xe, oke = summaries_at(est, spec, k)
         for i in range(len(est)):
             _, s = contact_sequence(est, i, spec.release_steps)
@@ -49,7 +50,8 @@ def test_summaries_are_cut_at_the_true_onset(small_id: Path, tmp_path: Path,
             else:
                 assert s is not None
                 assert Xe[i, -2] == min(est.onset_step[i] + k - s.start_step + 1,
-                                        s.rows.stop - s.rows.start)
+                                        s.rows.stop - s.rows.start,
+                                        est.cut_step[i] - s.start_step + 1)
     # The estimator detects later than the truth: at a short deadline it has seen less.
     _, ok_t = summaries_at(truth, spec, 0)
     _, ok_e = summaries_at(est, spec, 0)

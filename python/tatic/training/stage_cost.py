@@ -48,8 +48,10 @@ def source_config(name: str, est: dict[str, Any]) -> dict[str, Any]:
 def summaries_at(tab: Table, spec: FeatureSpec, deadline: int
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Per episode: the summary (mean, std, min, max, last of every feature, the number of
-    steps, the deadline) of its detected contact up to `deadline` steps after the true onset,
-    and whether there is one (detected by then, and not only before the onset)."""
+    steps, the deadline) of its detected contact up to `deadline` steps after the true onset
+    or the push's release (`cut_step`, as training cuts: after it a Stop episode shows the
+    hold the daemon's Stop would cause), and whether there is one (detected by then, and not
+    only before the onset)."""
     cols = np.asarray(spec.columns)
     width = 5 * len(cols) + 2
     X, ok = np.zeros((len(tab), width)), np.zeros(len(tab), bool)
@@ -58,7 +60,7 @@ def summaries_at(tab: Table, spec: FeatureSpec, deadline: int
         if s is None:
             continue
         n = min(int(tab.onset_step[i]) + deadline - s.start_step + 1,
-                s.rows.stop - s.rows.start)
+                s.rows.stop - s.rows.start, int(tab.cut_step[i]) - s.start_step + 1)
         if n <= 0:
             continue
         seq = tab.x_all[s.rows.start:s.rows.start + n][:, cols]
