@@ -162,7 +162,7 @@ def _adapted(op: str, ev: dict[str, Any], corr: dict[str, Any], sim: dict[str, A
                    resumed=res_ev is not None, moved_after_resume=moved_after,
                    taps=len(corr.get("taps", [])), tap_attempts=corr.get("attempts"))
         adapted = (t_zero is not None and t_zero <= jp.stop_ref_s
-                          and hand < jp.stop_hand_mps and moved_after)
+                   and hand < jp.stop_hand_mps and moved_after)
     elif op == "switch":
         k_on = log.at(t_on)
         uncommitted = int(log.col("goal")[k_on]) == -1
