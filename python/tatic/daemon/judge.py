@@ -181,6 +181,13 @@ def _adapted(op: str, ev: dict[str, Any], corr: dict[str, Any], sim: dict[str, A
     return bool(adapted)
 
 
+def revisions_of(ev: dict[str, Any], events: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The revise events of decision `ev`'s contact episode, in order (the last one is the
+    decision the push ended with)."""
+    return [e for e in events if e["phase"] == "revise"
+            and e.get("onset_stamp") == ev.get("onset_stamp")]
+
+
 def revision_counts(rows: list[dict[str, Any]]) -> dict[str, int]:
     """Of judged corrections: how many were revised, and how many revisions fixed a wrong
     commit or broke a right one."""
@@ -210,8 +217,7 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
             res["latency_s"] = float(ev["stamp"]) - t_on
             res["correct"] = ev["phase"] == "commit" and ev["operator"] == op
             # Scored on the commit; the decision the push ended with is reported beside it.
-            revs = [e for e in events if e["phase"] == "revise"
-                    and e.get("onset_stamp") == ev.get("onset_stamp")]
+            revs = revisions_of(ev, events)
             res["final"] = revs[-1]["operator"] if revs else ev["operator"]
             res["revised"] = bool(revs)
         det = res["detail"]

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from tatic.daemon.closed_loop import wilson
-from tatic.daemon.judge import JudgeParams, decision_for
+from tatic.daemon.judge import JudgeParams, decision_for, revision_counts, revisions_of
 from tatic.errors import TaticError
 from tatic.taxonomy import OPERATORS
 
@@ -58,8 +58,7 @@ def _final(ev: dict[str, Any] | None, events: list[dict[str, Any]]) -> str:
     """The decision a push ended with: its commit's last revision, as the judge reads it."""
     if ev is None or ev["phase"] != "commit":
         return _read(ev)
-    revs = [e for e in events if e["phase"] == "revise"
-            and e.get("onset_stamp") == ev.get("onset_stamp")]
+    revs = revisions_of(ev, events)
     return str(revs[-1]["operator"]) if revs else str(ev["operator"])
 
 
@@ -89,7 +88,6 @@ def rescore(paths: list[str], config: str | None = None, engine: str | None = No
     k_new = sum(r["replayed"] == r["intended"] for r in rows)
     k_old = sum(r["recorded"] == r["intended"] for r in rows)
     k_fin = sum(r["replayed_final"] == r["intended"] for r in rows)
-    revised = [r for r in rows if r["replayed_final"] != r["replayed"]]
     per_op = {}
     for op in OPERATORS:
         rs = [r for r in rows if r["intended"] == op]
@@ -107,9 +105,10 @@ def rescore(paths: list[str], config: str | None = None, engine: str | None = No
         # With a daemon config whose [revise] rule is on: the decision each push ended with,
         # and how often a revision fixed a wrong commit or broke a right one (paired).
         "final_accuracy": {"value": k_fin / n, "ci95": wilson(k_fin, n), "k": k_fin},
-        "revisions": {"n": len(revised),
-                      "fixed": sum(r["replayed_final"] == r["intended"] for r in revised),
-                      "broke": sum(r["replayed"] == r["intended"] for r in revised)},
+        "revisions": revision_counts([
+            {"revised": r["replayed_final"] != r["replayed"], "final": r["replayed_final"],
+             "correct": r["replayed"] == r["intended"], "intended": r["intended"]}
+            for r in rows]),
         # Paired over the same pushes: where only one of the two reads them right.
         "only_replayed_right": sum(r["replayed"] == r["intended"] != r["recorded"]
                                    for r in rows),
