@@ -111,7 +111,8 @@ def test_the_report_says_why(default_run):
     """Every correction carries what the daemon read, what the robot did and where a miss
     came from; the page is an HTML table (not Markdown in <pre>) with no empty detail cell."""
     s = json.loads((default_run / "summary.json").read_text())
-    assert "final_accuracy" in s and set(s["revisions"]) == {"n", "fixed", "broke"}
+    assert "final_accuracy" in s
+    assert {"n", "fixed", "broke"} <= set(s["revisions"]) <= {"n", "fixed", "broke", "by_reason"}
     for r in s["corrections"]:
         x = r["explain"]
         assert (x["miss"] is None) == r["success"], r
@@ -147,11 +148,14 @@ def test_the_judge_scores_the_final_decision_on_the_arms_motion(default_run):
                  if o != good["intended"])
     # The same decision, at the same instant, as a revision of a wrong commit.
     fixed = [dict(e, operator=wrong) if e is ev else e for e in events]
-    fixed.append(dict(ev, phase="revise", seq=ev["seq"] + 10_000, revises=ev["seq"]))
-    r = next(x for x in judge(sim, log, fixed)["corrections"] if x["index"] == good["index"])
+    fixed.append(dict(ev, phase="revise", seq=ev["seq"] + 10_000, revises=ev["seq"],
+                      reason="push_on"))
+    res = judge(sim, log, fixed)
+    r = next(x for x in res["corrections"] if x["index"] == good["index"])
     assert not r["correct"] and not r["success"]
     assert r["revised"] and r["final"] == good["intended"] and r["final_success"]
-    assert r["detail"]["scored_on"] == "revise"
+    assert r["detail"]["scored_on"] == "revise" and r["revised_by"] == "push_on"
+    assert res["revisions"]["by_reason"] == {"push_on": {"n": 1, "fixed": 1, "broke": 0}}
     # A right commit revised into a wrong operator: the commit succeeded, the push did not.
     broke = events + [dict(ev, phase="revise", operator=wrong, seq=ev["seq"] + 10_000,
                            revises=ev["seq"])]

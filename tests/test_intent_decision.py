@@ -118,3 +118,54 @@ def test_revise_rule_into_limits_the_operators_a_decision_may_become():
     assert load_config(overrides={"revise": {"into": ["stop"]}}).revise.into == ("stop",)
     with pytest.raises(TaticError, match="into: unknown"):
         load_config(overrides={"revise": {"into": ["stp"]}})
+
+
+def test_push_on_rule_makes_a_slow_a_stop_when_the_settled_push_grows_firmer():
+    from tatic.intent.decision import ReviseParams, ReviseRule
+
+    ops = ("guide", "yield", "slow", "stop", "switch")
+    on = ReviseParams(enabled=True, steps=5, push_on=1.3, push_on_n=3.0)
+    def run(params: ReviseParams, current: int, forces, links=None) -> list:
+        # The posterior stays on the committed operator throughout: only the force speaks.
+        # Link index 5 (panda_link6) unless given.
+        r = ReviseRule(params, ops, current, _p(current, 0.8))
+        links = [5] * len(forces) if links is None else links
+        return [r.step(_p(current, 0.9), f, k) for f, k in zip(forces, links, strict=True)]
+
+    rng = np.random.default_rng(0)
+    # A Slow push that rises slowly (0.7 s) and then wobbles by +-8 %: never revised.
+    rise = 10.0 * (0.5 - 0.5 * np.cos(np.pi * np.arange(35) / 35))
+    steady = 10.0 * (1.0 + 0.08 * np.sin(np.arange(60) / 4.0)) + rng.normal(0, 0.2, 60)
+    assert all(v is None for v in run(on, 2, np.r_[rise, steady]))
+    # The same push, then pushed on to 1.5 x: a Stop, once it is firm for 5 steps.
+    firmer = np.r_[rise, steady[:20], np.linspace(10.0, 15.0, 15), np.full(20, 15.0)]
+    got = run(on, 2, firmer)
+    k = next(i for i, v in enumerate(got) if v is not None)
+    assert got[k] == 3 and all(v is None for v in got[k + 1:])
+    assert 35 + 20 + 5 <= k <= 35 + 20 + 15 + 5
+    # Missing force (no contact isolated) neither counts nor resets the settled level.
+    assert run(on, 2, [None] * 50) == [None] * 50
+    # Off, not a Slow, or Stop not among `into`: no revision.
+    assert all(v is None for v in run(ReviseParams(enabled=True, steps=5), 2, firmer))
+    assert all(v is None for v in run(on, 0, firmer))
+    no_stop = ReviseParams(enabled=True, steps=5, push_on=1.3, into=("switch",))
+    assert all(v is None for v in run(no_stop, 2, firmer))
+    # On link 3 (poorly observed) the fitted force is not trusted: settled on link 6, the
+    # firmer part read on link 3 does not count; read on link 5 (trusted) it does.
+    assert all(v is None for v in run(on, 2, firmer, [2] * len(firmer)))
+    hop = [5] * (35 + 20) + [2] * (len(firmer) - 35 - 20)
+    assert all(v is None for v in run(on, 2, firmer, hop))
+    hop = [5] * (35 + 20) + [4] * (len(firmer) - 35 - 20)
+    assert any(v == 3 for v in run(on, 2, firmer, hop))
+    # A small absolute rise (a light push, +1.5 N) is below push_on_n.
+    light = np.r_[np.full(10, 3.0), np.full(20, 4.5)]
+    assert all(v is None for v in run(on, 2, light))
+
+
+def test_push_on_config_is_validated():
+    from tatic.daemon.config import load_config
+    from tatic.errors import TaticError
+
+    assert load_config(overrides={"revise": {"push_on": 1.3}}).revise.push_on == 1.3
+    with pytest.raises(TaticError, match="push_on"):
+        load_config(overrides={"revise": {"push_on": 0.9}})

@@ -78,7 +78,7 @@ def paths() -> dict[str, dict[str, np.ndarray]]:
             h.E = h.frame.update(ex.v_ref)
             corr = Correction(op, target="battery" if op == "switch" else "")
             act = h._start(0, corr, 0.0, d, ex)
-            f = np.array([h._push_force(act, ex) for _ in range(WINDOW)])
+            f = np.array([h._push_force(act, k * dt, ex) for k in range(WINDOW)])
             ds_e1 = h.E[:, 0]
             sim.append(_stats(f, f[AIM_AT], np.asarray(act.log["direction"]), ds_e1,
                               act.log["link"]))

@@ -97,6 +97,8 @@ def markdown(res: dict[str, Any]) -> str:
              f"| revisions: fixed a wrong commit / broke a right one / all | "
              f"{res['revisions']['fixed']} / {res['revisions']['broke']} / "
              f"{res['revisions']['n']} |",
+             *[f"| ... by the {k} rule: fixed / broke / all | {v['fixed']} / {v['broke']} / "
+               f"{v['n']} |" for k, v in res["revisions"].get("by_reason", {}).items()],
              f"| corrections never performed (run ended) | {res['not_performed']} |"]
     lat = res["onset_to_commit_ms"]
     if lat["p50"] is not None:

@@ -188,13 +188,21 @@ def revisions_of(ev: dict[str, Any], events: list[dict[str, Any]]) -> list[dict[
             and e.get("onset_stamp") == ev.get("onset_stamp")]
 
 
-def revision_counts(rows: list[dict[str, Any]]) -> dict[str, int]:
+def revision_counts(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Of judged corrections: how many were revised, and how many revisions fixed a wrong
     commit or broke a right one."""
     rev = [r for r in rows if r.get("revised")]
-    return {"n": len(rev),
-            "fixed": sum(not r["correct"] and r.get("final") == r["intended"] for r in rev),
-            "broke": sum(r["correct"] and r.get("final") != r["intended"] for r in rev)}
+
+    def count(rs: list[dict[str, Any]]) -> dict[str, int]:
+        return {"n": len(rs),
+                "fixed": sum(not r["correct"] and r.get("final") == r["intended"] for r in rs),
+                "broke": sum(r["correct"] and r.get("final") != r["intended"] for r in rs)}
+    out: dict[str, Any] = count(rev)
+    reasons = sorted({r["revised_by"] for r in rev if r.get("revised_by")})
+    if reasons:  # what moved them (events of daemons before 18 Dec 2026 do not say)
+        out["by_reason"] = {k: count([r for r in rev if r.get("revised_by") == k])
+                            for k in reasons}
+    return out
 
 
 def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
@@ -220,6 +228,10 @@ def judge(sim: dict[str, Any], log: Log, events: list[dict[str, Any]],
             revs = revisions_of(ev, events)
             res["final"] = revs[-1]["operator"] if revs else ev["operator"]
             res["revised"] = bool(revs)
+            if revs:  # "posterior" or "push_on" (older daemons did not say)
+                res["revised_by"] = revs[-1].get("reason")
+        if "insisted_at" in corr:  # the person pushed on against a wrong answer
+            res["insisted"] = True
         det = res["detail"]
         if res["correct"]:
             res["adapted"] = _adapted(op, ev, corr, sim, log, events, jp, det)

@@ -764,7 +764,9 @@ class Daemon:
             elif ep.operator is not None and inp.contact:
                 # Updates (and revisions) only while the push lasts: once released, the
                 # episode's tail (release_steps) carries no new intent.
-                r = ep.revise.step(out.probs) if ep.revise is not None and out.valid else None
+                f = float(np.linalg.norm(inp.force)) if inp.link >= 0 else None
+                r = (ep.revise.step(out.probs, f, inp.link)
+                     if ep.revise is not None and out.valid else None)
                 if r is not None:
                     self._revise(r, out, fs, rec, ep, contact, lat)
                     eff = None
@@ -837,6 +839,7 @@ class Daemon:
         ep.operator = OPERATORS[k]
         ep.params = eff.params
         self.emit("revise", ep.operator, ep.revise.p_bar, eff.params, contact, fs.q, lat,
-                  onset_stamp=ep.onset_stamp, revises=ep.decision_seq, acted=eff.acted,
+                  onset_stamp=ep.onset_stamp, revises=ep.decision_seq, reason=ep.revise.reason,
+                  acted=eff.acted,
                   note=eff.note, segment=self.mission.segment if self.mission else None)
         ep.decision_seq = self.intent_seq - 1

@@ -108,8 +108,27 @@ class ReviseParams:
     # moves the arm, which moves d_hw and the alignments); a Stop or a Switch is what a person
     # pushing on against the wrong reaction most often meant.
     into: tuple[str, ...] = ()
+    # The push-on rule (measured force, not the posterior): a committed Slow becomes a Stop
+    # when the push, once it has settled (its smoothed |f| within `settle_spread` over
+    # SETTLE_STEPS steps), grows `push_on` times firmer than that level and at least
+    # `push_on_n` N more, for `steps` steps in a row. 0 = off.
+    push_on: float = 0.0
+    push_on_n: float = 3.0
+    settle_spread: float = 0.12
+    # The links (1-based) whose fitted |f| the rule trusts: on the Panda's links 3-4 three or
+    # four joint torques leave the force poorly observed (docs/estimator.md: its estimate
+    # jumps 2-3 x within one push there), on 5-7 it is within a few degrees.
+    push_on_links: tuple[int, ...] = (5, 6, 7)
 
     def validate(self, where: str) -> None:
+        if self.push_on != 0.0 and self.push_on <= 1.0:
+            raise TaticError(f"config: [{where}] push_on must be 0 (off) or > 1, "
+                             f"got {self.push_on}")
+        if any(k < 1 for k in self.push_on_links):
+            raise TaticError(f"config: [{where}] push_on_links are 1-based link numbers")
+        if self.push_on_n < 0 or not 0.0 < self.settle_spread < 1.0:
+            raise TaticError(f"config: [{where}] push_on_n must be >= 0 and settle_spread "
+                             "in (0, 1)")
         bad = [e for e in self.engines if e not in ("model", "rule")]
         if bad:
             raise TaticError(f"config: [{where}] engines: unknown {bad}; known: model, rule")
@@ -126,6 +145,7 @@ class ReviseParams:
 # A Stop is never revised away (its hold ends only with the resume gesture), nor a Switch (the
 # planner has already replanned to the new goal).
 FINAL_OPERATORS = ("stop", "switch")
+SETTLE_STEPS = 6  # 120 ms at 50 Hz: the push has reached its level when |f| is this steady
 
 
 class ReviseRule:
@@ -134,8 +154,12 @@ class ReviseRule:
     p_bar follows the posterior with the commit rule's EMA from the commit on; the decision
     moves to operator o when p_bar[o] >= threshold and p_bar[o] - p_bar[current] >= margin
     for `steps` consecutive steps, at most `max_revisions` times, never away from a final
-    operator (FINAL_OPERATORS). For example a Slow becomes a Stop when the person pushes on,
-    firmer, against an arm that has slowed.
+    operator (FINAL_OPERATORS), only into `into` when it is set.
+
+    The push-on rule reads the measured force instead (`push_on` > 0, `force` given to
+    `step`): a committed Slow becomes a Stop when the person pushes on, firmer, against an arm
+    that has slowed. The posterior does not see this (a model trained on recordings, where
+    the robot never answered wrongly, never saw a person insist); the force does.
     """
 
     def __init__(self, params: ReviseParams, operators: tuple[str, ...], current: int,
@@ -147,14 +171,49 @@ class ReviseRule:
         self.run = 0
         self.revisions = 0
         self._cand = -1
+        self.f_bar: float | None = None  # smoothed |f|, N
+        self._recent: list[float] = []  # its last SETTLE_STEPS values
+        self.level: float | None = None  # the settled level the push-on rule compares with
+        self._firm = 0
+        self.reason = ""  # of the last revision: "posterior" or "push_on"
 
-    def step(self, probs: ArrayLike) -> int | None:
-        """The operator to revise to at this step, or None."""
+    def _push_on(self, force: float | None, link: int) -> bool:
+        """The push-on rule's vote at this step (and its state update)."""
+        p = self.p
+        # Only steps localized on a trusted link count (the same torques explained at link 3
+        # or 4 are often another force, 2-5 x); a hop among trusted links does not restart
+        # the comparison (measured: restarting missed 4 of 28 insisting Stops, none fewer
+        # false; docs/daemon.md).
+        if (p.push_on <= 0.0 or force is None or not np.isfinite(force)
+                or link + 1 not in p.push_on_links):
+            return False
+        f = float(force)
+        self.f_bar = f if self.f_bar is None else self.f_bar + p.smoothing * (f - self.f_bar)
+        if self.level is None:
+            self._recent = (self._recent + [self.f_bar])[-SETTLE_STEPS:]
+            top = max(self._recent)
+            if (len(self._recent) == SETTLE_STEPS and top > 0.0
+                    and top - min(self._recent) <= p.settle_spread * top):
+                self.level = float(np.mean(self._recent))
+            return False
+        firm = (self.f_bar >= p.push_on * self.level
+                and self.f_bar - self.level >= p.push_on_n)
+        self._firm = self._firm + 1 if firm else 0
+        return self._firm >= p.steps
+
+    def step(self, probs: ArrayLike, force: float | None = None, link: int = -1
+             ) -> int | None:
+        """The operator to revise to at this step, or None. `force`, `link`: the estimated
+        |f| of the push at this step (N) and the link it was fitted on, for the push-on
+        rule."""
         p = self.p
         self.p_bar += p.smoothing * (np.asarray(probs, float) - self.p_bar)
         if (not p.enabled or self.revisions >= p.max_revisions
                 or self.ops[self.current] in FINAL_OPERATORS):
             return None
+        if (self.ops[self.current] == "slow" and "stop" in self.ops
+                and (not p.into or "stop" in p.into) and self._push_on(force, link)):
+            return self._move(self.ops.index("stop"), "push_on")
         k = int(np.argmax(self.p_bar))
         ok = (k != self.current and self.p_bar[k] >= p.threshold
               and self.p_bar[k] - self.p_bar[self.current] >= p.margin
@@ -162,10 +221,14 @@ class ReviseRule:
         self.run = self.run + 1 if ok and k == self._cand else int(ok)
         self._cand = k if ok else -1
         if self.run >= p.steps:
-            self.current, self.run, self._cand = k, 0, -1
-            self.revisions += 1
-            return k
+            return self._move(k, "posterior")
         return None
+
+    def _move(self, k: int, reason: str) -> int:
+        self.current, self.run, self._cand = k, 0, -1
+        self.revisions += 1
+        self.reason = reason
+        return k
 
 
 def decide_sequence(probs: Iterable[ArrayLike], params: DecisionParams) -> Decision | None:

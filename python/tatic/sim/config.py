@@ -260,6 +260,36 @@ class HoldConfig:
 
 
 @dataclass(frozen=True)
+class ReactConfig:
+    """How the person reacts, while pushing, to a robot that visibly does something else than
+    what they meant: they push on, firmer, until it does or they give up.
+
+    So far the one such reaction modelled is a Stop answered by slowing down: the arm slows
+    (its reference speed falls below `slowed` of what it was at the onset) yet does not hold,
+    the person notices after `notice` s and ramps up to `gain` times the planned peak over
+    `ramp` s (times their abruptness), pushing on for at most `patience` s more. They let go
+    once the arm holds. A recorded (open-loop) episode shows no reaction while the push lasts,
+    so nothing here acts in a dataset: the generator's episodes are the same with or without
+    it. How much firmer, how soon and how long are the benchmark's assumptions, not measured
+    on people; `enabled = false` gives the person who never reacts (sessions before 18 Dec).
+    """
+
+    enabled: bool = True
+    slowed: float = 0.75  # |v_ref| below this share of its value at the onset
+    notice: Range = (0.15, 0.30)  # s the slowing shows before the person reacts
+    gain: Range = (1.3, 1.7)  # the firmer push's peak, times the planned one
+    ramp: Range = (0.2, 0.4)  # s to that peak, before the person's abruptness
+    patience: Range = (0.8, 1.5)  # s they go on pushing at most, from the reaction
+
+    def validate(self, where: str) -> None:
+        if not 0.0 < self.slowed < 1.0:
+            raise TaticError(f"config: {where}.slowed must be in (0, 1)")
+        for name in ("notice", "ramp", "patience"):
+            _check_range(where, name, getattr(self, name), 0.0)
+        _check_range(where, "gain", self.gain, 1.0)
+
+
+@dataclass(frozen=True)
 class HumanConfig:
     persons: int = 8
     person_seed: int = 2024  # the cast of ID and OOD
@@ -271,6 +301,7 @@ class HumanConfig:
     surface_spread_deg: float = 30.0  # where on a primitive the hand lands vs. straight on
     traits: TraitConfig = field(default_factory=TraitConfig)
     hold: HoldConfig = field(default_factory=HoldConfig)
+    react: ReactConfig = field(default_factory=ReactConfig)
     # v3's per-operator table (the v2 table is the profile configs/profiles/v2.toml).
     guide: OperatorProfile = _op(direction="guide", near_hw=0.3, toward_goal=0.1,
                                  azimuth_deg=(20.0, 110.0), elevation_deg=(-50.0, 40.0),
@@ -456,12 +487,19 @@ def load_config(path: str | Path | None = None) -> GeneratorConfig:
 # config's dict (and so of its fingerprint) at that value, so v3's configs keep their
 # fingerprints (fd952833756e1157 for the shipped one).
 _LATER_KEYS: dict[tuple[str, str], Any] = {("layout", "goal_same_side"): 0.0}
+# The person's reactions to the robot (ReactConfig) never act in a recorded episode, so they
+# are no part of a dataset's fingerprint, whatever their values; config_to_dict keeps them
+# (a closed-loop run records what its person did).
+_CLOSED_LOOP_ONLY = (("human", "react"),)
 
 
-def config_to_dict(cfg: GeneratorConfig) -> dict[str, Any]:
+def config_to_dict(cfg: GeneratorConfig, closed_loop: bool = True) -> dict[str, Any]:
     d = tconfig.to_dict(cfg)
     d["human"]["yield"] = d["human"].pop("yield_")
     for (section, key), v3 in _LATER_KEYS.items():
         if d.get(section, {}).get(key) == v3:
             del d[section][key]
+    if not closed_loop:
+        for section, key in _CLOSED_LOOP_ONLY:
+            d.get(section, {}).pop(key, None)
     return d

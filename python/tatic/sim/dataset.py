@@ -506,7 +506,7 @@ def manifest(cfg: GeneratorConfig, split: str, specs: list[EpisodeSpec],
                       "near": s.near, "late": s.late,
                       "part": part_of.get(s.trajectory, "test")} for s in specs],
         "planner_kinds": trajectory_kinds(cfg, split),
-        "generator_config": config_to_dict(cfg),
+        "generator_config": config_to_dict(cfg, closed_loop=False),
     }
 
 

@@ -327,8 +327,9 @@ class Push:
     """One push as the person performs it: a cosine rise to the planned peak, a hold, and a
     cosine release, with tremor and wobble. `step()` gives the force magnitude of the next
     sample; `release()` makes the person let go from now on (they saw the robot do what they
-    meant, or they give up), with the same release time. `profile()` is the whole push when
-    nobody reacts, identical to stepping it."""
+    meant, or they give up), with the same release time; `insist()` makes them push on,
+    firmer (the robot did something else). `profile()` is the whole push when nobody reacts,
+    identical to stepping it."""
 
     def __init__(self, timing: Timing, noise: Noise, dt: float) -> None:
         self.timing = timing
@@ -338,6 +339,11 @@ class Push:
         self.k = 0
         self._rel_from: int | None = None  # sample where an early release began
         self._rel_amp = 1.0  # envelope value at that sample
+        self._ins_from: int | None = None  # sample where the person began to insist
+        self._ins_amp = 1.0  # envelope value there
+        self._ins_gain = 1.0  # the firmer level, relative to the planned peak
+        self._ins_ramp = 1  # samples to reach it
+        self._ins_end = 0  # sample where they give up (and release)
 
     def profile(self) -> Array:
         """(n,) force magnitude of the push with no reaction."""
@@ -349,31 +355,71 @@ class Push:
     def done(self) -> bool:
         if self._rel_from is not None:
             return (self.k - self._rel_from) * self.dt >= self.timing.release
-        return self.k >= self.timing.n
+        return self._ins_from is None and self.k >= self.timing.n
 
     @property
     def releasing(self) -> bool:
-        return self._rel_from is not None or (self.k * self.dt
-                                              > self.timing.n * self.dt - self.timing.release)
+        return self._rel_from is not None or (
+            self._ins_from is None
+            and self.k * self.dt > self.timing.n * self.dt - self.timing.release)
+
+    @property
+    def insisting(self) -> bool:
+        return self._ins_from is not None and self._rel_from is None
 
     def release(self) -> None:
         if self._rel_from is None and not self.releasing:
             self._rel_from = self.k
-            self._rel_amp = float(self.env[min(self.k, self.timing.n - 1)])
+            self._rel_amp = self._level(self.k)
+
+    def insist(self, gain: float, ramp_s: float, patience_s: float) -> bool:
+        """From now on, ramp up to `gain` times the planned peak over `ramp_s` and push on at
+        most `patience_s` before letting go (unless released earlier). Once per push, and
+        not once the person has begun to let go; False if refused."""
+        if self._ins_from is not None or self.releasing:
+            return False
+        self._ins_amp = self._level(self.k)
+        self._ins_from = self.k
+        self._ins_gain = float(gain)
+        self._ins_ramp = max(1, round(ramp_s / self.dt))
+        self._ins_end = self.k + max(1, round(patience_s / self.dt))
+        return True
+
+    def _level(self, k: int) -> float:
+        """The envelope (times the insisting gain) at sample k, before any release."""
+        if self._ins_from is None or k < self._ins_from:
+            return float(self.env[min(k, self.timing.n - 1)])
+        x = min((k - self._ins_from) / self._ins_ramp, 1.0)
+        return self._ins_amp + (self._ins_gain - self._ins_amp) * (0.5 - 0.5 * np.cos(np.pi * x))
+
+    def noise_index(self, k: int) -> int:
+        """The noise sample for push sample k: past the planned length (an insisting push) the
+        drawn noise is read back and forth, so it stays continuous."""
+        n = self.timing.n
+        if k < n or n < 2:
+            return min(k, n - 1)
+        period = 2 * (n - 1)
+        j = k % period
+        return j if j < n else period - j
 
     def step(self) -> float:
         k = self.k
         self.k += 1
-        i = min(k, self.timing.n - 1)
+        if self.insisting and k >= self._ins_end:
+            self._rel_from = k  # they give up
+            self._rel_amp = self._level(k)
         if self._rel_from is not None:
             x = (k - self._rel_from) * self.dt / self.timing.release
             if x >= 1.0:
                 return 0.0
             e = self._rel_amp * (0.5 + 0.5 * np.cos(np.pi * x))
+        elif self._ins_from is not None:
+            e = self._level(k)
         elif k >= self.timing.n:
             return 0.0
         else:
             e = float(self.env[k])
+        i = self.noise_index(k)
         nz = self.noise
         return float(self.timing.magnitude * e * max(1.0 + nz.wobble[i] + nz.tremor[i], 0.2))
 

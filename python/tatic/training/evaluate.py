@@ -85,6 +85,18 @@ class EpisodeDecision:
 
 
 
+def _force_link(tab: Table, row: int, n: int) -> list[tuple[float | None, int]] | None:
+    """Per step of the n from `row`: |f| and the link as the daemon gives them to the push-on
+    rule (None, -1 where no contact was isolated); None if the features lack them."""
+    links = [tab.names.index(n) for n in tab.names if n.startswith("link_")]
+    if "f_norm" not in tab.names or not links:
+        return None
+    fn = tab.x_all[row:row + n, tab.names.index("f_norm")]
+    lk = tab.x_all[row:row + n, links]
+    return [(float(f), int(np.argmax(k))) if f > 0.0 and k.max() > 0 else (None, -1)
+            for f, k in zip(fn, lk, strict=True)]
+
+
 def decide(tab: Table, s: Streamed, temperature: float, params: DecisionParams,
            stride: int, revise: ReviseParams | None = None) -> EpisodeDecision:
     i = s.episode
@@ -107,8 +119,10 @@ def decide(tab: Table, s: Streamed, temperature: float, params: DecisionParams,
             if revise is not None and revise.enabled and pred != ERROR:
                 # The rule's p_bar starts from the commit's smoothed posterior, as the daemon's.
                 rule = ReviseRule(revise, OPERATORS, d.operator, d.probs)
-                for p in probs[d.step + 1:]:
-                    r = rule.step(p)
+                force = (_force_link(tab, int(tab.start[i]) + a, len(probs))
+                         if revise.push_on > 0 else None)
+                for j, p in enumerate(probs[d.step + 1:], start=d.step + 1):
+                    r = rule.step(p, *(force[j] if force is not None else (None, -1)))
                     final = r if r is not None else final
             return EpisodeDecision(outcome, pred, d.operator, k, d.step,
                                    float(lat) if not early else float("nan"), d.confidence,
@@ -377,9 +391,17 @@ def revision_metrics(decs: list[EpisodeDecision], true: np.ndarray,
     final = np.array([d.final for d in decs])
     changed = final != pred
     return {"enabled": True, "params": {k: getattr(revise, k) for k in (
-                "threshold", "margin", "steps", "smoothing", "max_revisions")}
-            | {"into": list(revise.into)},
+                "threshold", "margin", "steps", "smoothing", "max_revisions", "push_on",
+                "push_on_n", "settle_spread")}
+            | {"into": list(revise.into), "push_on_links": list(revise.push_on_links)},
             "revised": int(changed.sum()),
+            # committed -> final, with how many of each were right after (true == final)
+            "moves": {f"{OPERATORS[a]}->{OPERATORS[b]}": {
+                "n": int(np.sum(changed & (pred == a) & (final == b))),
+                "right_after": int(np.sum(changed & (pred == a) & (final == b) & (true == b)))}
+                for a, b in sorted({(int(x), int(y)) for x, y in zip(pred[changed],
+                                                                     final[changed],
+                                                                     strict=True)})},
             "fixed": int(np.sum(changed & (pred != true) & (final == true))),
             "broke": int(np.sum(changed & (pred == true) & (final != true))),
             "final_macro_f1": macro_f1(final, true),

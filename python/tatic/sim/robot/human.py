@@ -7,6 +7,8 @@ is drawn from the same tables and by the same functions as the dataset's person
 (`tatic.sim.person`). What follows the robot is when the person lets go:
 - Guide and Yield are released once the robot's path has moved `end_moved` away from where
   it was heading; a Stop push once the arm holds; otherwise after the planned duration;
+- a Stop the arm answers by slowing down without holding: the person pushes on, firmer,
+  until it holds or they give up (`[human.react]`, tatic.sim.config.ReactConfig);
 - after a Stop, once the arm has come to rest, the person taps the arm to resume it and taps
   again if it does not start moving within 1.5 s (at most 3 tries).
 The force acts at a point fixed on the touched link, entering its surface.
@@ -104,6 +106,11 @@ class Act:
     tap_body: int = -1
     tap_point: Array = field(default_factory=lambda: np.zeros(3))
     taps: list[list[float]] = field(default_factory=list)
+    # The reaction to a wrong answer (ReactConfig): what this act's person would do, drawn at
+    # the onset from a stream of its own (the push itself is drawn as without it).
+    react: tuple[float, float, float, float] | None = None  # notice, gain, ramp, patience
+    v_top: float = 0.0  # the fastest |v_ref| since the onset
+    slowed_since: float | None = None
     tap_t0: float | None = None
     tap_delay: float = 0.6
     attempts: int = 0
@@ -220,6 +227,12 @@ class ScenarioHuman:
                   point_local=p_local, direction=hand, local=self.E.T @ hand,
                   push=Push(timing, noise, self.dt), oppose=prof.direction == "oppose",
                   tap_delay=float(rng.uniform(*h.hold.taps_after)))
+        r = h.react
+        if r.enabled and c.operator == "stop":
+            rr = np.random.default_rng(np.random.SeedSequence([self.seed, 3, idx + 1]))
+            act.react = (float(rr.uniform(*r.notice)), float(rr.uniform(*r.gain)),
+                         float(rr.uniform(*r.ramp)) * person.abruptness,
+                         float(rr.uniform(*r.patience)))
         act.log = {"index": idx, "operator": c.operator, "t_on": t, "segment": ex.segment,
                    "arrivals": ex.arrivals, "sigma_on": ex.sigma, "link": link,
                    "link_name": self.arm.link_names[link], "person": person.pid, "near_hw": near,
@@ -255,10 +268,31 @@ class ScenarioHuman:
         nom = np.array([np.interp(ex.sigma, sig, first[:, i]) for i in range(3)])
         return float(np.linalg.norm(ex.x_des - nom))
 
-    def _push_force(self, a: Act, ex: ArmView) -> Array | None:
+    def _react(self, a: Act, t: float, ex: ArmView) -> None:
+        """A Stop answered by slowing down: the arm slows yet does not hold, so the person
+        pushes on, firmer (ReactConfig)."""
+        push = a.push
+        assert push is not None and a.react is not None
+        if push.insisting or ex.hold:
+            return
+        v = float(np.linalg.norm(ex.v_ref))
+        a.v_top = max(a.v_top, v)
+        slowed = a.v_top > 0.02 and v < self.hcfg.react.slowed * a.v_top
+        if not slowed:
+            a.slowed_since = None
+            return
+        a.slowed_since = a.slowed_since if a.slowed_since is not None else t
+        notice, gain, ramp, patience = a.react
+        if t - a.slowed_since >= notice and push.insist(gain, ramp, patience):
+            a.log["insisted_at"] = t
+            a.log["insist_gain"] = gain
+
+    def _push_force(self, a: Act, t: float, ex: ArmView) -> Array | None:
         push = a.push
         assert push is not None
         c = a.corr
+        if a.react is not None:
+            self._react(a, t, ex)
         if (c.operator in ("guide", "yield") and push.k * self.dt > push.timing.rise
                 and self._moved(ex) >= c.end_moved):
             push.release()
@@ -266,10 +300,11 @@ class ScenarioHuman:
         elif c.operator == "stop" and ex.hold and push.k * self.dt > push.timing.rise:
             push.release()
             a.log.setdefault("released_because", "held")
-        k = min(push.k, push.timing.n - 1)
+        k = push.noise_index(push.k)
         amp = push.step()
         if push.done:
-            a.log.setdefault("released_because", "duration")
+            a.log.setdefault("released_because",
+                             "gave_up" if "insisted_at" in a.log else "duration")
             return None
         base = unit(self.E @ a.local) if a.oppose else a.direction
         w = push.noise.wander[k]
@@ -313,7 +348,7 @@ class ScenarioHuman:
         a = self.act
         force: Array | None = None
         if a.phase == "push":
-            force = self._push_force(a, ex)
+            force = self._push_force(a, t, ex)
             if force is None:
                 a.t_off = t
                 a.log["t_off"] = t
