@@ -111,7 +111,7 @@ def test_the_report_says_why(default_run):
     """Every correction carries what the daemon read, what the robot did and where a miss
     came from; the page is an HTML table (not Markdown in <pre>) with no empty detail cell."""
     s = json.loads((default_run / "summary.json").read_text())
-    assert "final_accuracy" in s
+    assert "final_accuracy" in s and "final_success_rate" in s
     assert {"n", "fixed", "broke"} <= set(s["revisions"]) <= {"n", "fixed", "broke", "by_reason"}
     for r in s["corrections"]:
         x = r["explain"]

@@ -177,7 +177,8 @@ def build(out_dir: str | Path, extra: dict[str, Any] | None = None) -> dict[str,
         "scenario": sim["scenario"], "model_id": status.get("model_id"),
         "ignore_commands": sim["ignore_commands"],
         "success_rate": res["success_rate"], "commit_accuracy": res["commit_accuracy"],
-        "final_accuracy": res["final_accuracy"], "revisions": res["revisions"],
+        "final_accuracy": res["final_accuracy"],
+        "final_success_rate": res["final_success_rate"], "revisions": res["revisions"],
         "onset_to_commit_ms": res["onset_to_commit_ms"],
         "false_resumes": res["false_resumes"],
         "recovery_taps": res["recoveries"],
@@ -285,7 +286,8 @@ def _headline(s: dict[str, Any]) -> str:
     return (f"success_rate = {s['success_rate']:.2f} (committed correctly and adapted), "
             f"commit accuracy {_rate(s['commit_accuracy'])}, accuracy of the final decision "
             f"{_rate(s.get('final_accuracy'))} ({rv.get('n', 0)} revised: {rv.get('fixed', 0)} "
-            f"fixed, {rv.get('broke', 0)} broke a right commit)")
+            f"fixed, {rv.get('broke', 0)} broke a right commit), success of the final "
+            f"decision {_rate(s.get('final_success_rate'))}")
 
 
 _COLS = ("#", "intended", "committed", "final", "latency (ms)", "adapted", "success",
