@@ -150,8 +150,9 @@ def register(subparsers: Any) -> None:
     d.add_argument("--engine", choices=("auto", "model", "rule"), default=None,
                    help="the daemon's intent engine: model (default) = the shipped TCN "
                    "(trained on 20,000 simulated episodes; closed loop on 300 corrections of "
-                   "fresh seeds 0.86 of commits right, success 0.82, against the rule engine's "
-                   "0.82 / 0.77 on the same seeds: docs/daemon.md); rule = "
+                   "fresh seeds 0.87 of commits right, success 0.82, 0.87 on the decision "
+                   "each push ends with, against the rule engine's 0.81 / 0.71 on the same "
+                   "seeds: docs/daemon.md); rule = "
                    "the rule engine fitted on "
                    "benchmark v3's estimated features; auto = the model if it loads, else "
                    "the rule")
