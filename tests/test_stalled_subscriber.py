@@ -91,9 +91,18 @@ def test_a_stalled_subscriber_does_not_stall_the_1khz_path(tmp_path: Path,
                 acked[0] = max(acked[0], int(msg["ack"]))
 
         sub = robot.z.declare_subscriber(f"{robot.prefix}/command", on_cmd)
+        pre = robot.status()["counters"]
         robot.z.put(f"{robot.prefix}/state", wire.encode_state(robot.records(1, flags=0)))
         assert stalled.stdout.readline().strip() == "stalled"  # its callback never returns
-        c0 = robot.status()["counters"]
+        # The baseline once the daemon has processed that one record too (else it may land
+        # inside the measured window and be counted as one of the flood's).
+        deadline = time.monotonic() + 10
+        while True:
+            c0 = robot.status()["counters"]
+            if c0["processed"] >= pre["processed"] + 1:
+                break
+            assert time.monotonic() < deadline, (pre, c0)
+            time.sleep(0.05)
         first_seq = robot.seq
         # The flood comes from a session of its own (its own link to the router): the
         # robot's link carries only its state.

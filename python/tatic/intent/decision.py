@@ -116,8 +116,8 @@ class ReviseParams:
     push_on_n: float = 3.0
     settle_spread: float = 0.12
     # The links (1-based) whose fitted |f| the rule trusts: on the Panda's links 3-4 three or
-    # four joint torques leave the force poorly observed (docs/estimator.md: its estimate
-    # jumps 2-3 x within one push there), on 5-7 it is within a few degrees.
+    # four joint torques leave the force poorly observed (its estimate jumps 2-5 x within one
+    # push there: docs/daemon.md, "The push-on rule"), on 5-7 it is within a few degrees.
     push_on_links: tuple[int, ...] = (5, 6, 7)
 
     def validate(self, where: str) -> None:
