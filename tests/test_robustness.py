@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 from wire_robot import PREFIX, Robot, start_daemon, wired_daemon
 
 from tatic.protocol import wire
@@ -78,11 +79,15 @@ def test_garbage_on_every_key_leaves_the_daemon_processing(live):
     robot, proc = live
     before = _status(robot)
     assert before is not None and before["health"] in ("ok", "degraded")
+    # Blocking puts: under load a dropping put may lose a message of the burst on the way
+    # (seen once in CI: 28 of 30 task messages arrived); this test is of the daemon, not of
+    # the transport.
+    block = zenoh.CongestionControl.BLOCK
     for g in GARBAGE:
         for key in ("state", "task", "command", "intent", "contact", "status", "alive/daemon"):
-            robot.z.put(f"{PREFIX}/{key}", g)
+            robot.z.put(f"{PREFIX}/{key}", g, congestion_control=block)
     for t in BAD_TASKS:
-        robot.z.put(f"{PREFIX}/task", t)
+        robot.z.put(f"{PREFIX}/task", t, congestion_control=block)
         # The worker reads the latest task message between state messages: let it see each.
         robot.send(robot.records(1))
     # Status queries carrying garbage (a payload, odd parameters) are still answered.
