@@ -764,9 +764,10 @@ class Daemon:
             elif ep.operator is not None and inp.contact:
                 # Updates (and revisions) only while the push lasts: once released, the
                 # episode's tail (release_steps) carries no new intent.
-                f = float(np.linalg.norm(inp.force)) if inp.link >= 0 else None
-                r = (ep.revise.step(out.probs, f, inp.link)
-                     if ep.revise is not None and out.valid else None)
+                r = None
+                if ep.revise is not None and out.valid:
+                    f = float(np.linalg.norm(inp.force)) if inp.link >= 0 else None
+                    r = ep.revise.step(out.probs, f, inp.link)
                 if r is not None:
                     self._revise(r, out, fs, rec, ep, contact, lat)
                     eff = None

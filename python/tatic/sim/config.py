@@ -265,7 +265,7 @@ class ReactConfig:
     what they meant: they push on, firmer, until it does or they give up.
 
     So far the one such reaction modelled is a Stop answered by slowing down: the arm slows
-    (its reference speed falls below `slowed` of what it was at the onset) yet does not hold,
+    (its reference speed falls below `slowed` of the fastest since the onset) yet does not hold,
     the person notices after `notice` s and ramps up to `gain` times the planned peak over
     `ramp` s (times their abruptness), pushing on for at most `patience` s more. They let go
     once the arm holds. A recorded (open-loop) episode shows no reaction while the push lasts,
@@ -275,7 +275,7 @@ class ReactConfig:
     """
 
     enabled: bool = True
-    slowed: float = 0.75  # |v_ref| below this share of its value at the onset
+    slowed: float = 0.75  # |v_ref| below this share of the fastest since the onset
     notice: Range = (0.15, 0.30)  # s the slowing shows before the person reacts
     gain: Range = (1.3, 1.7)  # the firmer push's peak, times the planned one
     ramp: Range = (0.2, 0.4)  # s to that peak, before the person's abruptness

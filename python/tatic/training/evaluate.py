@@ -88,7 +88,7 @@ class EpisodeDecision:
 def _force_link(tab: Table, row: int, n: int) -> list[tuple[float | None, int]] | None:
     """Per step of the n from `row`: |f| and the link as the daemon gives them to the push-on
     rule (None, -1 where no contact was isolated); None if the features lack them."""
-    links = [tab.names.index(n) for n in tab.names if n.startswith("link_")]
+    links = [j for j, name in enumerate(tab.names) if name.startswith("link_")]
     if "f_norm" not in tab.names or not links:
         return None
     fn = tab.x_all[row:row + n, tab.names.index("f_norm")]
