@@ -146,13 +146,18 @@ def query_sequence(chi: ArrayLike, costs: ArrayLike,
     for i, k in enumerate(starts):
         end = starts[i + 1] if i + 1 < starts.size else n
         q_raw[k:end] = evaluate(a[k], c[k], p).q_raw
-    s, q = float(q_raw[0]), int(q_raw[0])
-    out[0] = q
+    # On Python scalars: a dataset episode runs this over every 1 kHz sample, where numpy's
+    # per-element indexing would cost more than the arithmetic.
+    raw = q_raw.tolist()
+    smoothing, on, off = float(p.smoothing), p.on, p.off
+    s, q = float(raw[0]), raw[0]
+    seq = [q] * n
     for t in range(1, n):
-        s += p.smoothing * (int(q_raw[t]) - s)
-        if s >= p.on:
+        s += smoothing * (raw[t] - s)
+        if s >= on:
             q = 1
-        elif s <= p.off:
+        elif s <= off:
             q = 0
-        out[t] = q
+        seq[t] = q
+    out[:] = seq
     return out

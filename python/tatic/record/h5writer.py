@@ -32,14 +32,20 @@ class DeterministicWriter:
         fcpl.set_obj_track_times(False)
         fid = h5py.h5f.create(str(self.tmp).encode(), h5py.h5f.ACC_TRUNC, fapl=fapl, fcpl=fcpl)
         self.f = h5py.File(fid)
+        self._groups: dict[str, h5py.Group] = {}
 
     def group(self, name: str) -> h5py.Group:
-        if name in self.f:
-            return self.f[name]
-        gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
-        gcpl.set_obj_track_times(False)
-        h5py.h5g.create(self.f.id, name.encode(), gcpl=gcpl)
-        return self.f[name]
+        # Looked up once per group: an h5py lookup by name costs ~0.1 ms, and an episode
+        # writes some 50 arrays and attribute sets into a dozen groups.
+        g = self._groups.get(name)
+        if g is not None:
+            return g
+        if name not in self.f:
+            gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
+            gcpl.set_obj_track_times(False)
+            h5py.h5g.create(self.f.id, name.encode(), gcpl=gcpl)
+        g = self._groups[name] = self.f[name]
+        return g
 
     def array(self, group: str, name: str, data: Any, attrs: dict[str, Any] | None = None,
               digits: int | None = None) -> None:

@@ -50,6 +50,12 @@ def _add_marker(spec: mujoco.MjSpec, name: str, gtype: mujoco.mjtGeom, size: lis
     return body
 
 
+# The per-sample record in mjData.sensordata (build_scene's sensors, in their order).
+SENSOR_SLICES = {"q": slice(0, 7), "qd": slice(7, 14), "ee_pos": slice(14, 17),
+                 "ee_axes": slice(17, 26), "tau": slice(26, 33)}
+N_SENSORDATA = 33
+
+
 def build_scene(cfg: GeneratorConfig) -> Scene:
     files = load_robot_files(cfg.robot.urdf or None)
     spec = mujoco.MjSpec.from_file(str(files.urdf))
@@ -108,6 +114,27 @@ def build_scene(cfg: GeneratorConfig) -> Scene:
         a.target = name
         a.trntype = mujoco.mjtTrn.mjTRN_JOINT
         a.set_to_velocity(kv=cfg.robot.damping[i])
+
+    # What an episode records per sample, as sensors: the step computes them at the stage
+    # each belongs to (positions and the TCP pose before integrating, the actuator torque
+    # after it is applied), so the recorder copies one array per step instead of five.
+    # Passive: no sensor feeds back into the physics. Layout: SENSOR_SLICES.
+    for kind, names in ((mujoco.mjtSensor.mjSENS_JOINTPOS, ARM_JOINTS),
+                        (mujoco.mjtSensor.mjSENS_JOINTVEL, ARM_JOINTS)):
+        for name in names:
+            sn = spec.add_sensor()
+            sn.type, sn.objtype, sn.objname = kind, mujoco.mjtObj.mjOBJ_JOINT, name
+    # (The TCP's orientation as the three axes of its frame, copies of site_xmat's columns:
+    # MuJoCo's framequat sensor composes body and site quaternions, which differs in the last
+    # bit from the quaternion of site_xmat that episodes have always recorded.)
+    for kind in (mujoco.mjtSensor.mjSENS_FRAMEPOS, mujoco.mjtSensor.mjSENS_FRAMEXAXIS,
+                 mujoco.mjtSensor.mjSENS_FRAMEYAXIS, mujoco.mjtSensor.mjSENS_FRAMEZAXIS):
+        sn = spec.add_sensor()
+        sn.type, sn.objtype, sn.objname = kind, mujoco.mjtObj.mjOBJ_SITE, "tcp"
+    for name in ARM_JOINTS:
+        sn = spec.add_sensor()
+        sn.type, sn.objtype, sn.objname = (mujoco.mjtSensor.mjSENS_JOINTACTFRC,
+                                           mujoco.mjtObj.mjOBJ_JOINT, name)
 
     table = spec.worldbody.add_geom()
     table.name = "table"

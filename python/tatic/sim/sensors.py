@@ -34,11 +34,19 @@ def firmware_velocity(q_meas: Array, cfg: SensorConfig, dt: float,
     raw[0] = 0.0 if qd0 is None else qd0
     raw[1:] = np.diff(q_meas, axis=0) / dt
     a = 1.0 - np.exp(-2.0 * np.pi * cfg.velocity_cutoff_hz * dt)
+    # One joint at a time on Python floats: the same IEEE operations in the same order as
+    # the row-wise numpy update (y += a * (x - y)), so the same bits, at a third of the cost
+    # (a 7-element numpy update per sample is all call overhead).
+    a = float(a)
     out = np.empty_like(raw)
-    y = raw[0].copy()
-    for k in range(n):
-        y += a * (raw[k] - y)
-        out[k] = y
+    for j in range(raw.shape[1]):
+        col = raw[:, j].tolist()
+        y = col[0]
+        filt = [0.0] * n
+        for k, x in enumerate(col):
+            y += a * (x - y)
+            filt[k] = y
+        out[:, j] = filt
     return out
 
 

@@ -9,6 +9,7 @@ time law and the hand's yaw turning from one object's orientation to the next. I
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -23,6 +24,9 @@ from tatic.sim.scene import READY_Q, Scene
 Array = NDArray[np.float64]
 _EYE6 = np.eye(6)
 _EYE7 = np.eye(7)
+# np.linalg.inv's own kernel, without the wrapper's type checks and error-state context (the
+# damped 6x6 system is always float64 and well conditioned): the same LAPACK call.
+_inv = np.linalg._umath_linalg.inv
 
 
 @dataclass(frozen=True)
@@ -71,34 +75,44 @@ class IKSolver:
 
     def solve(self, p: Array, r: Array, q0: Array, iters: int = 60, tol: float = 2e-6,
               posture_gain: float = 0.05) -> Array:
+        # Runs ~1,500 times per trajectory, so it avoids numpy's per-call overhead on 3x3 and
+        # 6x7 operands (scalar maths on Python floats, the inverse's gufunc called directly,
+        # preallocated buffers); every operation and its order are those of the plain
+        # formulation, so the results are the same bits.
         q = q0.copy()
         err = np.inf
+        m, d, site = self.m, self.d, self.site
+        qpos = d.qpos
+        pc = d.site_xpos[site]
+        rc_flat = d.site_xmat[site]
+        b = r.tolist()
+        j = np.empty((6, 7))
+        jp, jr = self.jp, self.jr
+        e = np.empty(6)
+        damp = 1e-4 * _EYE6
         for _ in range(iters):
-            self.d.qpos[:7] = q
-            mujoco.mj_kinematics(self.m, self.d)
-            mujoco.mj_comPos(self.m, self.d)
-            pc = self.d.site_xpos[self.site]
-            rc = self.d.site_xmat[self.site].reshape(3, 3)
+            qpos[:7] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            a = rc_flat.reshape(3, 3).tolist()
             # Orientation error 0.5 * sum_i rc_i x r_i, written out (np.cross is slow here).
-            a, b = rc, r
-            e_rot = 0.5 * np.array([
-                a[1, 0] * b[2, 0] - a[2, 0] * b[1, 0] + a[1, 1] * b[2, 1] - a[2, 1] * b[1, 1]
-                + a[1, 2] * b[2, 2] - a[2, 2] * b[1, 2],
-                a[2, 0] * b[0, 0] - a[0, 0] * b[2, 0] + a[2, 1] * b[0, 1] - a[0, 1] * b[2, 1]
-                + a[2, 2] * b[0, 2] - a[0, 2] * b[2, 2],
-                a[0, 0] * b[1, 0] - a[1, 0] * b[0, 0] + a[0, 1] * b[1, 1] - a[1, 1] * b[0, 1]
-                + a[0, 2] * b[1, 2] - a[1, 2] * b[0, 2],
-            ])
-            e = np.concatenate([p - pc, e_rot])
-            err = float(np.linalg.norm(e))
+            e[:3] = p - pc
+            e[3] = 0.5 * (a[1][0] * b[2][0] - a[2][0] * b[1][0] + a[1][1] * b[2][1]
+                          - a[2][1] * b[1][1] + a[1][2] * b[2][2] - a[2][2] * b[1][2])
+            e[4] = 0.5 * (a[2][0] * b[0][0] - a[0][0] * b[2][0] + a[2][1] * b[0][1]
+                          - a[0][1] * b[2][1] + a[2][2] * b[0][2] - a[0][2] * b[2][2])
+            e[5] = 0.5 * (a[0][0] * b[1][0] - a[1][0] * b[0][0] + a[0][1] * b[1][1]
+                          - a[1][1] * b[0][1] + a[0][2] * b[1][2] - a[1][2] * b[0][2])
+            err = math.sqrt(float(e.dot(e)))  # = np.linalg.norm(e)
             if err < tol:
                 break
-            mujoco.mj_jacSite(self.m, self.d, self.jp, self.jr, self.site)
-            j = np.vstack([self.jp[:, :7], self.jr[:, :7]])
-            pinv = j.T @ np.linalg.inv(j @ j.T + 1e-4 * _EYE6)
+            mujoco.mj_jacSite(m, d, jp, jr, site)
+            j[:3] = jp[:, :7]
+            j[3:] = jr[:, :7]
+            pinv = j.T @ _inv(j @ j.T + damp)
             # Null-space posture keeps the elbow where a person expects it across a path.
             dq = pinv @ e + (_EYE7 - pinv @ j) @ (posture_gain * (READY_Q - q))
-            q = np.clip(q + dq, self.lo, self.hi)
+            q = np.minimum(np.maximum(q + dq, self.lo), self.hi)  # = np.clip
         if err > 1e-3:
             raise TaticError(f"IK did not converge (error {err:.2e}); target out of reach")
         return q
