@@ -161,3 +161,37 @@ def test_the_judge_scores_the_final_decision_on_the_arms_motion(default_run):
                            revises=ev["seq"])]
     r = next(x for x in judge(sim, log, broke)["corrections"] if x["index"] == good["index"])
     assert r["success"] and not r["final_success"]
+
+
+def test_the_in_process_loop_is_the_two_process_loop(tmp_path, default_run):
+    """`tatic.sim.robot.inprocess` (the daemon's code called in the sim's process, what the
+    dataset generator records the reacting robot with) is the lockstep run over Zenoh: the
+    same person, the same commands at the same samples, the same intent events."""
+    from tatic.daemon.config import load_config
+    from tatic.daemon.report import build
+    from tatic.sim.robot import inprocess
+    from tatic.sim.robot.scenario import load_scenario
+
+    out = tmp_path / "inproc"
+    cfg = load_config(None, {"service": {"engine": "rule"}})
+    got = inprocess.run(load_scenario(None), 0, cfg, out)
+    want = json.loads((default_run / "sim.json").read_text())
+    assert got["samples"] == want["samples"]
+    assert got["corrections"] == want["corrections"]
+    assert got["recoveries"] == want["recoveries"]
+
+    def cmds(c):  # (seq counts the two-process daemon's wall-clock heartbeats too)
+        return [{k: v for k, v in x.items() if k != "seq"} for x in c]
+
+    assert cmds(got["commands"]) == cmds(want["commands"])
+
+    def ev(e):  # the latency is wall time
+        return {k: v for k, v in e.items() if k not in ("latency_ms", "stream")}
+
+    want_ev = [json.loads(x) for x in (default_run / "events.jsonl").read_text().splitlines()]
+    assert [ev(e) for e in got["events"]] == [ev(e) for e in want_ev]
+    assert len(got["events"]) >= 5
+    # And the report judges it the same.
+    a, b = build(out), json.loads((default_run / "summary.json").read_text())
+    assert [r["success"] for r in a["corrections"]] == [r["success"] for r in b["corrections"]]
+    assert a["commit_accuracy"] == b["commit_accuracy"]

@@ -55,11 +55,13 @@ class DropLog:
 
 
 def read_command(sample: Any) -> tuple[dict[str, Any] | None, str]:
-    """A robot's command callback, totally: the parsed command (`wire.parse_command`) or None
-    with why, never an exception (a sample whose payload cannot be read included), so nothing
-    raised in Zenoh's thread can stop the command stream."""
+    """A robot's command callback (a Zenoh sample, or the payload's bytes), totally: the
+    parsed command (`wire.parse_command`) or None with why, never an exception (a sample
+    whose payload cannot be read included), so nothing raised in Zenoh's thread can stop
+    the command stream."""
     try:
-        msg = wire.parse_command(sample.payload.to_bytes())
+        raw = sample if isinstance(sample, bytes) else sample.payload.to_bytes()
+        msg = wire.parse_command(raw)
     except Exception as exc:
         return None, f"{type(exc).__name__}: {exc}"
     return msg, "" if msg is not None else "not a well-formed tatic.command/1"

@@ -27,6 +27,7 @@ import threading
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -189,6 +190,9 @@ class Daemon:
         self.events_log = open(s.log_events, "a") if s.log_events else None  # noqa: SIM115
         self.last_out: Any = None
         self.ros2: Any = None  # tatic.ros2.outputs.Ros2Outputs when [ros2] is enabled
+        # In-process use (no Zenoh session; tatic.sim.robot.inprocess): what the daemon would
+        # publish, as (key, payload) with key "command", "intent" or "contact", the same bytes.
+        self.outlet: Callable[[str, bytes], None] | None = None
 
     @property
     def engine(self) -> Any:
@@ -397,6 +401,8 @@ class Daemon:
         self.c.commands += 1
         if self.session is not None:
             self.pub_cmd.put(wire.dumps(msg))
+        if self.outlet is not None:
+            self.outlet("command", wire.dumps(msg))
 
     def emit(self, phase: str, operator: str, probs: Any, params: dict[str, Any],
              contact: dict[str, Any] | None, query: int, latency_ms: float,
@@ -412,6 +418,8 @@ class Daemon:
             self.pub_intent.put(data)
             if self.ros2 is not None:
                 self.ros2.intent(data)
+        if self.outlet is not None:
+            self.outlet("intent", data)
         if self.events_log:
             self.events_log.write(data.decode() + "\n")
             self.events_log.flush()
@@ -741,7 +749,7 @@ class Daemon:
             out = st.out
             self.last_out = out
             lat = 1e3 * (time.monotonic() - t_in)
-            if self.session is not None:
+            if self.session is not None or self.outlet is not None:
                 cmsg = {
                     "schema": wire.CONTACT_SCHEMA, "robot": self.cfg.service.robot,
                     "stamp": float(rec["stamp"]), "episode_onset": ep.onset_stamp,
@@ -749,7 +757,10 @@ class Daemon:
                     **live, "q": int(fs.q), "valid": out.valid,
                     "probs": {n: round(float(v), 4) for n, v in zip(OPERATORS, out.probs,
                                                                    strict=True)}}
-                self.pub_contact.put(wire.dumps(cmsg))
+                if self.session is not None:
+                    self.pub_contact.put(wire.dumps(cmsg))
+                if self.outlet is not None:
+                    self.outlet("contact", wire.dumps(cmsg))
                 if self.ros2 is not None:
                     self.ros2.contact(cmsg)
             if self.adapter.hold.active and not ep.decided:

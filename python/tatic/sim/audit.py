@@ -70,6 +70,36 @@ def _cos(a: Array, b: Array) -> float:
     return float(_unit(a) @ _unit(b))
 
 
+# What a reacting robot (`--robot daemon`) did while the push lasted: never among the blocks
+# above, reported apart (`robot_audit`), since a learner that reads them reads the engine's
+# decision, not the person.
+ROBOT_CUES = ("robot_speed_min", "robot_speed_release", "robot_held", "robot_goal_changed",
+              "robot_path_updates")
+
+
+def robot_cues(f: h5py.File, on: int, off: int) -> dict[str, Any]:
+    """The robot's reaction during the push [on, off): its lowest and last speed scale, the
+    fraction of the push it held, whether a path command changed its goal, and how many
+    path commands (detours, deformations, a replan) it took. {} for a recorded episode."""
+    if "robot" not in f:
+        return {}
+    dt = float(f.attrs["dt"])
+    sp = f["robot/speed"][on:off].astype(float)
+    hold = f["robot/hold"][on:off].astype(float)
+    cmds = json.loads(f["robot"].attrs["commands"])
+    t_on, t_off = on * dt, off * dt
+    before = [c for c in cmds if c["kind"] == "path" and c["t"] < t_on]
+    goal0 = before[-1].get("goal") if before else None
+    during = [c for c in cmds if c["kind"] == "path" and t_on <= c["t"] < t_off]
+    return {"robot_speed_min": float(sp.min()) if sp.size else 1.0,
+            "robot_speed_release": float(sp[-1]) if sp.size else 1.0,
+            "robot_held": float(hold.mean()) if hold.size else 0.0,
+            "robot_goal_changed": float(any(c.get("goal") != goal0 for c in during)),
+            "robot_path_updates": float(len(during)),
+            "robot_committed": str(f["robot"].attrs["committed"]),
+            "robot_engine": str(f["robot"].attrs["model_id"])}
+
+
 def episode_features(path: Path) -> dict[str, Any]:
     with h5py.File(path, "r") as f:
         tr = f["truth"]
@@ -94,6 +124,7 @@ def episode_features(path: Path) -> dict[str, Any]:
         k = max(2, round(EARLY_S / dt))
         row["early"] = features_from_arrays(dict(meta), **{a: v[:k] for a, v in arrays.items()},
                                             **common)
+        row.update(robot_cues(f, on, off))
         return row
 
 
@@ -156,6 +187,7 @@ def estimated_features(path: Path) -> dict[str, Any]:
         goals, o_hw = f["layout/goals"][:], f["layout/hw_centre"][:]
         r_hw = float(f["layout"].attrs["hw_radius"])
         true_peak = float(np.linalg.norm(tr["force"][on:off].astype(float), axis=1).max())
+        meta.update(robot_cues(f, on, off))  # the robot did what it did, detected or not
     meta.update({"true_link": meta["link"], "true_s": meta["s"], "true_peak": true_peak})
     contact = np.array([i.contact for i in inputs], dtype=bool)
     # The detected episode that overlaps the true push: steps [a, b) with the window of step
@@ -285,6 +317,8 @@ def load_split(data: Path, limit: int | None = None, workers: int = 1,
     for ep in man["episodes"][:limit]:
         p = data / ep["file"]
         if not p.is_file():
+            if p.with_suffix(".dropped").is_file():
+                continue  # a reacting-robot episode whose correction was never made
             raise TaticError(f"{data}: episode {ep['file']} listed in the manifest is missing")
         paths.append(p)
     if not paths:
@@ -606,6 +640,45 @@ def pairwise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def robot_audit(rows: list[dict[str, Any]], folds: int, seed: int) -> dict[str, Any] | None:
+    """Episodes with a reacting robot: what its reaction tells a learner, apart from the
+    person's push. Per class the cues' means; per class pair the best single robot cue's
+    AUC; the learner on the robot's cues alone and on the full features plus them (against
+    the full features alone, the same folds); and how often the driving engine's commit was
+    the person's operator (what the robot's reaction encodes). None for recorded splits."""
+    rr = [r for r in rows if "robot_held" in r]
+    if not rr:
+        return None
+    det = [r for r in rr if not r.get("missed")]
+    ops = np.array([r["operator"] for r in det])
+    pairs = []
+    for i, a in enumerate(OPERATORS):
+        for b in OPERATORS[i + 1:]:
+            sel = (ops == a) | (ops == b)
+            if not sel.any() or (ops[sel] == a).all() or (ops[sel] == b).all():
+                continue
+            y = ops[sel] == a
+            best = max(((c, auc(np.array([r[c] for r, t in zip(det, sel, strict=True) if t]),
+                                y)) for c in ROBOT_CUES), key=lambda kv: np.nan_to_num(kv[1]))
+            pairs.append({"pair": f"{a}-{b}", "best_cue": best[0], "auc": best[1]})
+    full = block_columns(("kin", "ws", "alg", "ctx", "loc"), "canonical")
+    out: dict[str, Any] = {
+        "episodes": len(rr),
+        "engines": sorted({str(r["robot_engine"]) for r in rr}),
+        "engine_commit_accuracy": float(np.mean([r["robot_committed"] == r["operator"]
+                                                 for r in rr])),
+        "cues": {c: {op: float(np.mean([r[c] for r in det if r["operator"] == op]))
+                     if any(r["operator"] == op for r in det) else float("nan")
+                     for op in OPERATORS} for c in ROBOT_CUES},
+        "pairwise": pairs,
+    }
+    if len({r["trajectory"] for r in rr}) >= folds:
+        out["robot_only_f1"] = _cv_f1(rr, ROBOT_CUES, folds, seed)[0]
+        out["full_f1"] = _cv_f1(rr, full, folds, seed)[0]
+        out["full_plus_robot_f1"] = _cv_f1(rr, full + ROBOT_CUES, folds, seed)[0]
+    return out
+
+
 def switch_rules(rows: list[dict[str, Any]]) -> dict[str, float]:
     sw = [r for r in rows if r["operator"] == "switch" and r["target"] >= 0]
     if not sw:
@@ -746,6 +819,10 @@ def audit(data: Path, ood: Path | None = None, folds: int = 5, seed: int = 0,
             res["persons_detection"] = detection(prows)
     if orows:
         res["ood_switch_rules"] = switch_rules([r for r in orows if not r.get("missed")])
+    with limited(threads):
+        robot = robot_audit(rows, folds, seed)
+    if robot is not None:
+        res["robot"] = robot
     res["targets"] = targets(res)
     return res
 
@@ -861,6 +938,21 @@ def markdown(res: dict[str, Any]) -> str:
     lines += ["", f"Contact point vs. the estimator's capsule (distance outside it, m): mean "
               f"{g['mean']:.4f}, 5-95 % [{g['p5']:.4f}, {g['p95']:.4f}], max |.| "
               f"{g['abs_max']:.4f}."]
+    rb = res.get("robot")
+    if rb:
+        lines += ["", f"**Robot-reaction cues, apart** ({rb['episodes']} episodes with a "
+                  f"reacting robot, engine {', '.join(rb['engines'])}; the engine's commit was "
+                  f"the person's operator in {rb['engine_commit_accuracy']:.3f}): these cues "
+                  "read the engine's decision, not the person.", ""]
+        if "robot_only_f1" in rb:
+            lines += [f"Learner on the robot's cues alone {rb['robot_only_f1']:.3f}; full "
+                      f"features {rb['full_f1']:.3f}; full + robot "
+                      f"{rb['full_plus_robot_f1']:.3f} (same folds).", ""]
+        lines += ["| cue | " + " | ".join(ops) + " |", "|---" * (len(ops) + 1) + "|"]
+        for c, per in rb["cues"].items():
+            lines.append(f"| {c} | " + " | ".join(f"{per[o]:.3f}" for o in ops) + " |")
+        lines += ["", "| pair | best robot cue | AUC |", "|---|---|---|"]
+        lines += [f"| {p['pair']} | {p['best_cue']} | {p['auc']:.3f} |" for p in rb["pairwise"]]
     return "\n".join(lines)
 
 

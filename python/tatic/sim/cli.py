@@ -33,6 +33,14 @@ def register(sub: Any) -> None:
     gen.add_argument("--workers", type=int, default=1, help="parallel processes")
     gen.add_argument("--shard", default=None, metavar="I/N",
                      help="generate trajectories with index %% N == I (disjoint slices)")
+    gen.add_argument("--robot", choices=["none", "daemon"], default=None,
+                     help="overrides [reaction] robot: none (the default, benchmark v3's "
+                     "recording: the nominal reference whatever the push) or daemon (the arm "
+                     "reacts as deployed, through the daemon's code, and the person responds "
+                     "to what it did; docs/dataset.md, 'Episodes with a reacting robot')")
+    gen.add_argument("--engine", choices=["rule", "model"], default=None,
+                     help="with --robot daemon: the daemon's engine (overrides [reaction] "
+                     "engine; default rule)")
     gen.add_argument("--quiet", action="store_true", help="no progress on stderr")
     gen.add_argument("--force", action="store_true",
                      help="write into a non-empty directory that holds no tatic dataset "
@@ -292,11 +300,18 @@ def _generate(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.seed is not None:
         cfg = dataclasses.replace(cfg, dataset=dataclasses.replace(cfg.dataset, seed=args.seed))
+    react = {k: v for k, v in (("robot", args.robot), ("engine", args.engine)) if v is not None}
+    if react:
+        cfg = dataclasses.replace(cfg, reaction=dataclasses.replace(cfg.reaction, **react))
+        cfg.reaction.validate("reaction")
     shard = dataset.parse_shard(args.shard)
     summary = dataset.generate(cfg, args.split, args.out, episodes=args.episodes,
                                workers=args.workers, shard=shard, progress=not args.quiet,
                                force=args.force)
-    n = len(summary["episodes"])
+    n = len(summary["episodes"]) - summary["dropped"]
+    if summary["dropped"]:
+        print(f"{summary['dropped']} episode(s) dropped: their correction was never made "
+              "(each has a .dropped marker)", file=sys.stderr)
     rt = summary["realtime_factor_per_core"]
     mb = summary["bytes"] / 1e6
     print(f"wrote {n} episodes to {args.out} ({mb:.1f} MB, "

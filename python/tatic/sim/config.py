@@ -436,6 +436,43 @@ class DatasetConfig:
 
 
 @dataclass(frozen=True)
+class ReactionConfig:
+    """Whether the robot reacts while the person pushes, and through what (`[reaction]`).
+
+    robot = "none": benchmark v3's recording, the nominal reference whatever the push (the
+    daemon's job is left to the reader). robot = "daemon": the arm is `tatic sim`'s and it
+    answers as deployed, through the daemon's code (estimator, engine, commit and revise
+    rules, adaptation, mission; `tatic.sim.reacting`), driven by an engine that sees only
+    what the robot measures, never the label; the person pushes on or lets go by what it
+    did. Only "daemon" is part of a dataset's fingerprint (config_to_dict)."""
+
+    robot: str = "none"
+    engine: str = "rule"  # the daemon's engine: "rule" or "model" (never the truth)
+    model: str = ""  # engine "model": a model directory; "" the shipped one
+    daemon_config: str = ""  # a daemon TOML over the shipped defaults; "" none
+    # When the person acts, as the fraction of the first segment's path the arm has covered
+    # (the context's early / late onsets; the planner state and O_hw are the layout's).
+    onset_early: tuple[float, float] = (0.15, 0.35)
+    onset_late: tuple[float, float] = (0.45, 0.65)
+    max_time_s: float = 25.0  # an episode whose correction never came ends here (dropped)
+    tail_s: float = 0.3  # recorded after the arm has come to rest with the person done
+    after_release_s: float = 4.0  # or this long after the push was let go, if sooner
+
+    def validate(self, where: str) -> None:
+        if self.robot not in ("none", "daemon"):
+            raise TaticError(f"config: {where}.robot must be \"none\" or \"daemon\"")
+        if self.engine not in ("rule", "model"):
+            raise TaticError(f"config: {where}.engine must be \"rule\" or \"model\"")
+        for name in ("onset_early", "onset_late"):
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo <= hi < 1.0:
+                raise TaticError(f"config: {where}.{name} must be [lo, hi] in [0, 1)")
+        if self.max_time_s <= 0 or self.tail_s < 0 or self.after_release_s <= 0:
+            raise TaticError(f"config: {where}: max_time_s > 0, tail_s >= 0, "
+                             "after_release_s > 0")
+
+
+@dataclass(frozen=True)
 class GeneratorConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     mismatch: MismatchConfig = field(default_factory=MismatchConfig)
@@ -446,6 +483,7 @@ class GeneratorConfig:
     context: ContextConfig = field(default_factory=ContextConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    reaction: ReactionConfig = field(default_factory=ReactionConfig)
 
 
 def default_config_path() -> Path:
@@ -502,4 +540,7 @@ def config_to_dict(cfg: GeneratorConfig, closed_loop: bool = True) -> dict[str, 
     if not closed_loop:
         for section, key in _CLOSED_LOOP_ONLY:
             d.get(section, {}).pop(key, None)
+    if cfg.reaction.robot == "none":
+        # v3's recording: no robot reacts, and every fingerprint stays what it was.
+        d.pop("reaction", None)
     return d

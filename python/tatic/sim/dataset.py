@@ -394,12 +394,52 @@ def _resumed(spec: EpisodeSpec, out: Path) -> dict[str, Any]:
             "query": -1, "wall_s": 0.0, "resumed": True}
 
 
+def _reacting_trajectory(cfg: GeneratorConfig, specs: list[EpisodeSpec], out: str,
+                         resume: bool, scene: Scene, human: Human,
+                         lay: Layout) -> list[dict[str, Any]]:
+    """The trajectory's episodes with a robot that reacts through the daemon's code
+    (`tatic.sim.reacting`): the layout is the split's; the nominal reference is not used
+    (the daemon plans its own path on the layout's task, as deployed)."""
+    from tatic.sim import reacting
+
+    dcfg = _WORKER.get(("daemon", repr(cfg.reaction)))
+    if dcfg is None:
+        dcfg = _WORKER[("daemon", repr(cfg.reaction))] = reacting.daemon_config(cfg)
+    results = []
+    for spec in specs:
+        t0 = time.perf_counter()
+        done = Path(out) / spec.file
+        if resume and (done.is_file() or done.with_suffix(".dropped").is_file()):
+            results.append(_resumed(spec, Path(out)) if done.is_file() else
+                           {"name": spec.name, "operator": spec.operator, "dropped": True,
+                            "resumed": True, "wall_s": 0.0})
+            continue
+        rng = _rng(cfg.dataset.seed, SPLIT_CODE[spec.split], spec.trajectory, spec.episode, 6)
+        person = int(rng.integers(len(human.persons)))
+        seed = int(rng.integers(2**31))
+        run = reacting.run_episode(cfg, scene, human.persons, spec, lay, dcfg, seed, person,
+                                   rng)
+        if run is None:
+            # Never performed (a Yield whose arm never skirted O_hw before max_time_s): no
+            # episode; a marker, so that a resumed run does not try it again.
+            done.with_suffix(".dropped").write_text("the correction was never made\n")
+            results.append({"name": spec.name, "operator": spec.operator, "dropped": True,
+                            "wall_s": time.perf_counter() - t0})
+            continue
+        info = reacting.write_episode(done, cfg, spec, lay, run, scene)
+        info["wall_s"] = time.perf_counter() - t0
+        results.append(info)
+    return results
+
+
 def generate_trajectory(cfg: GeneratorConfig, specs: list[EpisodeSpec], out: str,
                         resume: bool = True) -> list[dict[str, Any]]:
     if resume and all((Path(out) / s.file).is_file() for s in specs):
         return [_resumed(s, Path(out)) for s in specs]
     scene, human = _worker_state(cfg, specs[0].split)
     lay, ref = make_trajectory(cfg, scene, specs[0].split, specs[0].trajectory)
+    if cfg.reaction.robot == "daemon":
+        return _reacting_trajectory(cfg, specs, out, resume, scene, human, lay)
     frames = canonical_frames(ref, cfg.dataset.semantic_stride)
     results = []
     for spec in specs:
@@ -552,12 +592,13 @@ def generate(cfg: GeneratorConfig, split: str, out: Path, episodes: int | None =
                 prog.update(len(r))
     wall = time.perf_counter() - t0
     results.sort(key=lambda r: r["name"])
-    sim_s = sum(r["samples"] for r in results) * cfg.robot.timestep
+    sim_s = sum(r.get("samples", 0) for r in results) * cfg.robot.timestep
     summary = {
         "shard": f"{i}/{n}", "episodes": results, "wall_s": wall, "workers": workers,
         "simulated_s": sim_s, "resumed": sum(bool(r.get("resumed")) for r in results),
         "realtime_factor_per_core": (sim_s / wall / workers) if wall > 0 else None,
-        "bytes": sum(r["bytes"] for r in results),
+        "bytes": sum(r.get("bytes", 0) for r in results),
+        "dropped": sum(bool(r.get("dropped")) for r in results),
     }
     # Timings vary run to run, so they live beside the data, not in the manifest.
     shard_dir = out / "shards"

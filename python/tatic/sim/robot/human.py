@@ -119,14 +119,15 @@ class Act:
 
 class ScenarioHuman:
     def __init__(self, scene: Scene | ArmGeometry, scenario: Scenario, dt: float, seed: int = 0,
-                 human: HumanConfig | None = None) -> None:
+                 human: HumanConfig | None = None, cast: list[Person] | None = None) -> None:
         self.arm = scene if isinstance(scene, ArmGeometry) else ArmGeometry.of_scene(scene)
         self.sc = scenario
         self.dt = dt
         self.seed = seed
         self.hcfg = human or load_generator_config().human
-        # The ID cast: the persons the shipped model's training data was made by.
-        self.cast = make_persons(self.hcfg)
+        # The ID cast (the persons the shipped model's training data was made by) unless the
+        # caller gives another (a dataset split's own persons).
+        self.cast = cast if cast is not None else make_persons(self.hcfg)
         self.prims = self.arm.prims
         self.allowed = [k - 1 for k in self.hcfg.links]
         pin = scenario.scenario.person

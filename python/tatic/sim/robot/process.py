@@ -33,12 +33,14 @@ from tatic.daemon.guard import DropLog, read_command
 from tatic.errors import TaticError
 from tatic.protocol import wire
 from tatic.protocol.net import open_session
+from tatic.sim.config import GeneratorConfig
 from tatic.sim.config import load_config as load_generator_config
+from tatic.sim.person import Person
 from tatic.sim.robot.executor import CONTROL_POINTS, Executor, ExecutorConfig
 from tatic.sim.robot.human import ScenarioHuman
 from tatic.sim.robot.scenario import Scenario
 from tatic.sim.robot.sensors import StreamingSensors
-from tatic.sim.scene import MAX_COMPONENTS, READY_Q, build_scene
+from tatic.sim.scene import MAX_COMPONENTS, READY_Q, Scene, build_scene
 from tatic.sim.trajectory import IKSolver
 
 
@@ -74,14 +76,18 @@ class SimConfig:
 
 class RobotProcess:
     def __init__(self, cfg: SimConfig, scenario: Scenario, out_dir: str | Path | None = None,
-                 progress: bool = True) -> None:
+                 progress: bool = True, generator: GeneratorConfig | None = None,
+                 scene: Scene | None = None, cast: list[Person] | None = None) -> None:
+        """`generator`, `scene`, `cast`: the benchmark config, its built scene and the
+        persons to draw from (the dataset generator's, which keeps one scene per worker and a
+        cast per split); by default the shipped config and its ID cast."""
         self.cfg = cfg
         self.sc = scenario
         self.out = Path(out_dir) if out_dir else None
         self.progress = progress
-        g = load_generator_config()
+        g = generator or load_generator_config()
         self.gcfg = g
-        self.scene = build_scene(g)
+        self.scene = scene or build_scene(g)
         self.dt = g.robot.timestep
         m = self.scene.model
         self.d = mujoco.MjData(m)
@@ -105,7 +111,7 @@ class RobotProcess:
         m.geom_size[self.scene.hw_geom, 0] = hw["radius"]
         self.ex = Executor(self.scene, q0, self.dt, cfg.executor)
         self.human = ScenarioHuman(self.scene, scenario, self.dt, seed=cfg.seed,
-                                   human=g.human)
+                                   human=g.human, cast=cast)
         rng = np.random.default_rng(cfg.seed)
         self.sensors = StreamingSensors(g.sensors, self.dt, rng)
         self.cmds: deque[dict[str, Any]] = deque()
@@ -123,10 +129,13 @@ class RobotProcess:
         self.cmd_log: list[dict[str, Any]] = []
         self.idle_since: float | None = None
         self.tail_s = scenario.scenario.tail_s
+        self.keep_records = False  # the dataset generator's recording (run_in_process)
+        self.records: list[np.ndarray] = []
+        self.points: list[np.ndarray] = []
 
     # ------------------------------------------------------------------ Zenoh side
     def _on_command(self, sample: Any) -> None:
-        msg, why = read_command(sample)  # Zenoh's thread: total, never raises
+        msg, why = read_command(sample)  # Zenoh's thread (or bytes): total, never raises
         if msg is None:
             self.counts["rejected"] += 1
             self.drops.drop("command", why)
@@ -190,9 +199,10 @@ class RobotProcess:
         d.qfrc_applied[:] = 0.0
         force = np.zeros(3)
         link = -1
+        point = None
         if act is not None:
-            body, p, f = act
-            mujoco.mj_applyFT(m, d, f, np.zeros(3), p, body, d.qfrc_applied)
+            body, point, f = act
+            mujoco.mj_applyFT(m, d, f, np.zeros(3), point, body, d.qfrc_applied)
             force = f
             link = int(np.flatnonzero(self.scene.link_body == body)[0])
         d.ctrl[:7] = ex.q_ref
@@ -223,6 +233,11 @@ class RobotProcess:
             [t, ex.segment, ex.sigma, ex.speed, float(ex.hold), float(ex.watchdog), link,
              zone_r, ex.goal, ex.arrivals], d.site_xpos[self.scene.tcp_site], ex.x_ref,
             ex.x_des, ex.v_ref, force, pts.reshape(-1)]).astype(np.float64))
+        if self.keep_records:
+            # What a dataset episode stores: the state as sent, and where the person's hand
+            # acted (world, NaN when untouched).
+            self.records.append(rec)
+            self.points.append(point if point is not None else _NAN3)
         self.seq += 1
         self.k += 1
         return rec
@@ -305,15 +320,41 @@ class RobotProcess:
         return False
 
     def _run_lockstep(self, z: Any, pub: Any, task_json: str) -> None:
+        self._lockstep(_ZenohLink(self, z, pub), task_json)
+
+    def run_in_process(self, daemon: Any) -> dict[str, Any]:
+        """Lockstep against a `tatic.daemon.service.Daemon` in this process, with no network:
+        the same task, state and command messages (the same bytes) go between the two as
+        over Zenoh, each state message processed before the next (`Daemon.feed_state`). Same
+        inputs, same run as the two-process lockstep (tests/test_inprocess.py)."""
+        if self.cfg.mode != "lockstep":
+            raise TaticError("an in-process run is lockstep")
+        also = daemon.outlet  # whoever else listens (the events and contacts, for a report)
+
+        def outlet(key: str, payload: bytes) -> None:
+            if key == "command":
+                self._on_command(payload)
+            if also is not None:
+                also(key, payload)
+
+        daemon.outlet = outlet
+        self.daemon_alive = True
+        t_wall0 = time.monotonic()
+        try:
+            self._lockstep(_InProcessLink(self, daemon), json.dumps(self.task))
+        finally:
+            daemon.outlet = also
+        return self._write(time.monotonic() - t_wall0)
+
+    def _lockstep(self, link: Any, task_json: str) -> None:
         c = self.cfg
         # Start: the task, confirmed by the daemon's status, before the clock starts, so the
         # run does not depend on how fast the daemon came up (same inputs, same run).
         deadline = time.monotonic() + c.ack_timeout_s
         task_id = wire.task_id(task_json)
         while True:
-            z.put(f"{c.key_prefix}/task", task_json)
-            time.sleep(0.1)
-            if self._daemon_has_task(z, task_id):
+            link.put_task(task_json)
+            if link.has_task(task_id):
                 break
             if time.monotonic() > deadline:
                 raise TaticError(f"no daemon on {c.key_prefix} took the task within "
@@ -322,22 +363,22 @@ class RobotProcess:
         while True:
             recs = np.concatenate([self._tick() for _ in range(c.stride)])
             payload = wire.encode_state(recs)
-            pub.put(payload)
-            if not self._wait_ack(int(recs["seq"][-1]), pub, payload):
+            link.put_state(payload)
+            if not link.wait_ack(int(recs["seq"][-1]), payload):
                 raise TaticError(f"no answer from a daemon on {c.key_prefix} within "
                                  f"{c.ack_timeout_s:.0f} s (is `tatic daemon` running?)")
             if any(m["kind"] == "path" for m in self.cmds):
                 break
             if time.monotonic() > deadline:
                 raise TaticError("the daemon answered but sent no path: did it get the task?")
-            time.sleep(0.05)
+            link.idle()
         last_report = 0.0
         while not self.finished():
             self._apply_commands()
             recs = np.concatenate([self._tick() for _ in range(c.stride)])
             payload = wire.encode_state(recs)
-            pub.put(payload)
-            if not self._wait_ack(int(recs["seq"][-1]), pub, payload):
+            link.put_state(payload)
+            if not link.wait_ack(int(recs["seq"][-1]), payload):
                 self.ex.watchdog = True
                 self.counts["watchdog_holds"] += 1
                 raise TaticError("the daemon stopped answering (lockstep ack timeout)")
@@ -419,6 +460,54 @@ class RobotProcess:
 
 
 RESEND_S = 1.0  # lockstep: publish a block again after this long without its ack
+_NAN3 = np.full(3, np.nan)
+
+
+class _ZenohLink:
+    """Lockstep over Zenoh: to a `tatic daemon` in another process."""
+
+    def __init__(self, proc: RobotProcess, z: Any, pub: Any) -> None:
+        self.proc, self.z, self.pub = proc, z, pub
+
+    def put_task(self, task_json: str) -> None:
+        self.z.put(f"{self.proc.cfg.key_prefix}/task", task_json)
+        time.sleep(0.1)
+
+    def has_task(self, task_id: str) -> bool:
+        return self.proc._daemon_has_task(self.z, task_id)
+
+    def put_state(self, payload: bytes) -> None:
+        self.pub.put(payload)
+
+    def wait_ack(self, seq: int, payload: bytes) -> bool:
+        return self.proc._wait_ack(seq, self.pub, payload)
+
+    def idle(self) -> None:
+        time.sleep(0.05)
+
+
+class _InProcessLink:
+    """Lockstep with a Daemon object in this process: a message is processed when put, so
+    its acknowledgement (a heartbeat command, through the daemon's outlet) has come back
+    by the time `wait_ack` looks."""
+
+    def __init__(self, proc: RobotProcess, daemon: Any) -> None:
+        self.proc, self.daemon = proc, daemon
+
+    def put_task(self, task_json: str) -> None:
+        self.daemon.feed_task(task_json.encode())
+
+    def has_task(self, task_id: str) -> bool:
+        return bool(self.daemon.task_id == task_id)
+
+    def put_state(self, payload: bytes) -> None:
+        self.daemon.feed_state(payload)
+
+    def wait_ack(self, seq: int, payload: bytes) -> bool:
+        return self.proc.ack >= seq
+
+    def idle(self) -> None:
+        pass
 
 LOG_COLUMNS = (["t", "segment", "sigma", "speed", "hold", "watchdog", "human_link", "zone_r",
                 "goal", "arrivals"]
