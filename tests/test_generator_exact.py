@@ -178,3 +178,14 @@ def test_query_sequence_is_the_streaming_monitor():
     stream = [qm.step(chi[t], costs[t]) for t in range(n)]
     assert batch.tolist() == [int(s) for s in stream]
     assert len(set(batch.tolist())) == 2  # both answers occur: the smoother was exercised
+
+
+def test_lowpass_rejects_what_it_cannot_filter():
+    import tatic_core as tc
+
+    with pytest.raises(ValueError, match="NaN or Inf"):
+        tc.lowpass_first_order(np.zeros((4, 2)), float("nan"))
+    with pytest.raises(TypeError):
+        tc.lowpass_first_order(np.zeros(4), 0.5)  # one column must still be (N, 1)
+    out = tc.lowpass_first_order(np.zeros((0, 3)), 0.5)
+    assert out.shape == (0, 3)

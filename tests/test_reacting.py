@@ -92,3 +92,24 @@ def test_the_reacting_robot_is_part_of_the_fingerprint_only_when_on() -> None:
     assert "reaction" not in config_to_dict(cfg)
     on = replace(cfg, reaction=replace(cfg.reaction, robot="daemon"))
     assert config_to_dict(on)["reaction"]["robot"] == "daemon"
+
+
+def test_injected_wrong_reactions(tmp_path: Path) -> None:
+    # Every commit replaced by another operator: the robot reacts wrongly, the person answers
+    # it, and the episode says what was injected.
+    cfg = tmp_path / "wrong.toml"
+    cfg.write_text("[reaction]\nrobot = \"daemon\"\nwrong_rate = 1.0\n")
+    out = tmp_path / "d"
+    r = subprocess.run([sys.executable, "-m", "tatic", "dataset", "generate", "--split", "id",
+                        "--episodes", "2", "--seed", "502", "--config", str(cfg), "--quiet",
+                        "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    files = _episodes(out)
+    assert files
+    for p in files:
+        with h5py.File(p, "r") as f:
+            rb, truth = f["robot"].attrs, f["truth"].attrs["operator"]
+            if rb["committed"]:
+                assert rb["injected"] == rb["committed"] != truth
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["generator_config"]["reaction"]["wrong_rate"] == 1.0

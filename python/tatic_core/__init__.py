@@ -9,6 +9,7 @@ from .tatic_core import (  # noqa: F401
     __version__,
     fit_contact,
     isolate_contact,
+    lowpass_first_order,
 )
 
 __all__ = [
@@ -19,4 +20,5 @@ __all__ = [
     "TcnStream",
     "fit_contact",
     "isolate_contact",
+    "lowpass_first_order",
 ]

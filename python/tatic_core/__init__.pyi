@@ -276,3 +276,6 @@ def isolate_contact(
     min_gain: float = 0.0,
     weights: list[float] | None = None,
 ) -> IsolationResult: ...
+def lowpass_first_order(X: F64, alpha: float) -> F64:
+    """First-order low-pass along the rows of X (N, n): y <- y + alpha (x_k - y) per column
+    from y = x_0 (the same bits as the recurrence in numpy)."""

@@ -14,6 +14,7 @@ pub mod estimator;
 pub mod fit;
 pub mod model;
 pub mod robot_file;
+pub mod signal;
 pub mod spatial;
 pub mod surface;
 pub mod tcn;

@@ -8,6 +8,7 @@ mod convert;
 mod estimator;
 mod fit;
 mod robot;
+mod signal;
 mod tcn;
 
 #[pymodule]
@@ -18,6 +19,7 @@ fn tatic_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<tcn::PyTcnStream>()?;
     m.add_function(wrap_pyfunction!(fit::fit_contact, m)?)?;
     m.add_function(wrap_pyfunction!(fit::isolate_contact, m)?)?;
+    m.add_function(wrap_pyfunction!(signal::lowpass_first_order, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("CONFIG_KEYS", config::KEYS.to_vec())?;
     Ok(())

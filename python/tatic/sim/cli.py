@@ -310,8 +310,8 @@ def _generate(args: argparse.Namespace) -> int:
                                force=args.force)
     n = len(summary["episodes"]) - summary["dropped"]
     if summary["dropped"]:
-        print(f"{summary['dropped']} episode(s) dropped: their correction was never made "
-              "(each has a .dropped marker)", file=sys.stderr)
+        print(f"{summary['dropped']} episode(s) dropped: no closed loop could be recorded "
+              "(each has a .dropped marker that says why)", file=sys.stderr)
     rt = summary["realtime_factor_per_core"]
     mb = summary["bytes"] / 1e6
     print(f"wrote {n} episodes to {args.out} ({mb:.1f} MB, "

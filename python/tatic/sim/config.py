@@ -457,6 +457,10 @@ class ReactionConfig:
     max_time_s: float = 25.0  # an episode whose correction never came ends here (dropped)
     tail_s: float = 0.3  # recorded after the arm has come to rest with the person done
     after_release_s: float = 4.0  # or this long after the push was let go, if sooner
+    # Injected faults: this fraction of the episodes' commits is replaced by another
+    # operator drawn uniformly (the robot reacts wrongly whatever the engine read), so that
+    # the data hold people answering a wrong reaction at a known rate (the card says which).
+    wrong_rate: float = 0.0
 
     def validate(self, where: str) -> None:
         if self.robot not in ("none", "daemon"):
@@ -467,6 +471,8 @@ class ReactionConfig:
             lo, hi = getattr(self, name)
             if not 0.0 <= lo <= hi < 1.0:
                 raise TaticError(f"config: {where}.{name} must be [lo, hi] in [0, 1)")
+        if not 0.0 <= self.wrong_rate <= 1.0:
+            raise TaticError(f"config: {where}.wrong_rate must be in [0, 1]")
         if self.max_time_s <= 0 or self.tail_s < 0 or self.after_release_s <= 0:
             raise TaticError(f"config: {where}: max_time_s > 0, tail_s >= 0, "
                              "after_release_s > 0")

@@ -419,12 +419,12 @@ def _reacting_trajectory(cfg: GeneratorConfig, specs: list[EpisodeSpec], out: st
         seed = int(rng.integers(2**31))
         run = reacting.run_episode(cfg, scene, human.persons, spec, lay, dcfg, seed, person,
                                    rng)
-        if run is None:
-            # Never performed (a Yield whose arm never skirted O_hw before max_time_s): no
-            # episode; a marker, so that a resumed run does not try it again.
-            done.with_suffix(".dropped").write_text("the correction was never made\n")
+        if isinstance(run, reacting.DROPPED):
+            # No episode (never performed, or the arm cannot start there); a marker that
+            # says why, so that a resumed run does not try it again.
+            done.with_suffix(".dropped").write_text(run.why + "\n")
             results.append({"name": spec.name, "operator": spec.operator, "dropped": True,
-                            "wall_s": time.perf_counter() - t0})
+                            "why": run.why, "wall_s": time.perf_counter() - t0})
             continue
         info = reacting.write_episode(done, cfg, spec, lay, run, scene)
         info["wall_s"] = time.perf_counter() - t0

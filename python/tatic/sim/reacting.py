@@ -22,7 +22,7 @@ from the same pipeline as for any episode (`tatic.pipeline.episode.read_recordin
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +39,13 @@ from tatic.sim.scene import Scene
 Array = NDArray[np.float64]
 
 
+@dataclass(frozen=True)
+class DROPPED:
+    """An episode that could not be run as a closed loop, and why."""
+
+    why: str
+
+
 @dataclass
 class ReactingRun:
     """One closed-loop episode as it ran."""
@@ -53,6 +60,7 @@ class ReactingRun:
     events: list[dict[str, Any]]
     model_id: str
     person_index: int
+    injected: str = ""  # the operator of an injected wrong reaction, "" when none
 
 
 def daemon_config(cfg: GeneratorConfig) -> Any:
@@ -86,10 +94,11 @@ def scenario_for(cfg: GeneratorConfig, spec: Any, lay: Layout, person: int,
 
 def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: Any,
                 lay: Layout, daemon_cfg: Any, seed: int, person: int,
-                rng: np.random.Generator) -> ReactingRun | None:
-    """One closed-loop episode; None when the person never made the correction (a Yield
-    whose arm never skirted O_hw on this layout before `max_time_s`)."""
+                rng: np.random.Generator) -> ReactingRun | DROPPED:
+    """One closed-loop episode, or DROPPED(why): the person never made the correction, or
+    `tatic sim` cannot start on the layout."""
     from tatic.daemon.service import Daemon
+    from tatic.intent.decision import COMMIT
     from tatic.sim.robot.process import LOG_COLUMNS, RobotProcess, SimConfig
 
     class EpisodeRobot(RobotProcess):
@@ -107,12 +116,33 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
                 return True
             return super().finished()
 
+    class InjectingDaemon(Daemon):
+        """The daemon, whose first commit is replaced by `injected` when one is drawn: an
+        injected wrong reaction (the fault is the generator's; the engine never sees it)."""
+
+        injected: str = ""
+
+        def _decide(self, d: Any, out: Any, fs: Any, rec: Any, ep: Any, contact: Any,
+                    lat: float) -> None:
+            if self.injected and d.kind == COMMIT:
+                d = replace(d, operator=OPERATORS.index(self.injected))
+            super()._decide(d, out, fs, rec, ep, contact, lat)
+
     sc = scenario_for(cfg, spec, lay, person, rng)
-    daemon = Daemon(daemon_cfg)
+    daemon = InjectingDaemon(daemon_cfg)
+    # Drawn for every episode (so the other draws do not depend on the rate).
+    u, pick = float(rng.uniform()), int(rng.integers(len(OPERATORS) - 1))
+    if u < cfg.reaction.wrong_rate:
+        daemon.injected = [o for o in OPERATORS if o != spec.operator][pick]
     events: list[bytes] = []
     daemon.outlet = lambda key, payload: events.append(payload) if key == "intent" else None
-    proc = EpisodeRobot(SimConfig(seed=seed, mode="lockstep"), sc, None, progress=False,
-                        generator=cfg, scene=scene, cast=cast)
+    try:
+        proc = EpisodeRobot(SimConfig(seed=seed, mode="lockstep"), sc, None, progress=False,
+                            generator=cfg, scene=scene, cast=cast)
+    except TaticError as exc:
+        # `tatic sim` starts hovering above the current component at its own height; on a
+        # few layouts drawn for the recorded split that pose is out of the arm's reach.
+        return DROPPED(f"tatic sim cannot start on this layout ({exc})")
     proc.keep_records = True
     try:
         summary = proc.run_in_process(daemon)
@@ -123,13 +153,15 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
     if not corr and a is not None and not a.log.get("recovery"):
         corr = [a.log]  # released, still waiting (a Stop's resume taps) at the cut
     if not corr or "t_off" not in corr[0]:
-        return None
+        return DROPPED("the correction was never made (a Yield whose arm never skirted O_hw "
+                       "before max_time_s)")
     return ReactingRun(records=np.concatenate(proc.records), points=np.asarray(proc.points),
                        rows=np.asarray(proc.rows), columns=list(LOG_COLUMNS),
                        correction=corr[0], recoveries=summary["recoveries"],
                        commands=summary["commands"],
                        events=[json.loads(e) for e in events],
-                       model_id=str(daemon.engine.model_id), person_index=person)
+                       model_id=str(daemon.engine.model_id), person_index=person,
+                       injected=daemon.injected)
 
 
 def _decisions(events: list[dict[str, Any]]) -> tuple[str, str, float, float]:
@@ -266,6 +298,7 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
         w.array("robot", "hold", hold.astype(np.uint8))
         w.attrs("robot", {
             "engine": cfg.reaction.engine, "model_id": run.model_id,
+            "injected": run.injected,
             "committed": committed, "final": final,
             "commit_stamp": t_commit, "final_stamp": t_final,
             "commands": json.dumps(run.commands), "events": json.dumps(run.events),
@@ -283,9 +316,3 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
 
 def _nan(v: Any) -> float:
     return float("nan") if v is None else float(v)
-
-
-def check_supported(cfg: GeneratorConfig, split: str) -> None:
-    if cfg.reaction.robot == "daemon" and not cfg.context.enabled:
-        raise TaticError("[reaction] robot = \"daemon\" needs v3's context draws "
-                         "([context] enabled)")

@@ -9,6 +9,7 @@ Values and sources: docs/dataset.md, "Sensors".
 from __future__ import annotations
 
 import numpy as np
+import tatic_core as tc
 from numpy.typing import NDArray
 
 from tatic.sim.config import SensorConfig
@@ -29,25 +30,14 @@ def measure_position(q: Array, cfg: SensorConfig, rng: np.random.Generator) -> A
 def firmware_velocity(q_meas: Array, cfg: SensorConfig, dt: float,
                       qd0: Array | None = None) -> Array:
     """Backward difference of the encoder reading, then a causal first-order low-pass."""
-    n = q_meas.shape[0]
     raw = np.empty_like(q_meas)
     raw[0] = 0.0 if qd0 is None else qd0
     raw[1:] = np.diff(q_meas, axis=0) / dt
     a = 1.0 - np.exp(-2.0 * np.pi * cfg.velocity_cutoff_hz * dt)
-    # One joint at a time on Python floats: the same IEEE operations in the same order as
-    # the row-wise numpy update (y += a * (x - y)), so the same bits, at a third of the cost
-    # (a 7-element numpy update per sample is all call overhead).
-    a = float(a)
-    out = np.empty_like(raw)
-    for j in range(raw.shape[1]):
-        col = raw[:, j].tolist()
-        y = col[0]
-        filt = [0.0] * n
-        for k, x in enumerate(col):
-            y += a * (x - y)
-            filt[k] = y
-        out[:, j] = filt
-    return out
+    # tatic_core's loop: the same IEEE operations in the same order as the row-wise numpy
+    # update (y += a * (x - y)), so the same bits, at 1 % of the cost of a Python loop
+    # (tests/test_generator_exact.py).
+    return tc.lowpass_first_order(raw, float(a))
 
 
 def measure_torque(tau: Array, cfg: SensorConfig, rng: np.random.Generator) -> tuple[Array,
