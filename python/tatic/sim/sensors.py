@@ -9,9 +9,9 @@ Values and sources: docs/dataset.md, "Sensors".
 from __future__ import annotations
 
 import numpy as np
-import tatic_core as tc
 from numpy.typing import NDArray
 
+import tatic_core as tc
 from tatic.sim.config import SensorConfig
 
 Array = NDArray[np.float64]
