@@ -68,6 +68,9 @@ def test_the_robot_reacted_through_the_daemon_not_the_label(reacting: Path) -> N
             assert (op[:on] == -1).all() and (op[off:] == -1).all()
             fn = np.linalg.norm(f["truth/force"][:], axis=1)
             assert fn[on:off].max() > 3.0 and np.all(fn[:on] == 0.0)
+            # Where the hand pressed, on the link that was touched.
+            assert 0.0 <= tr["s"] <= 1.0 and abs(tr["capsule_gap"]) < 0.1
+            assert (f["truth/link"][on:off] == tr["link"]).all()
     assert agree >= 1  # the rule engine reads some of them right, not all by construction
 
 

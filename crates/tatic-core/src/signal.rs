@@ -8,10 +8,7 @@ use crate::error::{Error, Result};
 /// as the same recurrence written in numpy or on Python floats.
 pub fn lowpass_first_order(x: &[f64], cols: usize, alpha: f64, out: &mut [f64]) -> Result<()> {
     if cols == 0 || x.len() % cols != 0 {
-        return Err(Error::Input(format!(
-            "lowpass: {} values are not rows of {cols} columns",
-            x.len()
-        )));
+        return Err(Error::Input(format!("lowpass: {} values are not rows of {cols} columns", x.len())));
     }
     if out.len() != x.len() {
         return Err(Error::Shape { what: "lowpass output".into(), expected: x.len(), got: out.len() });

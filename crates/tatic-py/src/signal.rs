@@ -24,7 +24,6 @@ pub fn lowpass_first_order<'py>(
         return Err(value_error("X: expected shape (N, n) with n >= 1"));
     }
     let mut out = vec![0.0; data.len()];
-    tatic_core::signal::lowpass_first_order(&data, cols, alpha, &mut out)
-        .map_err(err)?;
+    tatic_core::signal::lowpass_first_order(&data, cols, alpha, &mut out).map_err(err)?;
     numpy::PyArray1::from_vec(py, out).reshape([rows, cols])
 }

@@ -199,6 +199,10 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
     v_ref = rec["v_ref"].astype(float)
     frames = canonical.frames(v_ref[::stride])
     committed, final, t_commit, t_final = _decisions(run.events)
+    from tatic.sim.human import project_on_segment
+
+    p_local = np.asarray(corr["point_local"], float)
+    s_on, gap = project_on_segment(scene.files.segments[ARM_LINKS[link]], p_local)
     # The planner state the daemon's mission planned its first segment with (the same call,
     # on the same task, from the same hand position), what the reader's context must be.
     st = plan(Task.from_json(lay.task.to_dict()), cfg.planner.params(),
@@ -234,6 +238,7 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
         op_active = np.full(n, -1, np.int8)
         op_active[k_on:k_off] = op_index
         link_arr = np.where(link_col >= 0, link_col, -1).astype(np.int8)
+        link_arr[k_on:k_off] = link  # the whole push, its zero-force first sample included
         taps = ((link_col >= 0) & (contact == 0)).astype(np.uint8)
         hold = (rec["flags"] & wire.FLAG_HOLD).astype(bool)  # the robot held
         fnorm = np.linalg.norm(force, axis=1)
@@ -250,6 +255,7 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
         w.array("truth", "force", force.astype(np.float32), {"unit": "N", "frame": "world"})
         w.array("truth", "force_canonical", f_can.astype(np.float32),
                 {"unit": "N", "frame": "canonical E[t]"})
+        w.array("truth", "point_local", p_local, {"frame": "contact link"})
         w.array("truth", "direction", np.asarray(corr["direction"], float),
                 {"frame": "world"})
         w.array("truth", "direction_canonical",
@@ -258,7 +264,7 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
         w.array("truth", "frame_onset", frames[min(k_on // stride, frames.shape[0] - 1)])
         w.attrs("truth", {
             "operator": op, "operator_index": op_index, "person": int(corr["person"]),
-            "link": link, "link_name": ARM_LINKS[link], "s": -1.0,
+            "link": link, "link_name": ARM_LINKS[link], "s": s_on, "capsule_gap": gap,
             "onset": k_on, "offset": k_off, "duration": (k_off - k_on) * dt,
             "magnitude": _nan(corr.get("magnitude")),
             "safety_margin": _nan(corr.get("safety_margin")),

@@ -241,6 +241,7 @@ class ScenarioHuman:
                    "peak_force": timing.magnitude, "rise_s": timing.rise,
                    "planned_s": timing.n * self.dt,
                    "point_on": (pos + rot @ p_local).tolist(),
+                   "point_local": p_local.tolist(),
                    "speed_scale": intent.speed_scale, "magnitude": intent.magnitude,
                    "safety_margin": intent.safety_margin,
                    "target": c.target or None,
