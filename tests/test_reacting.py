@@ -116,3 +116,15 @@ def test_injected_wrong_reactions(tmp_path: Path) -> None:
                 assert rb["injected"] == rb["committed"] != truth
     man = json.loads((out / "manifest.json").read_text())
     assert man["generator_config"]["reaction"]["wrong_rate"] == 1.0
+
+
+def test_the_same_seed_makes_the_same_file(reacting: Path, tmp_path: Path) -> None:
+    # Same config and seed, same data: the closed loop is lockstep, and what would differ
+    # from run to run (the daemon's wall-clock latencies, its stream id) is not recorded.
+    out = tmp_path / "again"
+    r = subprocess.run([sys.executable, "-m", "tatic", "dataset", "generate", "--split", "id",
+                        "--episodes", "1", "--seed", "501", "--robot", "daemon", "--quiet",
+                        "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    first = _episodes(out)[0]
+    assert first.read_bytes() == (reacting / "episodes" / first.name).read_bytes()

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from tatic import monitor
 from tatic.errors import TaticError
@@ -246,6 +247,12 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, human: Human, spec: EpisodeS
     return plan, rec, meas, frames
 
 
+def query_labels(cfg: GeneratorConfig, st: Any, n: int) -> NDArray[np.int8]:
+    """q[t] over an episode of n samples whose planner state `st` is constant."""
+    mp = cfg.planner.params().monitor_params()
+    return monitor.query_sequence(np.tile(st.admissible, (n, 1)), np.tile(st.costs, (n, 1)), mp)
+
+
 def _nan(v: float | None) -> float:
     return float("nan") if v is None else float(v)
 
@@ -366,10 +373,7 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: EpisodeSpec, lay: Layo
                            "hw_radius": lay.hw_radius, "yaw": lay.yaw})
         # The planner state is constant within an episode (H changes only when a Switch is
         # committed, which recorded episodes do not do); q is the monitor's smoothed label.
-        mp = cfg.planner.params().monitor_params()
-        q = monitor.query_sequence(np.tile(st.admissible, (n, 1)), np.tile(st.costs, (n, 1)),
-                                   mp)
-        w.array("planner", "q", q)
+        w.array("planner", "q", query_labels(cfg, st, n))
         w.attrs("planner", {"admissible": [int(a) for a in st.admissible],
                             "costs": [float(c) for c in st.costs],
                             "pi": [float(p) for p in st.pi],
@@ -419,7 +423,7 @@ def _reacting_trajectory(cfg: GeneratorConfig, specs: list[EpisodeSpec], out: st
         seed = int(rng.integers(2**31))
         run = reacting.run_episode(cfg, scene, human.persons, spec, lay, dcfg, seed, person,
                                    rng)
-        if isinstance(run, reacting.DROPPED):
+        if isinstance(run, reacting.Dropped):
             # No episode (never performed, or the arm cannot start there); a marker that
             # says why, so that a resumed run does not try it again.
             done.with_suffix(".dropped").write_text(run.why + "\n")

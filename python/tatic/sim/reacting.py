@@ -29,7 +29,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tatic import monitor
 from tatic.errors import TaticError
 from tatic.sim.config import OPERATORS, GeneratorConfig
 from tatic.sim.layout import Layout
@@ -40,7 +39,7 @@ Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class DROPPED:
+class Dropped:
     """An episode that could not be run as a closed loop, and why."""
 
     why: str
@@ -94,8 +93,8 @@ def scenario_for(cfg: GeneratorConfig, spec: Any, lay: Layout, person: int,
 
 def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: Any,
                 lay: Layout, daemon_cfg: Any, seed: int, person: int,
-                rng: np.random.Generator) -> ReactingRun | DROPPED:
-    """One closed-loop episode, or DROPPED(why): the person never made the correction, or
+                rng: np.random.Generator) -> ReactingRun | Dropped:
+    """One closed-loop episode, or Dropped(why): the person never made the correction, or
     `tatic sim` cannot start on the layout."""
     from tatic.daemon.service import Daemon
     from tatic.intent.decision import COMMIT
@@ -117,7 +116,7 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
             return super().finished()
 
     class InjectingDaemon(Daemon):
-        """The daemon, whose first commit is replaced by `injected` when one is drawn: an
+        """The daemon, whose commits are replaced by `injected` when one is drawn: an
         injected wrong reaction (the fault is the generator's; the engine never sees it)."""
 
         injected: str = ""
@@ -142,7 +141,7 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
     except TaticError as exc:
         # `tatic sim` starts hovering above the current component at its own height; on a
         # few layouts drawn for the recorded split that pose is out of the arm's reach.
-        return DROPPED(f"tatic sim cannot start on this layout ({exc})")
+        return Dropped(f"tatic sim cannot start on this layout ({exc})")
     proc.keep_records = True
     try:
         summary = proc.run_in_process(daemon)
@@ -153,15 +152,21 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
     if not corr and a is not None and not a.log.get("recovery"):
         corr = [a.log]  # released, still waiting (a Stop's resume taps) at the cut
     if not corr or "t_off" not in corr[0]:
-        return DROPPED("the correction was never made (a Yield whose arm never skirted O_hw "
+        return Dropped("the correction was never made (a Yield whose arm never skirted O_hw "
                        "before max_time_s)")
     return ReactingRun(records=np.concatenate(proc.records), points=np.asarray(proc.points),
                        rows=np.asarray(proc.rows), columns=list(LOG_COLUMNS),
                        correction=corr[0], recoveries=summary["recoveries"],
                        commands=summary["commands"],
-                       events=[json.loads(e) for e in events],
+                       events=[_stable(json.loads(e)) for e in events],
                        model_id=str(daemon.engine.model_id), person_index=person,
                        injected=daemon.injected)
+
+
+def _stable(ev: dict[str, Any]) -> dict[str, Any]:
+    """An intent event without what differs from run to run (the wall-clock latency, the
+    daemon's random stream id), so that an episode file is the same for the same seed."""
+    return {k: v for k, v in ev.items() if k not in ("latency_ms", "stream")}
 
 
 def _decisions(events: list[dict[str, Any]]) -> tuple[str, str, float, float]:
@@ -199,6 +204,7 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
     v_ref = rec["v_ref"].astype(float)
     frames = canonical.frames(v_ref[::stride])
     committed, final, t_commit, t_final = _decisions(run.events)
+    from tatic.sim.dataset import query_labels
     from tatic.sim.human import project_on_segment
 
     p_local = np.asarray(corr["point_local"], float)
@@ -290,10 +296,7 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
                            "candidates": [int(c) for c in st.candidates],
                            "committed": int(st.preferred), "kind": lay.kind,
                            "hw_radius": lay.hw_radius, "yaw": lay.yaw})
-        mp = cfg.planner.params().monitor_params()
-        qseq = monitor.query_sequence(np.tile(st.admissible, (n, 1)), np.tile(st.costs, (n, 1)),
-                                      mp)
-        w.array("planner", "q", qseq)
+        w.array("planner", "q", query_labels(cfg, st, n))
         w.attrs("planner", {"admissible": [int(a) for a in st.admissible],
                             "costs": [float(c) for c in st.costs],
                             "pi": [float(p) for p in st.pi], "ambiguity": st.ambiguity,
