@@ -5,7 +5,7 @@ its estimator, engine, commit and revise rules, adaptation and mission) exchange
 tatic.task/1, tatic.state/1 and tatic.command/1 messages as over Zenoh, byte for byte, but
 through function calls: each state message is processed before the arm takes its next step,
 as the lockstep protocol demands. So a run equals the two-process lockstep run of the same
-scenario, seed and daemon config (tests/test_inprocess.py), without ports, processes or
+scenario, seed and daemon config (tests/test_demo.py), without ports, processes or
 network, and costs only the computation: what the dataset generator needs to record
 episodes in which the robot reacts as deployed.
 

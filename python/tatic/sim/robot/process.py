@@ -326,7 +326,7 @@ class RobotProcess:
         """Lockstep against a `tatic.daemon.service.Daemon` in this process, with no network:
         the same task, state and command messages (the same bytes) go between the two as
         over Zenoh, each state message processed before the next (`Daemon.feed_state`). Same
-        inputs, same run as the two-process lockstep (tests/test_inprocess.py)."""
+        inputs, same run as the two-process lockstep (tests/test_demo.py)."""
         if self.cfg.mode != "lockstep":
             raise TaticError("an in-process run is lockstep")
         also = daemon.outlet  # whoever else listens (the events and contacts, for a report)
