@@ -58,7 +58,6 @@ class ReactingRun:
     commands: list[dict[str, Any]]
     events: list[dict[str, Any]]
     model_id: str
-    person_index: int
     injected: str = ""  # the operator of an injected wrong reaction, "" when none
 
 
@@ -159,8 +158,7 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
                        correction=corr[0], recoveries=summary["recoveries"],
                        commands=summary["commands"],
                        events=[_stable(json.loads(e)) for e in events],
-                       model_id=str(daemon.engine.model_id), person_index=person,
-                       injected=daemon.injected)
+                       model_id=str(daemon.engine.model_id), injected=daemon.injected)
 
 
 def _stable(ev: dict[str, Any]) -> dict[str, Any]:
