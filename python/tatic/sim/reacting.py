@@ -29,10 +29,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from tatic.daemon.service import Daemon
 from tatic.errors import TaticError
+from tatic.intent.decision import COMMIT
 from tatic.sim.config import OPERATORS, GeneratorConfig
 from tatic.sim.layout import Layout
 from tatic.sim.person import Person
+from tatic.sim.robot.process import RobotProcess
 from tatic.sim.scene import Scene
 
 Array = NDArray[np.float64]
@@ -90,44 +93,44 @@ def scenario_for(cfg: GeneratorConfig, spec: Any, lay: Layout, person: int,
     return Scenario(scenario=meta, task=task, correction=(corr,))
 
 
+class _EpisodeRobot(RobotProcess):
+    """Ends as a recorded episode does: once the person is done and the arm has come to rest,
+    or `after_release_s` after the push was let go (a Stop read as something else leaves a
+    person waiting for a stop that never comes, not a recording)."""
+
+    def finished(self) -> bool:
+        t = self.k * self.dt
+        a = self.human.act
+        off = a.log.get("t_off") if a is not None and not a.log.get("recovery") else None
+        if off is None and self.human.log:
+            off = self.human.log[0].get("t_off")
+        if off is not None and t >= off + self.gcfg.reaction.after_release_s:
+            return True
+        return super().finished()
+
+
+class _InjectingDaemon(Daemon):
+    """The daemon, whose commits are replaced by `injected` when one is drawn: an injected
+    wrong reaction (the fault is the generator's; the engine never sees it)."""
+
+    injected: str = ""
+
+    def _decide(self, d: Any, out: Any, fs: Any, rec: Any, ep: Any, contact: Any,
+                lat: float) -> None:
+        if self.injected and d.kind == COMMIT:
+            d = replace(d, operator=OPERATORS.index(self.injected))
+        super()._decide(d, out, fs, rec, ep, contact, lat)
+
+
 def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: Any,
                 lay: Layout, daemon_cfg: Any, seed: int, person: int,
                 rng: np.random.Generator) -> ReactingRun | Dropped:
     """One closed-loop episode, or Dropped(why): the person never made the correction, or
     `tatic sim` cannot start on the layout."""
-    from tatic.daemon.service import Daemon
-    from tatic.intent.decision import COMMIT
-    from tatic.sim.robot.process import LOG_COLUMNS, RobotProcess, SimConfig
-
-    class EpisodeRobot(RobotProcess):
-        """Ends as a recorded episode does: once the person is done and the arm has come to
-        rest, or `after_release_s` after the push was let go (a Stop read as something
-        else leaves a person waiting for a stop that never comes, not a recording)."""
-
-        def finished(self) -> bool:
-            t = self.k * self.dt
-            a = self.human.act
-            off = a.log.get("t_off") if a is not None and not a.log.get("recovery") else None
-            if off is None and self.human.log:
-                off = self.human.log[0].get("t_off")
-            if off is not None and t >= off + cfg.reaction.after_release_s:
-                return True
-            return super().finished()
-
-    class InjectingDaemon(Daemon):
-        """The daemon, whose commits are replaced by `injected` when one is drawn: an
-        injected wrong reaction (the fault is the generator's; the engine never sees it)."""
-
-        injected: str = ""
-
-        def _decide(self, d: Any, out: Any, fs: Any, rec: Any, ep: Any, contact: Any,
-                    lat: float) -> None:
-            if self.injected and d.kind == COMMIT:
-                d = replace(d, operator=OPERATORS.index(self.injected))
-            super()._decide(d, out, fs, rec, ep, contact, lat)
+    from tatic.sim.robot.process import LOG_COLUMNS, SimConfig
 
     sc = scenario_for(cfg, spec, lay, person, rng)
-    daemon = InjectingDaemon(daemon_cfg)
+    daemon = _InjectingDaemon(daemon_cfg)
     # Drawn for every episode (so the other draws do not depend on the rate).
     u, pick = float(rng.uniform()), int(rng.integers(len(OPERATORS) - 1))
     if u < cfg.reaction.wrong_rate:
@@ -135,8 +138,8 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
     events: list[bytes] = []
     daemon.outlet = lambda key, payload: events.append(payload) if key == "intent" else None
     try:
-        proc = EpisodeRobot(SimConfig(seed=seed, mode="lockstep"), sc, None, progress=False,
-                            generator=cfg, scene=scene, cast=cast)
+        proc = _EpisodeRobot(SimConfig(seed=seed, mode="lockstep"), sc, None, progress=False,
+                             generator=cfg, scene=scene, cast=cast)
     except TaticError as exc:
         # `tatic sim` starts hovering above the current component at its own height; on a
         # few layouts drawn for the recorded split that pose is out of the arm's reach.
@@ -260,12 +263,11 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
         w.array("truth", "force_canonical", f_can.astype(np.float32),
                 {"unit": "N", "frame": "canonical E[t]"})
         w.array("truth", "point_local", p_local, {"frame": "contact link"})
-        w.array("truth", "direction", np.asarray(corr["direction"], float),
-                {"frame": "world"})
-        w.array("truth", "direction_canonical",
-                frames[min(k_on // stride, frames.shape[0] - 1)].T
-                @ np.asarray(corr["direction"], float))
-        w.array("truth", "frame_onset", frames[min(k_on // stride, frames.shape[0] - 1)])
+        d_world = np.asarray(corr["direction"], float)
+        e_on = frames[min(k_on // stride, frames.shape[0] - 1)]
+        w.array("truth", "direction", d_world, {"frame": "world"})
+        w.array("truth", "direction_canonical", e_on.T @ d_world)
+        w.array("truth", "frame_onset", e_on)
         w.attrs("truth", {
             "operator": op, "operator_index": op_index, "person": int(corr["person"]),
             "link": link, "link_name": ARM_LINKS[link], "s": s_on, "capsule_gap": gap,
