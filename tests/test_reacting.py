@@ -118,6 +118,38 @@ def test_injected_wrong_reactions(tmp_path: Path) -> None:
     assert man["generator_config"]["reaction"]["wrong_rate"] == 1.0
 
 
+def test_injected_late_reactions(tmp_path: Path) -> None:
+    # Every commit acted on 0.4 s late: the same decision as without the delay (nothing
+    # before the commit differs), reaching the robot 20 semantic steps later, or at the
+    # release if the person has let go by then; the episode says so.
+    runs = {}
+    for name, extra in (("prompt", ""), ("late", "late_rate = 1.0\nlate_s = [0.4, 0.4]\n")):
+        cfg = tmp_path / f"{name}.toml"
+        cfg.write_text("[reaction]\nrobot = \"daemon\"\n" + extra)
+        out = tmp_path / name
+        r = subprocess.run([sys.executable, "-m", "tatic", "dataset", "generate", "--split",
+                            "id", "--episodes", "3", "--seed", "503", "--config", str(cfg),
+                            "--quiet", "--out", str(out)], capture_output=True, text=True,
+                           timeout=600)
+        assert r.returncode == 0, r.stderr
+        runs[name] = {p.name: p for p in _episodes(out)}
+    assert runs["prompt"].keys() == runs["late"].keys() and runs["late"]
+    delayed = 0
+    for name, p in runs["late"].items():
+        with h5py.File(runs["prompt"][name], "r") as f:
+            a = dict(f["robot"].attrs)
+        with h5py.File(p, "r") as f:
+            b, off = dict(f["robot"].attrs), float(f["t"][int(f["truth"].attrs["offset"])])
+        assert a["late_s"] == 0.0 and b["late_s"] == 0.4
+        if not a["committed"]:
+            continue
+        assert b["committed"] == a["committed"]
+        lag = b["commit_stamp"] - a["commit_stamp"]
+        assert abs(lag - 0.4) < 0.011 or (0.0 < lag < 0.4 and b["commit_stamp"] <= off + 0.21)
+        delayed += 1
+    assert delayed >= 1
+
+
 def test_the_same_seed_makes_the_same_file(reacting: Path, tmp_path: Path) -> None:
     # Same config and seed, same data: the closed loop is lockstep, and what would differ
     # from run to run (the daemon's wall-clock latencies, its stream id) is not recorded.

@@ -461,6 +461,13 @@ class ReactionConfig:
     # operator drawn uniformly (the robot reacts wrongly whatever the engine read), so that
     # the data hold people answering a wrong reaction at a known rate (the card says which).
     wrong_rate: float = 0.0
+    # And this fraction reaches the robot late: the engine's commit (or the injected one) is
+    # acted on `late_s` s after it was made (drawn per episode; at the release at the latest),
+    # as a slow link or a busy controller would, so that the data hold a person pushing on
+    # while the robot has not reacted yet. Drawn from a stream of its own: the rest of an
+    # episode's draws are the same at any rate.
+    late_rate: float = 0.0
+    late_s: tuple[float, float] = (0.15, 0.5)
 
     def validate(self, where: str) -> None:
         if self.robot not in ("none", "daemon"):
@@ -473,6 +480,9 @@ class ReactionConfig:
                 raise TaticError(f"config: {where}.{name} must be [lo, hi] in [0, 1)")
         if not 0.0 <= self.wrong_rate <= 1.0:
             raise TaticError(f"config: {where}.wrong_rate must be in [0, 1]")
+        if not 0.0 <= self.late_rate <= 1.0:
+            raise TaticError(f"config: {where}.late_rate must be in [0, 1]")
+        _check_range(where, "late_s", self.late_s, 0.0)
         if self.max_time_s <= 0 or self.tail_s < 0 or self.after_release_s <= 0:
             raise TaticError(f"config: {where}: max_time_s > 0, tail_s >= 0, "
                              "after_release_s > 0")
@@ -530,7 +540,9 @@ def load_config(path: str | Path | None = None) -> GeneratorConfig:
 # Keys added after benchmark v3 was frozen, with the value that reproduces v3: left out of a
 # config's dict (and so of its fingerprint) at that value, so v3's configs keep their
 # fingerprints (fd952833756e1157 for the shipped one).
-_LATER_KEYS: dict[tuple[str, str], Any] = {("layout", "goal_same_side"): 0.0}
+_LATER_KEYS: dict[tuple[str, str], Any] = {("layout", "goal_same_side"): 0.0,
+                                           ("reaction", "late_rate"): 0.0,
+                                           ("reaction", "late_s"): [0.15, 0.5]}
 # The person's reactions to the robot (ReactConfig) never act in a recorded episode, so they
 # are no part of a dataset's fingerprint, whatever their values; config_to_dict keeps them
 # (a closed-loop run records what its person did).

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from tatic.daemon.service import Daemon
 from tatic.errors import TaticError
+from tatic.features.segment import ONSET, RELEASE
 from tatic.intent.decision import COMMIT
 from tatic.sim.config import OPERATORS, GeneratorConfig
 from tatic.sim.layout import Layout
@@ -62,6 +63,7 @@ class ReactingRun:
     events: list[dict[str, Any]]
     model_id: str
     injected: str = ""  # the operator of an injected wrong reaction, "" when none
+    late_s: float = 0.0  # an injected late reaction's delay (s), 0 when none
 
 
 def daemon_config(cfg: GeneratorConfig) -> Any:
@@ -109,11 +111,45 @@ class _EpisodeRobot(RobotProcess):
         return super().finished()
 
 
+class _LatePipeline:
+    """The daemon's pipeline, whose commit reaches the daemon `delay` semantic steps after
+    the commit rule made it (or at the release, if that comes first): an injected late
+    reaction. Everything else is the pipeline's own."""
+
+    def __init__(self, pipe: Any, delay: int) -> None:
+        self._pipe = pipe
+        self._delay = delay
+        self._held: Any = None
+        self._wait = 0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._pipe, name)
+
+    def semantic(self, inp: Any, ctx: Any) -> Any:
+        st = self._pipe.semantic(inp, ctx)
+        if st.event == ONSET:
+            self._held = None
+        if st.decision is not None and st.decision.kind == COMMIT and self._held is None:
+            self._held, self._wait = st.decision, self._delay
+            return replace(st, decision=None)
+        if self._held is not None:
+            self._wait -= 1
+            if self._wait <= 0 or st.event == RELEASE:
+                st, self._held = replace(st, decision=self._held), None
+        return st
+
+
 class _InjectingDaemon(Daemon):
     """The daemon, whose commits are replaced by `injected` when one is drawn: an injected
-    wrong reaction (the fault is the generator's; the engine never sees it)."""
+    wrong reaction (the fault is the generator's; the engine never sees it); and acted on
+    late when a delay is drawn (`late`)."""
 
     injected: str = ""
+    late_s: float = 0.0
+
+    def delay(self, late_s: float) -> None:
+        self.late_s = late_s
+        self.pipe = _LatePipeline(self.pipe, max(1, round(late_s / (self.stride / 1000.0))))
 
     def _decide(self, d: Any, out: Any, fs: Any, rec: Any, ep: Any, contact: Any,
                 lat: float) -> None:
@@ -135,6 +171,11 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
     u, pick = float(rng.uniform()), int(rng.integers(len(OPERATORS) - 1))
     if u < cfg.reaction.wrong_rate:
         daemon.injected = [o for o in OPERATORS if o != spec.operator][pick]
+    # Late reactions from a stream of their own: every other draw is the same at any rate.
+    late = np.random.default_rng([seed, 0x1A7E])
+    u_late, late_s = float(late.uniform()), float(late.uniform(*cfg.reaction.late_s))
+    if u_late < cfg.reaction.late_rate:
+        daemon.delay(late_s)
     events: list[bytes] = []
     daemon.outlet = lambda key, payload: events.append(payload) if key == "intent" else None
     try:
@@ -161,7 +202,8 @@ def run_episode(cfg: GeneratorConfig, scene: Scene, cast: list[Person], spec: An
                        correction=corr[0], recoveries=summary["recoveries"],
                        commands=summary["commands"],
                        events=[_stable(json.loads(e)) for e in events],
-                       model_id=str(daemon.engine.model_id), injected=daemon.injected)
+                       model_id=str(daemon.engine.model_id), injected=daemon.injected,
+                       late_s=daemon.late_s)
 
 
 def _stable(ev: dict[str, Any]) -> dict[str, Any]:
@@ -307,7 +349,7 @@ def write_episode(path: Path, cfg: GeneratorConfig, spec: Any, lay: Layout, run:
         w.array("robot", "hold", hold.astype(np.uint8))
         w.attrs("robot", {
             "engine": cfg.reaction.engine, "model_id": run.model_id,
-            "injected": run.injected,
+            "injected": run.injected, "late_s": run.late_s,
             "committed": committed, "final": final,
             "commit_stamp": t_commit, "final_stamp": t_final,
             "commands": json.dumps(run.commands), "events": json.dumps(run.events),
