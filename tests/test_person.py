@@ -109,3 +109,55 @@ def test_the_two_paths_are_not_trivially_identical(paths):
         assert slow[:, 0].std() > 1.0 and stop[:, 0].std() > 1.0
         assert stop[:, 0].mean() > slow[:, 0].mean() + 3.0
         assert stop[:, 1].mean() < slow[:, 1].mean()
+
+
+def _max_goal_cos(d: np.ndarray, origin: np.ndarray, goals: np.ndarray, flat: bool) -> float:
+    out = -1.0
+    for g in goals:
+        r = np.asarray(g, float) - origin
+        v = np.array(d, float)
+        if flat:
+            r[2] = v[2] = 0.0
+        out = max(out, float(v @ r / (np.linalg.norm(v) * np.linalg.norm(r))))
+    return out
+
+
+def test_the_closed_loop_person_sees_an_undecided_arm_as_the_dataset_person_does():
+    # While the arm heads for the neutral waypoint between two parts, a Guide does not lead
+    # toward either of them (from the tool) and a Yield's horizontal direction keeps away from
+    # both rays (from the hand): that push would mean a Switch. The dataset's person knows the
+    # layout's candidates; the closed-loop person reads them off the arm's path, as people
+    # do. The same pushes at an arm heading for one part are not so constrained.
+    scene, _ = _worker_state(CFG, "id")
+    dt = CFG.robot.timestep
+    sc = load_scenario()
+    d = mujoco.MjData(scene.model)
+    d.qpos[:7] = READY_Q
+    mujoco.mj_kinematics(scene.model, d)
+    parts = {c["name"]: np.asarray(c["position"], float) for c in sc.task["components"]}
+    cands = np.stack([parts["fan"], parts["ram_module"]])
+    ex = Executor(scene, READY_Q, dt, ExecutorConfig())
+    ex.v_ref = np.array([0.0, 0.12, 0.0])
+    ex.x_ref = np.array(d.site_xpos[scene.tcp_site], float)
+    ex.segment = 0
+    end = cands.mean(axis=0) + np.array([0.0, 0.0, 0.15])
+    ex.first_path[0] = np.linspace(ex.x_ref, end, 20)
+    bound = {"guide": CFG.human.guide.max_goal_cos, "yield": CFG.human.yield_.max_goal_cos}
+    for op in ("guide", "yield"):
+        over = {}
+        for goal in (-1, 1):  # NEUTRAL (undecided), then heading for one part
+            ex.goal = goal
+            n_over = 0
+            for i in range(200):
+                h = ScenarioHuman(scene, sc, dt, seed=i, human=CFG.human)
+                h.E = h.frame.update(ex.v_ref)
+                act = h._start(0, Correction(op), 0.0, d, ex)
+                dirn = np.asarray(act.log["direction"])
+                if op == "guide":
+                    c = _max_goal_cos(dirn, ex.x_ref, cands, flat=False)
+                else:
+                    c = _max_goal_cos(dirn, h._centre(d, act.log["link"]), cands, flat=True)
+                n_over += c > bound[op] + 1e-9
+            over[goal] = n_over / 200
+        assert over[-1] <= 0.03, (op, over)
+        assert over[1] >= 0.05, (op, over)

@@ -203,6 +203,7 @@ class ObservedArm:
         self.first_path: dict[int, Array] = {}
         self.first_sigma: dict[int, Array] = {}
         self.goal_of: dict[int, int] = {}
+        self.goal = -1  # the latest path's goal (the person reads an undecided arm from it)
         self.paths: dict[int, tuple[Array, Array]] = {}  # the latest (sigma, p) per segment
         # Every version of every path, stamped with the robot time it was seen at: the log's
         # x_des, goal and keep-out radius are rebuilt from them.
@@ -249,6 +250,7 @@ class ObservedArm:
             if kind != "path":
                 return
             seg = int(msg["segment"])
+            self.goal = int(msg.get("goal", -1))
             sig, p = np.asarray(msg["sigma"], float), np.asarray(msg["p"], float)
             if seg not in self.first_path:
                 self.first_path[seg], self.first_sigma[seg] = p.copy(), sig.copy()

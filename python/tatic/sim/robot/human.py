@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from tatic.daemon.mission import NEUTRAL
 from tatic.features.canonical import CanonicalFrame
 from tatic.sim.config import HumanConfig
 from tatic.sim.config import load_config as load_generator_config
@@ -75,6 +76,7 @@ class ArmView(Protocol):
     sigma: float
     hold: bool
     arrivals: int
+    goal: int  # the current path's goal component (NEUTRAL: the waypoint between two)
     x_ref: Array
     v_ref: Array
     x_des: Array
@@ -139,6 +141,8 @@ class ScenarioHuman:
         hw = scenario.task.get("hw", {})
         self.hw = np.asarray(hw.get("centre", [0, 0, 0]), float)
         self.hw_radius = float(hw.get("radius", 0.2))
+        self._parts = np.array([c["position"] for c in scenario.task.get("components", [])],
+                               float).reshape(-1, 3)
         self.frame = CanonicalFrame()
         self.E = np.eye(3)
         self._tick = 0
@@ -216,10 +220,19 @@ class ScenarioHuman:
         b, pos, rot = self._link_pose(d, link)
         centre = self._centre(d, link)
         near = self._near_link(d, link)
-        goal = (self.sc.component_position(c.target) if c.target else centre)
-        goals = np.stack([goal, goal])
+        # The task context as the person sees it, as the dataset's person knows it: the two
+        # parts the arm hesitates between while it heads for the neutral waypoint (there a
+        # Guide or a Yield does not lead toward either; that push would mean a Switch).
+        between = self._undecided_between(ex)
+        if c.target:
+            goal = self.sc.component_position(c.target)
+            goals, undecided = np.stack([goal, goal]), True
+        elif between is not None:
+            goals, undecided = between, True
+        else:
+            goals, undecided = np.stack([centre, centre]), False
         d_int = intent_direction(prof, self.E, centre, goals, self.hw, 0 if c.target else None,
-                                 rng, near=near, undecided=bool(c.target),
+                                 rng, near=near, undecided=undecided,
                                  tool=np.array(ex.x_ref, float))
         hand = applied(d_int, person, rng)
         noise = draw_noise(timing.n, person, rng, self.dt)
@@ -261,6 +274,20 @@ class ScenarioHuman:
     def _near(self, d: mujoco.MjData, c: Correction) -> bool:
         links = [c.link - 1] if c.link > 0 else self.allowed
         return any(self._near_link(d, j) for j in links)
+
+    def _undecided_between(self, ex: ArmView) -> Array | None:
+        """(2, 3) the positions of the two parts the arm visibly hesitates between: it heads
+        for the neutral waypoint (path goal NEUTRAL) midway above them. None while it heads
+        for one part."""
+        first = ex.first_path.get(ex.segment)
+        if ex.goal != NEUTRAL or first is None or len(self._parts) < 2:
+            return None
+        end = np.asarray(first[-1], float)[:2]
+        pos = self._parts
+        n = len(pos)
+        _, i, j = min((float(np.linalg.norm(0.5 * (pos[a, :2] + pos[b, :2]) - end)), a, b)
+                        for a in range(n) for b in range(a + 1, n))
+        return pos[[i, j]]
 
     def _moved(self, ex: ArmView) -> float:
         first = ex.first_path.get(ex.segment)
