@@ -10,6 +10,14 @@
 //! buffers are sized at construction: `step` never allocates. The matvecs use row-major
 //! weights and a fixed number of independent f32 accumulators, which the compiler turns into
 //! SIMD without `-C target-cpu` (and without FMA, so results do not depend on the machine).
+//!
+//! [`TcnWeights::with_half_convs`] rounds the convolution weights (98 % of the bytes of the
+//! shipped model) to IEEE half precision. Where the CPU converts halves in hardware (x86-64
+//! with F16C) they are then stored as halves: one step reads half the bytes, which is what
+//! bounds it (the float32 weights do not fit the per-core L2 cache). Elsewhere the rounded
+//! values are stored as float32. Either way the products and the order of the sums are those
+//! of the float32 kernel on the rounded weights, so the outputs are the same bits on every
+//! machine; only the speed differs.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -66,6 +74,102 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     s + tail
 }
 
+/// The largest finite half, 65504.
+const HALF_MAX: f32 = 65504.0;
+
+/// f32 -> IEEE binary16 bits, rounded to nearest even (as numpy's `astype(float16)`); `None`
+/// for a NaN or a value that would round to infinity.
+fn half_bits(v: f32) -> Option<u16> {
+    let x = v.to_bits();
+    let sign = ((x >> 16) & 0x8000) as u16;
+    let a = x & 0x7fff_ffff;
+    if a > 0x7f80_0000 {
+        return None;
+    }
+    let mag = if a < 113 << 23 {
+        // Subnormal or zero as a half: an add of 0.5 aligns the 10 mantissa bits at the
+        // bottom of the float, and the FPU's round-to-nearest-even rounds them.
+        let magic = f32::from_bits(126 << 23);
+        (((f32::from_bits(a) + magic).to_bits()) - (126 << 23)) as u16
+    } else if a >= 143 << 23 {
+        return None; // >= 65536
+    } else {
+        let odd = (a >> 13) & 1;
+        // Rebias the exponent (127 -> 15) and round the 13 dropped bits, ties to even.
+        ((a - ((127 - 15) << 23) + 0xfff + odd) >> 13) as u16
+    };
+    if mag >= 0x7c00 {
+        return None;
+    }
+    Some(sign | mag)
+}
+
+/// IEEE binary16 bits -> f32 (exact; finite halves only, as [`half_bits`] makes).
+fn half_value(h: u16) -> f32 {
+    let (e, m) = (u32::from((h >> 10) & 0x1f), u32::from(h & 0x3ff));
+    let mag = if e == 0 {
+        m as f32 * f32::from_bits(103 << 23) // m * 2^-24, a subnormal half
+    } else {
+        f32::from_bits(((e + 112) << 23) | (m << 13))
+    };
+    if h & 0x8000 != 0 {
+        -mag
+    } else {
+        mag
+    }
+}
+
+/// `dot` with `a` held as halves: the same 16 lanes, the same products, the same sums.
+///
+/// # Safety
+/// The CPU must have AVX and F16C (`HalfRows` is only built where it does).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,f16c")]
+unsafe fn dot_half(a: &[u16], b: &[f32]) -> f32 {
+    use std::arch::x86_64::{
+        __m128i, _mm256_add_ps, _mm256_cvtph_ps, _mm256_loadu_ps, _mm256_mul_ps, _mm256_setzero_ps,
+        _mm256_storeu_ps, _mm_loadu_si128,
+    };
+    let n = a.len().min(b.len());
+    let full = n / LANES * LANES;
+    let (mut lo, mut hi) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+    let mut i = 0;
+    while i < full {
+        // SAFETY: i + 16 <= full <= len of both slices; unaligned loads.
+        unsafe {
+            let wa = _mm256_cvtph_ps(_mm_loadu_si128(a.as_ptr().add(i).cast::<__m128i>()));
+            let wb = _mm256_cvtph_ps(_mm_loadu_si128(a.as_ptr().add(i + 8).cast::<__m128i>()));
+            lo = _mm256_add_ps(lo, _mm256_mul_ps(wa, _mm256_loadu_ps(b.as_ptr().add(i))));
+            hi = _mm256_add_ps(hi, _mm256_mul_ps(wb, _mm256_loadu_ps(b.as_ptr().add(i + 8))));
+        }
+        i += LANES;
+    }
+    let mut acc = [0.0f32; LANES];
+    // SAFETY: acc holds 16 floats.
+    unsafe {
+        _mm256_storeu_ps(acc.as_mut_ptr(), lo);
+        _mm256_storeu_ps(acc.as_mut_ptr().add(8), hi);
+    }
+    let mut s = 0.0f32;
+    for v in acc {
+        s += v;
+    }
+    let tail: f32 = a[full..n].iter().zip(&b[full..n]).map(|(&x, y)| half_value(x) * y).sum();
+    s + tail
+}
+
+/// Whether this CPU converts halves in hardware (then half weights are stored as halves).
+fn half_in_hardware() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("f16c")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// ReLU that keeps NaN (as numpy's `maximum` does): a non-finite input must show in the
 /// output, where the daemon's bounds catch it, not turn into a plausible zero.
 #[inline]
@@ -83,21 +187,57 @@ fn relu_all(xs: &mut [f32]) {
     }
 }
 
-/// y = W x + b with W (rows, cols) row-major.
+/// y = W x + b with W (rows, cols) row-major, held as float32 (`w`) or, after
+/// [`Dense::round_to_half`] on a CPU with F16C, as halves (`half`, and `w` empty).
 #[derive(Clone, Debug)]
 struct Dense {
     w: Vec<f32>,
+    half: Vec<u16>,
     b: Vec<f32>,
     rows: usize,
     cols: usize,
 }
 
 impl Dense {
+    fn new(w: Vec<f32>, b: Vec<f32>, rows: usize, cols: usize) -> Self {
+        Self { w, half: Vec::new(), b, rows, cols }
+    }
+
     fn apply(&self, x: &[f32], y: &mut [f32]) {
         debug_assert!(x.len() == self.cols && y.len() == self.rows);
+        #[cfg(target_arch = "x86_64")]
+        if !self.half.is_empty() {
+            for ((yo, row), bo) in y.iter_mut().zip(self.half.chunks_exact(self.cols)).zip(&self.b) {
+                // SAFETY: `half` is only filled where `half_in_hardware()` holds.
+                *yo = unsafe { dot_half(row, x) } + bo;
+            }
+            return;
+        }
         for ((yo, row), bo) in y.iter_mut().zip(self.w.chunks_exact(self.cols)).zip(&self.b) {
             *yo = dot(row, x) + bo;
         }
+    }
+
+    /// The weights rounded to halves (nearest even); stored as halves where `hardware`.
+    fn round_to_half(&mut self, name: &str, hardware: bool) -> Result<()> {
+        let bits = self.w.iter().map(|&v| half_bits(v)).collect::<Option<Vec<u16>>>().ok_or_else(|| {
+            Error::Weights(format!(
+                "{name}: a weight beyond the half-precision range (|w| > {HALF_MAX}); keep this \
+                     model in float32"
+            ))
+        })?;
+        if hardware {
+            self.half = bits;
+            self.w = Vec::new();
+        } else {
+            self.w = bits.into_iter().map(half_value).collect();
+        }
+        Ok(())
+    }
+
+    /// Bytes of weight storage.
+    fn weight_bytes(&self) -> usize {
+        self.w.len() * 4 + self.half.len() * 2
     }
 
     /// Rows stacked below each other: one matvec where two layers read the same input.
@@ -106,7 +246,7 @@ impl Dense {
         let (mut w, mut bias) = (a.w, a.b);
         w.extend(b.w);
         bias.extend(b.b);
-        Dense { w, b: bias, rows: a.rows + b.rows, cols: a.cols }
+        Dense::new(w, bias, a.rows + b.rows, a.cols)
     }
 }
 
@@ -151,6 +291,8 @@ pub struct TcnWeights {
     reg: Dense,
     kernel: usize,
     standardize: Option<Standardize>,
+    /// Convolution weights rounded to halves ([`TcnWeights::with_half_convs`]).
+    half_convs: bool,
 }
 
 /// The tensors by name, each taken at most once, so names nobody asked for can be reported.
@@ -195,7 +337,7 @@ impl<'m, 'a> Tensors<'m, 'a> {
     fn dense(&mut self, name: &str, rows: usize, cols: usize) -> Result<Dense> {
         let w = self.get(&format!("{name}.w"), &[rows, cols])?;
         let b = self.get(&format!("{name}.b"), &[rows])?;
-        Ok(Dense { w, b, rows, cols })
+        Ok(Dense::new(w, b, rows, cols))
     }
 
     fn conv(&mut self, name: &str, c: usize, k: usize, dilation: usize) -> Result<Conv> {
@@ -210,7 +352,7 @@ impl<'m, 'a> Tensors<'m, 'a> {
                 }
             }
         }
-        Ok(Conv { lin: Dense { w: flat, b, rows: c, cols: k * c }, dilation })
+        Ok(Conv { lin: Dense::new(flat, b, c, k * c), dilation })
     }
 
     fn check_all_used(&self) -> Result<()> {
@@ -262,7 +404,38 @@ impl TcnWeights {
             Dense::stack(t.dense("head_op", N_OPERATORS, n_cls)?, t.dense("head_tgt", N_TARGETS, n_cls)?);
         let reg = Dense::stack(t.dense("head_dir", 3, n_reg)?, t.dense("head_scalar", 3, n_reg)?);
         t.check_all_used()?;
-        Ok(Self { enc1, enc2, blocks, neck, n_cls, cls, reg, kernel, standardize: None })
+        Ok(Self { enc1, enc2, blocks, neck, n_cls, cls, reg, kernel, standardize: None, half_convs: false })
+    }
+
+    /// The convolution weights rounded to IEEE half precision (nearest even, as numpy's
+    /// `astype(float16)`), stored as halves where the CPU converts them in hardware (see the
+    /// module doc). A model whose convolution weights are halves already (its file stores
+    /// them so) is unchanged by the rounding, so this kernel then equals one on the file's
+    /// values. An error if a weight is beyond the half range (65504).
+    pub fn with_half_convs(mut self) -> Result<Self> {
+        let hardware = half_in_hardware();
+        for (i, block) in self.blocks.iter_mut().enumerate() {
+            for (j, conv) in block.iter_mut().enumerate() {
+                conv.lin.round_to_half(&format!("block{i}.conv{}.w", j + 1), hardware)?;
+            }
+        }
+        self.half_convs = true;
+        Ok(self)
+    }
+
+    /// Whether the convolution weights are rounded to halves.
+    pub fn half_convs(&self) -> bool {
+        self.half_convs
+    }
+
+    /// Bytes of weight matrices one step reads (biases and standardisation aside).
+    pub fn weight_bytes(&self) -> usize {
+        let convs: usize = self.blocks.iter().flatten().map(|c| c.lin.weight_bytes()).sum();
+        convs
+            + [&self.enc1, &self.enc2, &self.neck, &self.cls, &self.reg]
+                .iter()
+                .map(|d| d.weight_bytes())
+                .sum::<usize>()
     }
 
     /// Adds the input standardisation (raw features in, see [`TcnStream::step_f64`]):

@@ -373,3 +373,107 @@ fn bad_inputs_are_errors() {
     assert!(s.step(&[0.0; 3], &mut [0.0; 12]).unwrap_err().to_string().contains("out: expected 13"));
     assert_eq!(s.steps(), 0); // a refused step leaves the state alone
 }
+
+/// An independent half rounding, in f64: the nearest multiple of the binary16 spacing at |v|
+/// (2^(e-10) for a normal half, 2^-24 below 2^-14), ties to even.
+fn round_half_f64(v: f32) -> f32 {
+    let a = (v as f64).abs();
+    let spacing = if a < 2f64.powi(-14) { 2f64.powi(-24) } else { 2f64.powi(a.log2().floor() as i32 - 10) };
+    ((v as f64 / spacing).round_ties_even() * spacing) as f32
+}
+
+fn map_convs(mut net: Net, f: impl Fn(f32) -> f32) -> Net {
+    for (name, (d, _)) in net.t.iter_mut() {
+        if name.contains(".conv") && name.ends_with(".w") {
+            d.iter_mut().for_each(|v| *v = f(*v));
+        }
+    }
+    net
+}
+
+fn outputs(w: Arc<TcnWeights>, xs: &[Vec<f32>]) -> Vec<[f32; OUT_LEN]> {
+    let mut s = TcnStream::new(w);
+    xs.iter()
+        .map(|x| {
+            let mut o = [0.0f32; OUT_LEN];
+            s.step(x, &mut o).unwrap();
+            o
+        })
+        .collect()
+}
+
+#[test]
+fn half_convs_are_the_float32_kernel_on_the_rounded_weights_bit_for_bit() {
+    // C = 20 runs the lanes' tail too; C = 128 is the shipped width. Weights far off the half
+    // grid (uniform, scaled by 1 / sqrt(fan-in)), rounded here independently, in f64.
+    let (d, k, dil) = (7, 3, [1, 2, 4]);
+    for (c, seed) in [(20, 4), (128, 8)] {
+        let net = random_net(seed, d, c, k, dil.len(), (6, 4));
+        let rounded = map_convs(net.clone(), round_half_f64);
+        let mut r = Rng(seed + 1);
+        let xs: Vec<Vec<f32>> = (0..60).map(|_| r.vec(d, 2.0)).collect();
+        let half = Arc::new(net.build(k, &dil).unwrap().with_half_convs().unwrap());
+        assert!(half.half_convs());
+        let want = outputs(Arc::new(rounded.build(k, &dil).unwrap()), &xs);
+        assert_eq!(outputs(half.clone(), &xs), want, "C = {c}");
+        // Rounding a half-valued model again changes nothing.
+        let again = Arc::new(rounded.build(k, &dil).unwrap().with_half_convs().unwrap());
+        assert_eq!(outputs(again, &xs), want, "C = {c}, rounded twice");
+        // And the rounding is small but real: the float32 weights give other, close outputs.
+        let full = outputs(Arc::new(net.build(k, &dil).unwrap()), &xs);
+        let worst = full
+            .iter()
+            .flatten()
+            .zip(want.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst > 0.0 && worst < 2e-2, "C = {c}: half vs float32 weights differ by {worst}");
+    }
+}
+
+#[test]
+fn half_convs_halve_the_convolution_bytes_where_the_cpu_converts_halves() {
+    let (c, k) = (32, 3);
+    let net = random_net(2, 5, c, k, 2, (8, 8));
+    let full = net.build(k, &[1, 2]).unwrap();
+    let bytes = full.weight_bytes();
+    let half = full.with_half_convs().unwrap();
+    let conv_values = 4 * c * c * k; // two blocks of two convolutions
+    #[cfg(target_arch = "x86_64")]
+    let hardware = std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("f16c");
+    #[cfg(not(target_arch = "x86_64"))]
+    let hardware = false;
+    let saved = if hardware { conv_values * 2 } else { 0 };
+    assert_eq!(half.weight_bytes(), bytes - saved);
+}
+
+#[test]
+fn half_convs_reject_weights_beyond_the_half_range() {
+    let net = random_net(6, 4, 16, 3, 1, (4, 4));
+    for (v, ok) in
+        [(65504.0f32, true), (-65519.0, true), (65520.0, false), (1e6, false), (f32::MIN_POSITIVE, true)]
+    {
+        let mut bad = net.clone();
+        bad.t.get_mut("block0.conv2.w").unwrap().0[5] = v;
+        match bad.build(3, &[1]).unwrap().with_half_convs() {
+            Ok(_) => assert!(ok, "{v} accepted"),
+            Err(e) => {
+                assert!(!ok, "{v} rejected: {e}");
+                assert!(e.to_string().contains("block0.conv2.w") && e.to_string().contains("half"), "{e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn half_steps_do_not_allocate() {
+    let net = random_net(1, 19, 32, 3, 3, (8, 8));
+    let mut s = TcnStream::new(Arc::new(net.build(3, &[1, 2, 4]).unwrap().with_half_convs().unwrap()));
+    let (x32, mut out) = ([0.25f32; 19], [0.0f32; OUT_LEN]);
+    s.step(&x32, &mut out).unwrap();
+    let before = ALLOCS.with(Cell::get);
+    for _ in 0..50 {
+        s.step(&x32, &mut out).unwrap();
+    }
+    assert_eq!(ALLOCS.with(Cell::get), before);
+}

@@ -48,15 +48,19 @@ fn vector_1d(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
 impl PyTcnStream {
     /// `weights`: the BN-folded tensors of `net.export_inference` by name; `kernel`: the conv
     /// kernel size; `dilations`: one per block. With `mean` and `std` (D,), `step` takes raw
-    /// features and standardises them as `(x - mean) * (1 / std)` in float64 first.
+    /// features and standardises them as `(x - mean) * (1 / std)` in float64 first. With
+    /// `half`, the convolution weights are rounded to float16 (nearest even, as numpy's
+    /// `astype(float16)`) and, on a CPU with F16C, kept as halves: half the bytes per step,
+    /// the same outputs as float32 weights of those rounded values.
     #[new]
-    #[pyo3(signature = (weights, kernel, dilations, mean=None, std=None))]
+    #[pyo3(signature = (weights, kernel, dilations, mean=None, std=None, half=false))]
     fn new(
         weights: &Bound<'_, PyDict>,
         kernel: i64,
         dilations: Vec<i64>,
         mean: Option<&Bound<'_, PyAny>>,
         std: Option<&Bound<'_, PyAny>>,
+        half: bool,
     ) -> PyResult<Self> {
         let kernel = positive("kernel", kernel)?;
         let dilations =
@@ -81,6 +85,9 @@ impl PyTcnStream {
                 w = w.with_standardization(&m, &s).map_err(err)?;
             }
             _ => return Err(value_error("give both mean and std, or neither")),
+        }
+        if half {
+            w = w.with_half_convs().map_err(err)?;
         }
         Ok(Self { inner: TcnStream::new(Arc::new(w)) })
     }
@@ -154,15 +161,29 @@ impl PyTcnStream {
         self.inner.weights().receptive_field()
     }
 
+    /// Whether the convolution weights are rounded to float16.
+    #[getter]
+    fn half(&self) -> bool {
+        self.inner.weights().half_convs()
+    }
+
+    /// Bytes of weight matrices one step reads.
+    #[getter]
+    fn weight_bytes(&self) -> usize {
+        self.inner.weights().weight_bytes()
+    }
+
     fn __repr__(&self) -> String {
         let w = self.inner.weights();
         format!(
-            "TcnStream(dim={}, channels={}, kernel={}, dilations={:?}, standardize={}, steps={})",
+            "TcnStream(dim={}, channels={}, kernel={}, dilations={:?}, standardize={}, half={}, \
+             steps={})",
             w.dim(),
             w.channels(),
             w.kernel(),
             w.dilations(),
             w.has_standardization(),
+            w.half_convs(),
             self.inner.steps()
         )
     }

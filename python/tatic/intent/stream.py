@@ -8,6 +8,12 @@ of its last (k-1) d + 1 inputs; its output at each step equals the whole-sequenc
 `Kernel.stream()` runs the step in Rust (`tatic_core.TcnStream`, one call per step) when the
 extension has it, else in numpy; `stream(backend="numpy")` forces the numpy reference. Both
 return the same dict of outputs and agree to float32 rounding (tests/test_intent_stream_rust.py).
+
+**Half-precision convolutions.** A model file whose convolution weights are float16
+(`python -m tatic.intent.half`) runs with them as float16 in the Rust kernel (on a CPU with
+F16C; float32 of the same values elsewhere) and as float32 of the same values in numpy: every
+product and sum is float32 on both, so they agree as before, while the Rust step reads half
+the bytes (what bounds it: docs/results.md, Speed).
 """
 
 from __future__ import annotations
@@ -48,11 +54,38 @@ def _sigmoid(x: F32) -> F32:
     return (1.0 / (1.0 + np.exp(-x))).astype(np.float32)
 
 
-class Kernel:
-    """Immutable weights plus layer geometry; `stream()` makes per-sequence state."""
+def conv_names(w: dict[str, np.ndarray]) -> list[str]:
+    """The convolution weight tensors (`block{i}.conv{j}.w`): 98 % of a TCN's bytes."""
+    return [k for k in w if k.startswith("block") and ".conv" in k and k.endswith(".w")]
 
-    def __init__(self, w: dict[str, np.ndarray], kernel: int, dilations: list[int]) -> None:
+
+def round_half(a: np.ndarray, name: str = "weights") -> F32:
+    """float32 values rounded to float16 (nearest even) and back; a ValueError where a value
+    is beyond the half range (65504), which would become infinite."""
+    with np.errstate(over="ignore"):  # an overflow is reported below, by name
+        h = np.asarray(a, dtype=np.float32).astype(np.float16)
+    if not np.all(np.isfinite(h)):
+        raise ValueError(f"{name}: a weight beyond the half-precision range (|w| > 65504); "
+                         "keep this model in float32")
+    return h.astype(np.float32)
+
+
+class Kernel:
+    """Immutable weights plus layer geometry; `stream()` makes per-sequence state.
+
+    `half`: None (the default) takes it from the weights, True when every convolution
+    weight tensor is float16; True rounds float32 convolution weights to float16 here, so
+    numpy and Rust compute on the same values."""
+
+    def __init__(self, w: dict[str, np.ndarray], kernel: int, dilations: list[int],
+                 half: bool | None = None) -> None:
+        convs = conv_names(w)
+        stored = bool(convs) and all(np.asarray(w[k]).dtype == np.float16 for k in convs)
+        self.half = stored if half is None else bool(half)
         self.w = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in w.items()}
+        if self.half and not stored:
+            for k in convs:
+                self.w[k] = round_half(self.w[k], k)
         self.k = kernel
         self.dilations = list(dilations)
         # Per conv: (C_out, k*C_in) with taps ordered oldest..newest, for one matvec per step.
@@ -190,7 +223,8 @@ class RustStreamState:
         if TcnStream is None:
             raise RuntimeError("this tatic_core has no TcnStream (rebuild it)")
         self.kern = kernel
-        self.rust = TcnStream(kernel.w, kernel.k, kernel.dilations, mean, std)
+        self.rust = TcnStream(kernel.w, kernel.k, kernel.dilations, mean, std,
+                              half=kernel.half)
 
     @property
     def steps(self) -> int:
