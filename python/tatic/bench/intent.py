@@ -7,7 +7,10 @@ Uses the shipped model when present (else the same architecture with fresh weigh
 cost does not depend on the weight values). Per-call latencies are timed one call at a time
 (perf_counter_ns), so p99 includes the scheduler noise a daemon would see; p50 is the
 typical cost. The numpy and the Rust kernel (when tatic_core has it) are timed alternately
-on the same inputs, so both see the same machine load. Nothing here is a test.
+on the same inputs, so both see the same machine load. Beside the model's own Rust rows, the
+same model with the other convolution storage (float16 <-> float32, `tatic.intent.half`) is
+timed in alternation with them: what the storage alone is worth on this machine. Nothing here
+is a test.
 """
 
 from __future__ import annotations
@@ -18,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-TARGET_P99_MS = 0.3
-_LABEL = {"numpy": "numpy", "rust": "Rust"}
+TARGET_P99_MS = 0.2  # the intent-model issue's target for the streaming step, calibration incl.
+_LABEL = {"numpy": "numpy", "rust": "Rust", "rust_f16": "Rust", "rust_f32": "Rust"}
 
 
 def _kernel_and_dim() -> tuple[Any, int, str]:
@@ -44,6 +47,23 @@ def _kernel_and_dim() -> tuple[Any, int, str]:
             "calibration": {"temperature": 1.0}, "decision": {}, "model_id": "untrained"}
     del torch
     return IntentModel(card, w), spec.dim, "untrained (no shipped model)"
+
+
+def _storage(model: Any) -> str:
+    return "float16 convolutions" if model.kernel.half else "float32"
+
+
+def _twin(model: Any) -> Any:
+    """The model with the other convolution storage: a float32 model's convolutions rounded to
+    float16, or a float16 model's values held as float32 (then the outputs are the same)."""
+    import copy
+
+    from tatic.intent.stream import Kernel
+
+    k = model.kernel
+    twin = copy.copy(model)
+    twin.kernel = Kernel(k.w, k.k, k.dilations, half=not k.half)
+    return twin
 
 
 def _stats(ns: list[int]) -> dict[str, Any]:
@@ -81,36 +101,51 @@ def run(steps: int = 3000, windows: int = 50, seed: int = 0, torch_forward: bool
     rng = np.random.default_rng(seed)
     xs = rng.normal(size=(steps, dim)) * model.std + model.mean
     zs = (xs - model.mean) / model.std  # standardized: float32 for numpy, float64 for Rust
-    backends = ["numpy"] + (["rust"] if rust_available() else [])
-    streams = [model.stream(backend=b) for b in backends]
-    kernels = [model.kernel.stream(backend=b) for b in backends]
-    raw_steps: list[Callable[[np.ndarray], Any]] = [k.step for k in kernels]
+    variants = [("numpy", model)]
     if rust_available():
-        # The bare extension call with a reused output buffer: the floor of the Rust path.
-        rust = kernels[-1].rust  # type: ignore[union-attr]
-        buf = np.empty(13, np.float32)
-        raw_steps[-1] = lambda z: rust.step(z, buf)
+        twin = _twin(model)
+        variants += [("rust", model), ("rust_" + ("f32" if model.kernel.half else "f16"), twin)]
+    backends = [b for b, _ in variants]
+    streams = [m.stream(backend="numpy" if b == "numpy" else "rust") for b, m in variants]
+    kernels = [m.kernel.stream(backend="numpy" if b == "numpy" else "rust")
+               for b, m in variants]
+    raw_steps: list[Callable[[np.ndarray], Any]] = [k.step for k in kernels]
+    for i, b in enumerate(backends):
+        if b.startswith("rust"):
+            # The bare extension call with a reused output buffer: the floor of the Rust path.
+            rust = kernels[i].rust  # type: ignore[union-attr]
+            buf = np.empty(13, np.float32)
+            raw_steps[i] = lambda z, r=rust, o=buf: r.step(z, o)
     for s in streams:
         for x in xs[:100]:  # warm-up
             s.step(x)
         s.reset()
     rows = []
-    for b, ns in zip(backends, _interleaved([s.step for s in streams], [xs] * len(streams)),
-                     strict=True):
+
+    def ref(b: str, kind: str) -> str | None:
+        return None if b == "numpy" else (f"tcn.{kind}.numpy" if b == "rust"
+                                          else f"tcn.{kind}.rust")
+
+    for (b, m), ns in zip(variants, _interleaved([s.step for s in streams],
+                                                 [xs] * len(streams)), strict=True):
         st = _stats(ns)
+        own = b in ("numpy", "rust")
         rows.append({"id": f"tcn.stream_step.{b}",
-                     "name": f"intent stream step ({_LABEL[b]} kernel, batch 1, incl. "
-                             "calibration)",
-                     **st, "target": f"p99 <= {TARGET_P99_MS} ms",
-                     "met": st["p99_ms"] <= TARGET_P99_MS, "model": mid,
-                     "reference": None if b == "numpy" else "tcn.stream_step.numpy"})
+                     "name": f"intent stream step ({_LABEL[b]} kernel, {_storage(m)}, "
+                             "batch 1, incl. calibration)",
+                     **st, "target": f"p99 <= {TARGET_P99_MS} ms" if own else "reference",
+                     "met": st["p99_ms"] <= TARGET_P99_MS if own else None,
+                     "model": mid if own else f"{mid}, other storage",
+                     "reference": ref(b, "stream_step")})
     raw_in = [zs.astype(np.float32) if b == "numpy" else zs for b in backends]
-    for b, ns in zip(backends, _interleaved(raw_steps, raw_in), strict=True):
+    for (b, m), ns in zip(variants, _interleaved(raw_steps, raw_in), strict=True):
         what = "Kernel stream" if b == "numpy" else "tatic_core.TcnStream, out= buffer"
         rows.append({"id": f"tcn.step_alone.{b}",
-                     "name": f"TCN step alone ({_LABEL[b]}: {what}; standardized input)",
-                     **_stats(ns), "target": "reference", "met": None, "model": mid,
-                     "reference": None if b == "numpy" else "tcn.step_alone.numpy"})
+                     "name": f"TCN step alone ({_LABEL[b]}: {what}, {_storage(m)}; "
+                             "standardized input)",
+                     **_stats(ns), "target": "reference", "met": None,
+                     "model": mid if b in ("numpy", "rust") else f"{mid}, other storage",
+                     "reference": ref(b, "step_alone")})
     t_win = model.spec.window
     win = xs[:t_win]
     ns = []
