@@ -99,4 +99,4 @@ def test_revise_table_that_excludes_models_is_refused(tmp_path) -> None:
     got = _revise_params(str(cfg))
     assert got.enabled and got.into == ("stop",)
     shipped = _revise_params("default")
-    assert shipped.enabled and shipped.into == ("stop", "switch")
+    assert shipped.enabled and shipped.into == ("stop",)  # into Switch broke Yields (daemon.md)

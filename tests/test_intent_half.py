@@ -6,6 +6,7 @@ artifact; weights beyond the half range are refused, not turned into infinities.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +18,8 @@ import tatic_core as tc
 from tatic.errors import TaticError
 from tatic.intent import load
 from tatic.intent.api import paths
-from tatic.intent.half import convert
 from tatic.intent.stream import Kernel, conv_names
+from tatic.training.half import convert
 
 
 def _half_of(kern: Kernel) -> Kernel:
@@ -50,11 +51,34 @@ def test_rust_rounds_like_numpy_and_equals_numpy_and_torch_on_the_rounded_weight
     assert 1e-5 < worst < 1e-2, worst
 
 
+def _float32_parent(tmp_path) -> Path:
+    """A float32 TCN with a full card: the shipped model's weights, its convolutions nudged
+    off the float16 grid (relative 1e-3), so that converting it rounds for real."""
+    from safetensors.numpy import save_file
+
+    from tatic.intent.api import sha256
+
+    wpath, cpath = paths(None)
+    w = {k: v.astype(np.float32) for k, v in load_file(str(wpath)).items()}
+    rng = np.random.default_rng(0)
+    for k in conv_names(w):
+        w[k] = (w[k] * (1 + 1e-3 * rng.standard_normal(w[k].shape))).astype(np.float32)
+    save_file(w, str(tmp_path / "parent.safetensors"))
+    card = json.loads(cpath.read_text())
+    digest = sha256(tmp_path / "parent.safetensors")
+    card["model_id"] = f"tcn-{digest[:12]}"
+    card["weights"] = {"file": "parent.safetensors", "sha256": digest, "tensors": sorted(w)}
+    card.pop("metrics_measured_on", None)
+    (tmp_path / "parent.json").write_text(json.dumps(card))
+    return tmp_path / "parent"
+
+
 def test_a_converted_model_is_a_new_checked_artifact(tmp_path) -> None:
-    parent = load()
-    card = convert(paths(None)[0], tmp_path / "half")
+    parent = load(_float32_parent(tmp_path))
+    assert not parent.kernel.half
+    card = convert(tmp_path / "parent", tmp_path / "half")
     child = load(tmp_path / "half")
-    assert child.kernel.half and not parent.kernel.half
+    assert child.kernel.half
     assert child.model_id == card["model_id"] != parent.model_id
     d = card["weights"]["derived_from"]
     assert d["model_id"] == parent.model_id and 0 < d["max_op_logit_change_on_probe"] < 1e-2
@@ -69,27 +93,27 @@ def test_a_converted_model_is_a_new_checked_artifact(tmp_path) -> None:
     raw = np.random.default_rng(4).normal(size=(260, parent.spec.dim)) * parent.std + \
         parent.mean
     worst = max(float(np.max(np.abs(a.step(x).probs - b.step(x).probs))) for x in raw)
-    assert worst < 5e-3, worst
+    assert 0 < worst < 5e-3, worst
     with pytest.raises(TaticError, match="float16 already"):
         convert(tmp_path / "half", tmp_path / "again")
 
 
-def test_a_half_kernel_equals_on_both_backends_for_the_converted_model(tmp_path) -> None:
-    convert(paths(None)[0], tmp_path / "half")
-    model = load(tmp_path / "half")
-    rng = np.random.default_rng(1)  # as the float32 model's test
-    raw = rng.normal(size=(300, model.spec.dim)) * model.std * 2 + model.mean
-    z = (raw - model.mean) / model.std
-    ref = _torch_folded(model.kernel, z)
-    rust, npy = model.kernel.stream("rust"), model.kernel.stream("numpy")
-    for t in range(z.shape[0]):
-        a, b = rust.step(z[t]), npy.step(z[t])
-        for key in KEYS:
-            np.testing.assert_allclose(a[key], b[key], atol=1e-5, rtol=0, err_msg=f"{key} {t}")
-            # Logits reach 27 on these inputs, where a float32 ulp is 1.9e-6: torch's sums
-            # in another order (the float32 model reaches 8.6e-6 here too).
-            np.testing.assert_allclose(a[key], ref[key][t], atol=1e-5, rtol=2e-6,
-                                       err_msg=f"{key} {t}")
+def test_the_shipped_model_runs_half_convolutions_and_says_where_it_came_from() -> None:
+    model = load()
+    assert model.kernel.half
+    d = model.card["weights"]["derived_from"]
+    assert d["model_id"] == model.card["metrics_measured_on"] != model.model_id
+    # Held as halves where this CPU converts them in hardware: about half the bytes.
+    rust = model.stream()._state.rust  # type: ignore[union-attr]
+    f32 = tc.TcnStream(model.kernel.w, model.kernel.k, model.kernel.dilations)
+    assert rust.half and rust.weight_bytes <= f32.weight_bytes
+    # The same values held as float32 give the same outputs (only the storage differs).
+    x = np.random.default_rng(2).normal(size=(120, model.spec.dim))
+    out_h, out_f = np.empty(13, np.float32), np.empty(13, np.float32)
+    for xt in x:
+        rust.step(xt * model.std + model.mean, out_h)
+        f32.step(xt, out_f)
+        np.testing.assert_allclose(out_h, out_f, atol=1e-5, rtol=0)
 
 
 def test_weights_beyond_the_half_range_are_refused() -> None:

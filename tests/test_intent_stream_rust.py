@@ -55,8 +55,10 @@ def _torch_folded(kern: Kernel, x: np.ndarray) -> dict[str, np.ndarray]:
     return {k: v.numpy() for k, v in out.items()}
 
 
-def _compare(kern: Kernel, x: np.ndarray, ref: dict[str, np.ndarray]) -> float:
-    """Steps both streams through x; asserts Rust == numpy == ref; returns the worst diff."""
+def _compare(kern: Kernel, x: np.ndarray, ref: dict[str, np.ndarray], rtol: float = 0.0
+             ) -> float:
+    """Steps both streams through x; asserts Rust == numpy == ref (ATOL, plus `rtol` against
+    ref); returns the worst diff."""
     rust, npy = kern.stream("rust"), kern.stream("numpy")
     assert isinstance(rust, RustStreamState) and isinstance(npy, StreamState)
     worst = 0.0
@@ -64,7 +66,7 @@ def _compare(kern: Kernel, x: np.ndarray, ref: dict[str, np.ndarray]) -> float:
         a, b = rust.step(x[t]), npy.step(x[t])
         for key in KEYS:
             np.testing.assert_allclose(a[key], b[key], atol=ATOL, rtol=0, err_msg=f"{key} {t}")
-            np.testing.assert_allclose(a[key], ref[key][t], atol=ATOL, rtol=0,
+            np.testing.assert_allclose(a[key], ref[key][t], atol=ATOL, rtol=rtol,
                                        err_msg=f"{key} {t}")
             worst = max(worst, float(np.max(np.abs(a[key] - ref[key][t]))))
     assert rust.steps == npy.steps == x.shape[0]
@@ -89,7 +91,9 @@ def test_rust_equals_numpy_equals_torch_on_the_shipped_model() -> None:
     rng = np.random.default_rng(1)
     raw = rng.normal(size=(300, model.spec.dim)) * model.std * 2 + model.mean
     z = (raw - model.mean) / model.std
-    _compare(model.kernel, z, _torch_folded(model.kernel, z))
+    # Logits reach 27 on these inputs, where a float32 ulp is 1.9e-6: torch sums them in
+    # another order (the shipped float32 parent reached 8.6e-6 here, its float16 child 1.05e-5).
+    _compare(model.kernel, z, _torch_folded(model.kernel, z), rtol=2e-6)
 
 
 def test_intent_stream_is_the_same_on_both_backends() -> None:

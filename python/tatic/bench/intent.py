@@ -8,7 +8,7 @@ cost does not depend on the weight values). Per-call latencies are timed one cal
 (perf_counter_ns), so p99 includes the scheduler noise a daemon would see; p50 is the
 typical cost. The numpy and the Rust kernel (when tatic_core has it) are timed alternately
 on the same inputs, so both see the same machine load. Beside the model's own Rust rows, the
-same model with the other convolution storage (float16 <-> float32, `tatic.intent.half`) is
+same model with the other convolution storage (float16 <-> float32, `tatic.training.half`) is
 timed in alternation with them: what the storage alone is worth on this machine. Nothing here
 is a test.
 """

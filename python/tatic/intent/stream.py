@@ -10,7 +10,7 @@ extension has it, else in numpy; `stream(backend="numpy")` forces the numpy refe
 return the same dict of outputs and agree to float32 rounding (tests/test_intent_stream_rust.py).
 
 **Half-precision convolutions.** A model file whose convolution weights are float16
-(`python -m tatic.intent.half`) runs with them as float16 in the Rust kernel (on a CPU with
+(`python -m tatic.training.half`) runs with them as float16 in the Rust kernel (on a CPU with
 F16C; float32 of the same values elsewhere) and as float32 of the same values in numpy: every
 product and sum is float32 on both, so they agree as before, while the Rust step reads half
 the bytes (what bounds it: docs/results.md, Speed).

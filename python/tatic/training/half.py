@@ -1,6 +1,6 @@
 """A trained TCN with its convolution weights stored as float16.
 
-    python -m tatic.intent.half SRC DST
+    python -m tatic.training.half SRC DST
 
 The convolutions hold 98 % of the TCN's weights; one streaming step reads all of them, and on
 the float32 model that is more than a core's L2 cache, so the step streams them from L3 and
@@ -74,7 +74,7 @@ def convert(src: str | Path, dst: str | Path) -> dict[str, Any]:
                        "conv_dtype": "float16",
                        "derived_from": parent | {
                            "how": "convolution weights rounded to float16, nearest even "
-                                  "(python -m tatic.intent.half)",
+                                  "(python -m tatic.training.half)",
                            "max_op_logit_change_on_probe": _probe_change(w32, w16, card)}}
     if card.get("metrics"):
         card["metrics_measured_on"] = parent["model_id"]
@@ -83,7 +83,7 @@ def convert(src: str | Path, dst: str | Path) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tatic.intent.half", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m tatic.training.half", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("src", help="a TCN model path (as `tatic evaluate --model` takes)")
     p.add_argument("dst", help="the derived model's path (writes DST.safetensors + .json)")
