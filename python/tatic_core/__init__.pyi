@@ -227,7 +227,10 @@ class TcnStream:
     then float32, exactly as the numpy path does. Unlike the rest of this module, non-finite
     features are not refused: they propagate to the outputs as in the numpy kernel (the
     daemon's bounds map non-finite outputs to the conservative values). One stream holds
-    one sequence's state; `step` allocates nothing but its result (none with `out`).
+    one sequence's state; `step` allocates nothing but its result (none with `out`). With
+    `half`, the convolution weights are rounded to float16 (nearest even, as numpy's
+    `astype(float16)`; a weight beyond 65504 is a ValueError) and, on a CPU with F16C, held
+    as halves: half the bytes per step, the same outputs as float32 weights of those values.
     """
 
     def __init__(
@@ -237,6 +240,7 @@ class TcnStream:
         dilations: list[int],
         mean: ArrayLike | None = None,
         std: ArrayLike | None = None,
+        half: bool = False,
     ) -> None: ...
     def step(self, x: ArrayLike, out: F32 | None = None) -> F32:
         """x (D,) -> float32 (13,): operator logits [0:5], target logits [5:7], unit Guide
@@ -253,6 +257,12 @@ class TcnStream:
     @property
     def receptive_field(self) -> int:
         """1 + 2 (kernel - 1) sum(dilations) steps."""
+    @property
+    def half(self) -> bool:
+        """Whether the convolution weights are rounded to float16."""
+    @property
+    def weight_bytes(self) -> int:
+        """Bytes of weight matrices one step reads."""
 
 def fit_contact(
     robot: Robot,
