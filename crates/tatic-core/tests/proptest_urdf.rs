@@ -42,40 +42,25 @@ struct Joint {
 
 fn joint(wild: bool) -> impl Strategy<Value = Joint> {
     let n = move |lo: f64, hi: f64| -> BoxedStrategy<String> {
-        if wild {
-            num_wild().boxed()
-        } else {
-            (lo..hi).prop_map(|x| format!("{x}")).boxed()
-        }
+        if wild { num_wild().boxed() } else { (lo..hi).prop_map(|x| format!("{x}")).boxed() }
     };
     let kind: BoxedStrategy<String> = if wild {
-        prop_oneof![
-            Just("revolute"),
-            Just("continuous"),
-            Just("prismatic"),
-            Just("fixed"),
-            Just("floating"),
-            Just("planar"),
-            Just("hinge")
-        ]
-        .prop_map(str::to_string)
-        .boxed()
+        prop_oneof![Just("revolute"), Just("continuous"), Just("prismatic"), Just("fixed"),
+                    Just("floating"), Just("planar"), Just("hinge")]
+            .prop_map(str::to_string).boxed()
     } else {
         prop_oneof![Just("revolute"), Just("continuous"), Just("prismatic"), Just("fixed")]
-            .prop_map(str::to_string)
-            .boxed()
+            .prop_map(str::to_string).boxed()
     };
     let axis: BoxedStrategy<[String; 3]> = if wild {
         [n(-1.0, 1.0), n(-1.0, 1.0), n(-1.0, 1.0)].boxed()
     } else {
         // a unit axis direction (never zero): one of the frame's axes, either sign, tilted
-        (0usize..3, prop::bool::ANY, -0.3f64..0.3)
-            .prop_map(|(k, neg, t)| {
-                let mut a = [t, t, t];
-                a[k] = if neg { -1.0 } else { 1.0 };
-                a.map(|x| format!("{x}"))
-            })
-            .boxed()
+        (0usize..3, prop::bool::ANY, -0.3f64..0.3).prop_map(|(k, neg, t)| {
+            let mut a = [t, t, t];
+            a[k] = if neg { -1.0 } else { 1.0 };
+            a.map(|x| format!("{x}"))
+        }).boxed()
     };
     let name: BoxedStrategy<String> = if wild {
         prop_oneof![Just("j".to_string()), "[a-z]{1,3}"].boxed()
@@ -95,15 +80,7 @@ fn joint(wild: bool) -> impl Strategy<Value = Joint> {
         name,
     )
         .prop_map(|(kind, xyz, rpy, axis, limits, mass, com, inertia, name)| Joint {
-            kind,
-            xyz,
-            rpy,
-            axis,
-            limits,
-            mass,
-            com,
-            inertia,
-            name,
+            kind, xyz, rpy, axis, limits, mass, com, inertia, name,
         })
 }
 
@@ -122,19 +99,8 @@ fn urdf(joints: &[Joint]) -> String {
             "  <joint name=\"j{c}{}\" type=\"{}\"><parent link=\"l{i}\"/><child link=\"l{c}\"/>\
              <origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/><axis xyz=\"{} {} {}\"/>\
              <limit lower=\"{}\" upper=\"{}\" effort=\"80\" velocity=\"2\"/></joint>\n",
-            j.name,
-            j.kind,
-            j.xyz[0],
-            j.xyz[1],
-            j.xyz[2],
-            j.rpy[0],
-            j.rpy[1],
-            j.rpy[2],
-            j.axis[0],
-            j.axis[1],
-            j.axis[2],
-            j.limits[0],
-            j.limits[1]
+            j.name, j.kind, j.xyz[0], j.xyz[1], j.xyz[2], j.rpy[0], j.rpy[1], j.rpy[2],
+            j.axis[0], j.axis[1], j.axis[2], j.limits[0], j.limits[1]
         );
     }
     s + "</robot>\n"
