@@ -147,6 +147,11 @@ class StepResult:
     def dt(self) -> float:
         """The period the (last) sample was integrated over (s)."""
     @property
+    def rise(self) -> float:
+        """The current contact's rise (s; 0 without contact): from its detection back to the
+        last sample whose ||W_tau tau_ext|| was below `rise_fraction` of its value at the
+        detection, at most `rise_horizon`."""
+    @property
     def samples(self) -> int:
         """Samples in the block (1 for `step`)."""
     @property
@@ -206,7 +211,7 @@ class ContactEstimator:
     ) -> dict[str, Any]:
         """A recording; keys: tau_ext (N, n), posterior (N, n), evidence (N, n; NaN outside
         an estimate), eta, eta_bar, contact, link, link_rule, link_fit, link_post, gap,
-        fit_new, settled, dt (N,), and the held latest estimate fit_link (N,; -1 none),
+        fit_new, settled, dt, rise (N,), and the held latest estimate fit_link (N,; -1 none),
         fit_s, fit_cost (N,), fit_point, fit_point_link, fit_f (N, 3; NaN none)."""
     def last_fit(self) -> LastFitResult | None:
         """The paper's Eq. 6-7 fit (unweighted, centreline) on the chosen link over the last

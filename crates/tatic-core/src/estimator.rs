@@ -151,6 +151,12 @@ pub struct EstimatorConfig {
     /// Row weights of the surface evidence (noise units of the posterior); None uses W_tau.
     /// In contact the residual also carries model error that free-motion W_tau may not.
     pub posterior_weights: Option<Vec<f64>>,
+    /// The push's rise (`StepOutput::rise`) is measured back from the detection to the last
+    /// sample whose whitened residual norm ||W_tau tau_ext|| was below this fraction of its
+    /// value at the detection.
+    pub rise_fraction: f64,
+    /// How far back the rise is looked for (s); a longer rise reads as this.
+    pub rise_horizon: f64,
 }
 
 impl EstimatorConfig {
@@ -182,6 +188,8 @@ impl EstimatorConfig {
             bias_detect: true,
             fit_rule: true,
             posterior_weights: None,
+            rise_fraction: 0.35,
+            rise_horizon: 1.0,
         }
     }
 
@@ -238,6 +246,18 @@ impl EstimatorConfig {
             if w.len() != n || w.iter().any(|x| !x.is_finite() || *x < 0.0) {
                 return Err(Error::Config(format!("posterior_weights needs {n} finite values >= 0")));
             }
+        }
+        if !(self.rise_fraction > 0.0 && self.rise_fraction < 1.0) {
+            return Err(Error::Config(format!(
+                "rise_fraction must be in (0, 1), got {}",
+                self.rise_fraction
+            )));
+        }
+        if !(self.rise_horizon.is_finite() && self.rise_horizon >= self.dt && self.rise_horizon <= 10.0) {
+            return Err(Error::Config(format!(
+                "rise_horizon must be in [dt, 10] s, got {}",
+                self.rise_horizon
+            )));
         }
         if self.settle_windows == 0 {
             return Err(Error::Config("settle_windows must be >= 1".into()));
@@ -305,6 +325,12 @@ pub struct StepOutput {
     pub settled: bool,
     /// The period this sample was integrated over (s).
     pub dt: f64,
+    /// The current contact's rise (s): from the detection back to the last sample whose
+    /// whitened residual norm was below `rise_fraction` of its value at the detection (at most
+    /// `rise_horizon`); 0 without contact. A person's abrupt push (a Stop) rises in tens of ms,
+    /// a gradual one (a Slow) in a hundred or more: the detector's latency hides this from the
+    /// force the estimator fits after the detection.
+    pub rise: f64,
 }
 
 impl StepOutput {
@@ -320,6 +346,7 @@ impl StepOutput {
         fit_new: false,
         settled: false,
         dt: 0.0,
+        rise: 0.0,
     };
 }
 
@@ -396,6 +423,11 @@ pub struct ContactEstimator {
     estimate: Option<ContactEstimate>,
     surface: SurfaceEvidence,
     posterior: Vec<f64>,
+    /// ||W_tau tau_ext|| of the last `rise_ring.len()` samples (a ring), for the rise.
+    rise_ring: Vec<f64>,
+    rise_head: usize,
+    rise_len: usize,
+    rise: f64,
 }
 
 impl ContactEstimator {
@@ -412,6 +444,7 @@ impl ContactEstimator {
         };
         let paper_opts = FitOptions { weights: None, ..config.fit.clone() };
         let bias_slots = ((config.bias_delay / config.dt) as usize / BIAS_STRIDE).max(1);
+        let rise_slots = ((config.rise_horizon / config.dt).round() as usize).max(1) + 1;
         let surface = SurfaceEvidence::new(
             &model,
             SurfaceOptions { f_max: config.fit.f_max, ..config.surface.clone() },
@@ -464,6 +497,10 @@ impl ContactEstimator {
             estimate: None,
             surface,
             posterior: vec![0.0; n],
+            rise_ring: vec![0.0; rise_slots],
+            rise_head: 0,
+            rise_len: 0,
+            rise: 0.0,
             config,
         })
     }
@@ -544,6 +581,8 @@ impl ContactEstimator {
         self.below = 0;
         self.ring_len = 0;
         self.ring_head = 0;
+        self.rise_len = 0;
+        self.rise_head = 0;
         self.end_contact();
         for v in [
             &mut self.tau_ext,
@@ -568,6 +607,7 @@ impl ContactEstimator {
         self.settled = false;
         self.last_fit = None;
         self.estimate = None;
+        self.rise = 0.0;
         self.surface.reset();
         self.posterior.iter_mut().for_each(|x| *x = 0.0);
     }
@@ -897,6 +937,7 @@ impl ContactEstimator {
             sq += w * w;
         }
         let eta = sq.sqrt();
+        self.push_rise_norm();
         self.eta_bar =
             if self.k_obs == 0 { eta } else { self.eta_bar + self.config.ewma_alpha * (eta - self.eta_bar) };
         self.k += 1;
@@ -913,6 +954,7 @@ impl ContactEstimator {
         if !self.contact && self.above >= self.config.n_on {
             self.end_contact();
             self.contact = true;
+            self.rise = self.rise_back();
             let u = 1.0 / n as f64;
             self.posterior.iter_mut().for_each(|x| *x = u);
         } else if self.contact && self.below >= self.config.n_off {
@@ -953,7 +995,36 @@ impl ContactEstimator {
             fit_new,
             settled: self.settled,
             dt,
+            rise: if self.contact { self.rise } else { 0.0 },
         }
+    }
+
+    /// Appends ||W_tau tau_ext|| (bias-compensated, whatever `bias_detect` says: the rise is
+    /// the push's, not the model error's) to the rise ring.
+    fn push_rise_norm(&mut self) {
+        let mut sq = 0.0;
+        for j in 0..self.n {
+            let w = self.config.w_tau[j] * self.tau_ext[j];
+            sq += w * w;
+        }
+        let m = self.rise_ring.len();
+        self.rise_ring[self.rise_head] = sq.sqrt();
+        self.rise_head = (self.rise_head + 1) % m;
+        self.rise_len = (self.rise_len + 1).min(m);
+    }
+
+    /// At a detection: samples back from the newest to the last one below `rise_fraction` of
+    /// the newest, times dt (the horizon when none is in the ring).
+    fn rise_back(&self) -> f64 {
+        let m = self.rise_ring.len();
+        let newest = (self.rise_head + m - 1) % m;
+        let level = self.config.rise_fraction * self.rise_ring[newest];
+        for back in 1..self.rise_len {
+            if self.rise_ring[(newest + m - back) % m] < level {
+                return back as f64 * self.config.dt;
+            }
+        }
+        (self.rise_len.saturating_sub(1) as f64 * self.config.dt).min(self.config.rise_horizon)
     }
 
     fn chosen(&self, link_rule: i32) -> i32 {

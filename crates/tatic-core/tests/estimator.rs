@@ -225,3 +225,75 @@ fn config_bounds_keep_every_buffer_finite() {
     c.window = 100_000;
     assert!(c.validate(n).is_ok());
 }
+
+/// A push ramped up over `ramp` samples from `on`, held to `off`.
+fn ramped(
+    model: &tatic_core::Model,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+    f: Vec3,
+    on: usize,
+    ramp: usize,
+    off: usize,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = model.dof();
+    let (tau0, _) = measured(model, q, qd, qdd, 4, 0.5, Vec3::zeros(), 0, 0);
+    let (tau1, ext1) = measured(model, q, qd, qdd, 4, 0.5, f, on, off);
+    let (mut tau, mut ext) = (tau0.clone(), vec![0.0; q.len()]);
+    for r in on..off {
+        let a = ((r - on + 1) as f64 / ramp as f64).min(1.0);
+        for j in 0..n {
+            let i = r * n + j;
+            tau[i] = tau0[i] + a * (tau1[i] - tau0[i]);
+            ext[i] = a * ext1[i];
+        }
+    }
+    (tau, ext)
+}
+
+#[test]
+fn rise_is_the_time_since_the_residual_crossed_its_fraction_and_longer_for_gradual_pushes() {
+    let model = model_from_urdf_str(common::ARM6, None).unwrap();
+    let n = model.dof();
+    let rows = 1500;
+    let (q, qd, qdd) = motion(n, rows);
+    let mut cfg = EstimatorConfig::defaults(n);
+    cfg.threshold = 0.5;
+    cfg.tau_th = vec![0.05; n];
+    let mut rises = Vec::new();
+    for ramp in [5usize, 150, 400] {
+        let (tau, ext) = ramped(&model, &q, &qd, &qdd, Vec3::new(10.0, 5.0, -8.0), 400, ramp, 1100);
+        let mut est = ContactEstimator::new(model.clone(), cfg.clone()).unwrap();
+        let mut out_tau = vec![0.0; rows * n];
+        let mut out = vec![StepOutput::EMPTY; rows];
+        est.process(&q, &qd, &tau, Some(&qdd), &mut out_tau, &mut out).unwrap();
+        let det = out.iter().position(|o| o.contact).expect("the push is detected");
+        assert!(out[..det].iter().all(|o| o.rise == 0.0));
+        // With the exact acceleration the residual is the external torque itself: the rise is
+        // known in closed form from it.
+        let norm = |r: usize| (0..n).map(|j| ext[r * n + j].powi(2)).sum::<f64>().sqrt();
+        let level = cfg.rise_fraction * norm(det);
+        let below = (0..det).rev().find(|&r| norm(r) < level).unwrap();
+        let want = (det - below) as f64 * cfg.dt;
+        let rise = out[det].rise;
+        assert!((rise - want).abs() < 1e-12, "ramp {ramp}: rise {rise} vs {want}");
+        let last = out.iter().rposition(|o| o.contact).unwrap();
+        assert!(out[det..=last].iter().all(|o| o.rise == rise), "held through the contact");
+        assert!(out[last + 1..].iter().all(|o| o.rise == 0.0));
+        rises.push(rise);
+    }
+    assert!(rises[0] < rises[1] && rises[1] < rises[2], "gradual pushes rise longer: {rises:?}");
+}
+
+#[test]
+fn rise_config_is_checked() {
+    let model = model_from_urdf_str(common::ARM6, None).unwrap();
+    let n = model.dof();
+    for (frac, horizon) in [(0.0, 1.0), (1.0, 1.0), (0.3, 0.0), (0.3, 20.0), (f64::NAN, 1.0)] {
+        let mut cfg = EstimatorConfig::defaults(n);
+        cfg.rise_fraction = frac;
+        cfg.rise_horizon = horizon;
+        assert!(ContactEstimator::new(model.clone(), cfg).is_err(), "{frac} {horizon}");
+    }
+}

@@ -43,6 +43,8 @@ pub const KEYS: &[&str] = &[
     "fit_rule",
     "posterior_weights",
     "bias_detect",
+    "rise_fraction",
+    "rise_horizon",
 ];
 
 /// The value as Python writes it, for error messages.
@@ -201,6 +203,8 @@ pub fn parse(config: Option<&Bound<'_, PyDict>>, n: usize) -> PyResult<Estimator
                 c.surface.n_phi = nphi;
             }
             "settle_prob" => c.settle_prob = number(&v, &key)?,
+            "rise_fraction" => c.rise_fraction = number(&v, &key)?,
+            "rise_horizon" => c.rise_horizon = number(&v, &key)?,
             "settle_windows" => c.settle_windows = count(&v, &key)?,
             "bias_detect" => {
                 c.bias_detect = v.extract().map_err(|_| {
@@ -288,5 +292,7 @@ pub fn to_dict<'py>(
     d.set_item("fit_rule", c.fit_rule)?;
     d.set_item("bias_detect", c.bias_detect)?;
     d.set_item("posterior_weights", c.posterior_weights.clone())?;
+    d.set_item("rise_fraction", c.rise_fraction)?;
+    d.set_item("rise_horizon", c.rise_horizon)?;
     Ok(d)
 }

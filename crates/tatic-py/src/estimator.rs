@@ -41,6 +41,9 @@ pub struct PyStepResult {
     settled: bool,
     #[pyo3(get)]
     dt: f64,
+    /// The current contact's rise (s; 0 without contact): see `rise_fraction`.
+    #[pyo3(get)]
+    rise: f64,
     #[pyo3(get)]
     samples: usize,
     #[pyo3(get)]
@@ -70,6 +73,7 @@ impl PyStepResult {
             fit_new: o.fit_new,
             settled: o.settled,
             dt: o.dt,
+            rise: o.rise,
             samples: block.map_or(1, |b| b.samples),
             contact_samples: block.map_or(o.contact as usize, |b| b.contact_samples),
             onset: block.is_some_and(|b| b.onset),
@@ -422,6 +426,7 @@ impl PyContactEstimator {
         d.set_item("fit_new", PyArray1::from_iter(py, outs.iter().map(|o| o.fit_new)))?;
         d.set_item("settled", PyArray1::from_iter(py, outs.iter().map(|o| o.settled)))?;
         d.set_item("dt", PyArray1::from_iter(py, outs.iter().map(|o| o.dt)))?;
+        d.set_item("rise", PyArray1::from_iter(py, outs.iter().map(|o| o.rise)))?;
         Ok(d)
     }
 

@@ -41,13 +41,14 @@ def posterior_or_zeros(posterior: Array | None, n_links: int) -> Array:
 def compute(spec: FeatureSpec, E: Array, v_ref: Array, p_ee: Array, force: Array,
             point: Array, link: NDArray[np.int64], s: Array, q_bit: Array,
             hw_centre: Array, hw_radius: float, goals: Array,
-            posterior: Array | None = None) -> Array:
+            posterior: Array | None = None, rise: Array | None = None) -> Array:
     """All features of `spec.representation` (spec.all_names order), shape (..., D_all).
 
     E (...,3,3) canonical frame; v_ref, p_ee, force (world, N), point (world contact point)
     (...,3); link (...) int, -1 without an isolated contact; s (...) on-link position;
     q_bit (...) query context; hw_centre (3,), hw_radius, goals (2,3) from the task;
-    posterior (...,L) the estimator's link posterior (zeros without an isolated contact).
+    posterior (...,L) the estimator's link posterior (zeros without an isolated contact);
+    rise (...) the contact's rise in s (zeros without contact: the caller masks it).
     """
     has = link >= 0
     v_mag = np.linalg.norm(v_ref, axis=-1)
@@ -75,4 +76,6 @@ def compute(spec: FeatureSpec, E: Array, v_ref: Array, p_ee: Array, force: Array
     post = np.zeros(link.shape + (spec.n_links,)) if posterior is None else \
         np.where(has[..., None], posterior, 0.0)
     cols += [post]
+    cols += [np.zeros(link.shape + (1,)) if rise is None else
+             np.broadcast_to(np.asarray(rise, float), link.shape)[..., None]]
     return np.concatenate(cols, axis=-1)

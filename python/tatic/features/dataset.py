@@ -44,6 +44,7 @@ def _stack(inputs: list[SemanticInput], n_links: int) -> dict[str, Array]:
         "point": np.array([i.point for i in inputs]),
         "posterior": np.array([blocks.posterior_or_zeros(i.link_posterior, n_links)
                                for i in inputs]).reshape(len(inputs), n_links),
+        "rise": np.array([i.rise if i.contact else 0.0 for i in inputs], float),
     }
 
 
@@ -56,7 +57,7 @@ def features_from_inputs(spec: FeatureSpec, inputs: list[SemanticInput], ctx: Ta
     q = np.array([mon.step(ctx.admissible, ctx.costs) for _ in inputs], dtype=np.int64)
     x_base = blocks.compute(spec, E, a["v_ref"], a["p_ee"], a["force"], a["point"], a["link"],
                             a["s"], q.astype(float), ctx.hw_centre, ctx.hw_radius, ctx.goals,
-                            a["posterior"])
+                            a["posterior"], a["rise"])
     x_all = with_acc(spec, x_base, a["contact"])
     return EpisodeFeatures(x_all=x_all, E=E, q=q, contact=a["contact"], link=a["link"],
                            stamp=a["stamp"])

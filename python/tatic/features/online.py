@@ -44,6 +44,7 @@ class SemanticInput:
     force: Array  # (3,) force the human applies, world, N
     point: Array  # (3,) estimated contact point, world
     link_posterior: Array | None = None
+    rise: float = 0.0  # the contact's rise (s, tatic_core's `rise`); 0 without contact
 
 
 @dataclass
@@ -94,6 +95,7 @@ class OnlineFeatures:
             np.asarray(inp.s, float), np.asarray(q, float),
             np.asarray(ctx.hw_centre, float), float(ctx.hw_radius),
             np.asarray(ctx.goals, float),
-            blocks.posterior_or_zeros(inp.link_posterior, self.spec.n_links))
+            blocks.posterior_or_zeros(inp.link_posterior, self.spec.n_links),
+            np.asarray(inp.rise if inp.contact else 0.0, float))
         x_all = np.concatenate([x_base, self._acc.step(x_base, inp.contact)])
         return FeatureStep(x=x_all[self._cols], E=E, q=q, x_all=x_all)

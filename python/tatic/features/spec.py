@@ -21,8 +21,10 @@ PAPER_BLOCKS = ("kin", "ws", "alg", "ctx", "loc")  # Eq. 17
 # Beyond the paper, opt-in: "post", the estimator's link posterior (the richer localization
 # the issue allows; zeros without an isolated contact); "acc", running statistics of the push
 # since its detected onset (tatic.features.accumulate), computed from the stateless blocks,
-# so it always comes last.
-STATELESS_BLOCKS = PAPER_BLOCKS + ("post",)
+# so it always comes last; "rise", the push's rise before its detection (tatic_core's `rise`:
+# how long the residual had been above a fraction of its value at the detection; an abrupt
+# Stop rises in tens of ms, a gradual Slow in a hundred or more).
+STATELESS_BLOCKS = PAPER_BLOCKS + ("post", "rise")
 BLOCKS = STATELESS_BLOCKS + ("acc",)
 
 
@@ -52,6 +54,7 @@ def _block_names(representation: str, n_links: int) -> dict[str, tuple[str, ...]
         "ctx": ("q",),
         "loc": tuple(f"link_{j}" for j in range(n_links)) + ("s",),
         "post": tuple(f"post_{j}" for j in range(n_links)),
+        "rise": ("rise_s",),
         "acc": accumulate.names(representation),
     }
 

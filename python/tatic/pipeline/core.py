@@ -161,13 +161,13 @@ class Pipeline:
         per-sample detector statistic (via `process` on the block, the same samples stepped)."""
         if per_sample:
             out = self.est.process(Q, QD, TAU, T=T)
-            c_any, c_last, est = from_rows(out, 0, Q.shape[0])
+            c_any, c_last, est, rise = from_rows(out, 0, Q.shape[0])
             eb = np.asarray(out["eta_bar"], float)
-            inp = self.windows.input(float(T[-1]), Q[-1], v_ref, c_any, c_last, est)
+            inp = self.windows.input(float(T[-1]), Q[-1], v_ref, c_any, c_last, est, rise)
             return Block(inp, float(eb[-1]), float(eb.max()), np.array(T, float), eb)
         r = self.est.step_block(Q, QD, TAU, T=T)
-        c_any, c_last, est = from_result(r)
-        inp = self.windows.input(float(T[-1]), Q[-1], v_ref, c_any, c_last, est)
+        c_any, c_last, est, rise = from_result(r)
+        inp = self.windows.input(float(T[-1]), Q[-1], v_ref, c_any, c_last, est, rise)
         return Block(inp, float(r.eta_bar), float(r.eta_bar_max))
 
     # ------------------------------------------------------------------ semantic step
@@ -205,10 +205,10 @@ class Pipeline:
         out = self.est.process(Q[:nb * S], QD[:nb * S], TAU[:nb * S], T=t[:nb * S])
         inputs = []
         for k in range(nb):
-            c_any, c_last, est = from_rows(out, k * S, (k + 1) * S)
+            c_any, c_last, est, rise = from_rows(out, k * S, (k + 1) * S)
             last = (k + 1) * S - 1
             inputs.append(self.windows.input(float(t[last]), Q[last], V_REF[last], c_any,
-                                             c_last, est))
+                                             c_last, est, rise))
         return inputs
 
     def run(self, t: Array, Q: Array, QD: Array, TAU: Array, V_REF: Array, ctx: TaskContext

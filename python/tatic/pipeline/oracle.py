@@ -122,7 +122,7 @@ def truth_features(path: str | Path, spec: FeatureSpec, robot: Any,
         last = (k + 1) * S - 1
         c_any = bool(contact[k * S:last + 1].any())
         c_last = bool(contact[last])
-        est = None
+        est, rise = None, 0.0  # the true contact starts at the push: no rise before it
         if c_last and link[last] >= 0:
             post = np.zeros(n)
             post[int(link[last])] = 1.0
@@ -130,10 +130,10 @@ def truth_features(path: str | Path, spec: FeatureSpec, robot: Any,
             s = s_push if push[last] else 0.5
             est = Estimate(int(link[last]), s, force[last], point[last], post)
         if out is not None:
-            e_any, e_last, e_est = from_rows(out, k * S, last + 1)
+            e_any, e_last, e_est, e_rise = from_rows(out, k * S, last + 1)
             if "detect" not in parts:
-                c_any, c_last = e_any, e_last
+                c_any, c_last, rise = e_any, e_last, e_rise
             est = _mix(parts, est, e_est)
         inputs.append(windows.input(float(rec.t[last]), rec.q[last], rec.v_ref[last], c_any,
-                                    c_last, est))
+                                    c_last, est, rise))
     return features_from_inputs(spec, inputs, rec.ctx)

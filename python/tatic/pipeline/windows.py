@@ -14,6 +14,10 @@ the same contact. A step before the contact's first window has `contact` True an
 (`link` -1): the estimator has not localized the push yet. (Fitting that partial window on the
 Eq. 5 pick of one sample, as the code before tatic.pipeline did, put a proximal link with no
 lever arm at onset and estimates at the fit's bound f_max.)
+
+The contact's rise (tatic_core's `rise`: how long the residual had been above a fraction of
+its value at the detection) is known from the detection on, before the first window, and is
+held with the contact like its estimate.
 """
 
 from __future__ import annotations
@@ -41,17 +45,19 @@ class Estimate:
     posterior: Array  # (n,) link posterior
 
 
-def from_result(r: Any) -> tuple[bool, bool, Estimate | None]:
-    """(contact in the block, contact at its last sample, estimate) of a step_block result."""
+def from_result(r: Any) -> tuple[bool, bool, Estimate | None, float]:
+    """(contact in the block, contact at its last sample, estimate, the contact's rise in s)
+    of a step_block result."""
     fit = r.fit
     est = None
     if fit is not None:
         est = Estimate(int(fit["link"]), float(fit["s"]), np.asarray(fit["f"], float),
                        np.asarray(fit["point"], float), np.asarray(r.posterior, float))
-    return bool(r.contact_samples > 0), bool(r.contact), est
+    return bool(r.contact_samples > 0), bool(r.contact), est, float(r.rise)
 
 
-def from_rows(out: dict[str, Any], start: int, stop: int) -> tuple[bool, bool, Estimate | None]:
+def from_rows(out: dict[str, Any], start: int, stop: int
+              ) -> tuple[bool, bool, Estimate | None, float]:
     """The same as `from_result` for rows [start, stop) of a `process` output."""
     last = stop - 1
     contact = out["contact"]
@@ -61,7 +67,7 @@ def from_rows(out: dict[str, Any], start: int, stop: int) -> tuple[bool, bool, E
         est = Estimate(lk, float(out["fit_s"][last]), np.asarray(out["fit_f"][last], float),
                        np.asarray(out["fit_point"][last], float),
                        np.asarray(out["posterior"][last], float))
-    return bool(np.any(contact[start:stop])), bool(contact[last]), est
+    return bool(np.any(contact[start:stop])), bool(contact[last]), est, float(out["rise"][last])
 
 
 class Windows:
@@ -74,19 +80,23 @@ class Windows:
 
     def reset(self) -> None:
         self._held: Estimate | None = None
+        self._rise = 0.0
 
     def input(self, stamp: float, q_last: Array, v_ref: Array, contact_any: bool,
-              contact_last: bool, est: Estimate | None) -> SemanticInput:
+              contact_last: bool, est: Estimate | None, rise: float = 0.0) -> SemanticInput:
         if contact_last:
             self._held = est  # the estimate of the contact going on (None before its window)
+            self._rise = rise
         use = self._held if contact_any else None
+        rise_now = self._rise if contact_any else 0.0
         if not contact_last:
             self._held = None  # the contact ended: its estimate goes with it
+            self._rise = 0.0
         r_ee, p_ee = tcp_pose(self.robot, q_last)
         if use is None:
             return SemanticInput(stamp=stamp, p_ee=p_ee, R_ee=r_ee,
                                  v_ref=np.asarray(v_ref, float), contact=contact_any, link=-1,
-                                 s=0.0, force=np.zeros(3), point=np.zeros(3))
+                                 s=0.0, force=np.zeros(3), point=np.zeros(3), rise=rise_now)
         return SemanticInput(stamp=stamp, p_ee=p_ee, R_ee=r_ee, v_ref=np.asarray(v_ref, float),
                              contact=contact_any, link=use.link, s=use.s, force=use.force,
-                             point=use.point, link_posterior=use.posterior)
+                             point=use.point, link_posterior=use.posterior, rise=rise_now)

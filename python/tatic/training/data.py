@@ -36,7 +36,7 @@ from tatic.features.spec import FeatureSpec
 from tatic.intent.decision import segments
 from tatic.taxonomy import GUIDE, N_OPERATORS, OPERATORS, SLOW, SWITCH, YIELD
 
-FEATURE_VERSION = 5  # bump when feature or label code changes what it computes
+FEATURE_VERSION = 6  # bump when feature or label code changes what it computes
 WARMUP_STEPS = 10  # the estimator's filters start from rest: detections in the first 0.2 s
 #                    are ignored, as `tatic dataset evaluate` does
 
