@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from tatic import config as tconfig
-from tatic.errors import TaticError
+from tatic.errors import run_main
 from tatic.features.online import FeatureStep
 from tatic.intent.rules import RuleConfig, RuleEngine
 from tatic.training.data import Table, contact_sequence
@@ -140,8 +140,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        raise SystemExit(main())
-    except TaticError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    run_main(main)

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from tatic.errors import TaticError
+from tatic.errors import TaticError, run_main
 from tatic.features.spec import FeatureSpec
 from tatic.taxonomy import OPERATORS
 from tatic.training.data import Table, concat, load_table, select
@@ -349,8 +349,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        raise SystemExit(main())
-    except TaticError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    run_main(main)
