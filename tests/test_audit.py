@@ -180,10 +180,16 @@ def test_estimated_features_follow_the_truth_and_the_report_says_so(
             tr = f["truth"].attrs
             link_ok += r["link"] == int(tr["link"])
             peak_ok += abs(r["peak_force"] / float(tr["peak_force"]) - 1.0) <= PEAK_TOL
-        assert r["duration"] > 0.0 and r["early"]["duration"] <= audit.EARLY_S + 1e-9
-    # The detected episode, not the truth's: the detector fires some steps after the onset.
+        # Timing cues count from the estimated start: the detection less the estimator's rise.
+        lead = r["onset_lag_s"] - r["onset_backdated_lag_s"]
+        assert 0.0 <= lead <= 1.0 + 1e-9
+        assert r["duration"] > lead and r["early"]["duration"] - lead <= audit.EARLY_S + 1e-9
+    # The detected episode, not the truth's: the detector fires some steps after the onset;
+    # less its rise, the estimated start is nearer the true onset.
     lag = np.median([r["onset_lag_s"] for r in found])
     assert 0.0 < lag <= 0.3, lag
+    back = np.median([abs(r["onset_backdated_lag_s"]) for r in found])
+    assert back < 0.75 * lag, (back, lag)
     assert link_ok >= 0.7 * len(found), (link_ok, len(found))
     assert peak_ok >= 0.6 * len(found), (peak_ok, len(found))
     out = tmp_path / "e"

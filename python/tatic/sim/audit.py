@@ -219,7 +219,12 @@ def estimated_features(path: Path) -> dict[str, Any]:
                   frames=frames_s[np.minimum(s_last // cs, frames_s.shape[0] - 1)], stride=1,
                   onset=0, goals=goals, o_hw=o_hw, r_hw=r_hw,
                   q=int(q_pl[on_s]) if q_pl is not None else int(pl["query"]))
-    det = {"onset_lag_s": (a - first) * dt, "detected_duration_s": (e - a) * dt}
+    # The estimator's own estimate of the push's start: the detection less its rise (the
+    # time the residual had been building up before the detector fired). Timing cues count
+    # from there, as the truth path's count from the true onset.
+    lead = float(inputs[a].rise)
+    det = {"onset_lag_s": (a - first) * dt, "detected_duration_s": (e - a) * dt,
+           "onset_backdated_lag_s": (a - first) * dt - lead}
 
     def row_of(n: int) -> dict[str, Any]:
         lk = [k for k in range(a, a + n) if inputs[k].link_posterior is not None]
@@ -230,7 +235,8 @@ def estimated_features(path: Path) -> dict[str, Any]:
             m["s"] = float(est.s)
         else:  # not yet localized within the first n steps: no link
             m["link"], m["s"] = -1, 0.0
-        return features_from_arrays(m, **{k: v[:n] for k, v in arrays.items()}, **common)
+        return features_from_arrays(m, **{k: v[:n] for k, v in arrays.items()}, **common,
+                                    lead=lead)
 
     row = row_of(e - a)
     row["early"] = row_of(min(e - a, max(2, round(EARLY_S / dt))))
@@ -256,8 +262,10 @@ def _meta(f: h5py.File, pl: dict[str, Any]) -> dict[str, Any]:
 def features_from_arrays(meta: dict[str, Any], *, force: Array, point: Array, dt: float,
                          v_ref: Array, sigma_on: float, ee: Array, frames: Array, stride: int,
                          onset: int, goals: Array, o_hw: Array, r_hw: float, q: int,
-                         active: NDArray[np.uint8]) -> dict[str, Any]:
-    """The episode-level cues of one push (arrays cover the push, onset..offset)."""
+                         active: NDArray[np.uint8], lead: float = 0.0) -> dict[str, Any]:
+    """The episode-level cues of one push (arrays cover the push, onset..offset). `lead` (s):
+    how long before the arrays' first sample the push started, as far as it is known (the
+    estimator's rise; 0 on the truth path, whose arrays start at the true onset)."""
     row = dict(meta)
     fn = np.linalg.norm(force, axis=1)
     kp = int(np.argmax(fn))
@@ -275,8 +283,8 @@ def features_from_arrays(meta: dict[str, Any], *, force: Array, point: Array, dt
         "f_w_x": float(fm[0]), "f_w_y": float(fm[1]), "f_w_z": float(fm[2]),
         "v_w_x": float(v_dir[0]), "v_w_y": float(v_dir[1]), "v_w_z": float(v_dir[2]),
         "peak_force": peak, "mean_force": float(fn.mean()),
-        "rise50": float(above[0] * dt), "t_peak": float(kp * dt),
-        "fall50": float((fn.size - 1 - above[-1]) * dt), "duration": float(fn.size * dt),
+        "rise50": float(lead + above[0] * dt), "t_peak": float(lead + kp * dt),
+        "fall50": float((fn.size - 1 - above[-1]) * dt), "duration": float(lead + fn.size * dt),
         "d_hw": float(r_hw - np.linalg.norm(pc - o_hw)),
         "a_esc": _cos(fm, pc - o_hw),
         "a0": _cos(fm, goals[0] - ee[kp]), "a1": _cos(fm, goals[1] - ee[kp]),
@@ -768,7 +776,10 @@ def detection(rows: list[dict[str, Any]], tol: float = 0.25) -> dict[str, Any]:
     if ok:
         ratio = np.array([r["peak_force"] / max(r["true_peak"], 1e-9) for r in ok])
         lag = np.array([r["onset_lag_s"] for r in ok])
+        back = np.array([r.get("onset_backdated_lag_s", np.nan) for r in ok])
         out.update({
+            "onset_backdated_lag_s_median": float(np.median(back)),
+            "onset_backdated_lag_s_p95": float(np.percentile(back, 95)),
             "link_agreement": float(np.mean([r["link"] == r["true_link"] for r in ok])),
             "peak_within_tol": float(np.mean(np.abs(ratio - 1.0) <= tol)),
             "peak_ratio_median": float(np.median(ratio)),
@@ -854,7 +865,9 @@ def _detection_line(res: dict[str, Any]) -> str:
                  f"{100 * d['peak_within_tol']:.1f} % (median ratio "
                  f"{d['peak_ratio_median']:.2f}), detected onset "
                  f"{1000 * d['onset_lag_s_median']:.0f} ms after the true one (median; p95 "
-                 f"{1000 * d['onset_lag_s_p95']:.0f} ms).")
+                 f"{1000 * d['onset_lag_s_p95']:.0f} ms); less the estimator's rise, "
+                 f"{1000 * d['onset_backdated_lag_s_median']:.0f} ms (p95 "
+                 f"{1000 * d['onset_backdated_lag_s_p95']:.0f} ms).")
     for k, name in (("ood_detection", "OOD"), ("persons_detection", "new persons")):
         if res.get(k):
             text += (f" {name}: {res[k]['missed']} of {res[k]['pushes']} missed"
