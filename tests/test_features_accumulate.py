@@ -28,7 +28,8 @@ def _acc(rows: list[np.ndarray], contact: list[bool]) -> np.ndarray:
 
 
 def test_spec_places_acc_last_and_only_on_request() -> None:
-    assert FeatureSpec().dim == 19 and "acc" not in FeatureSpec().blocks
+    # The default is the paper's 19 features and the rise (20), without acc.
+    assert FeatureSpec().dim == 20 and "acc" not in FeatureSpec().blocks
     assert SPEC.names[-len(ACC):] == ACC and SPEC.dim == 19 + len(ACC)
     assert SPEC.all_names == BASE + ACC
 

@@ -21,7 +21,7 @@ from tatic.features.dataset import features_from_inputs
 from tatic.features.estimated import default_estimator_config, default_robot
 from tatic.features.online import SemanticInput, TaskContext
 from tatic.features.query import QueryMonitor, raw_query
-from tatic.features.spec import FeatureSpec, QueryParams
+from tatic.features.spec import PAPER_BLOCKS, FeatureSpec, QueryParams
 from tatic.pipeline import Pipeline, episode_features, read_recording
 
 
@@ -178,7 +178,8 @@ def test_spec_round_trip_and_block_selection() -> None:
     spec = FeatureSpec(blocks=("kin", "ws"))
     assert spec.names == ("v_mag", "f_loc_x", "f_loc_y", "f_loc_z", "f_norm", "d_hw")
     full = FeatureSpec()
-    assert full.dim == 19 and full.loc_columns == list(range(11, 19))
+    assert full.dim == 20 and full.loc_columns == list(range(11, 19))
+    assert full.names[-1] == "rise_s" and FeatureSpec(blocks=PAPER_BLOCKS).dim == 19
     assert FeatureSpec.from_dict(full.to_dict()) == full
     d = full.to_dict()
     d["names"] = d["names"][::-1]

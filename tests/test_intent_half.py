@@ -102,7 +102,9 @@ def test_the_shipped_model_runs_half_convolutions_and_says_where_it_came_from() 
     model = load()
     assert model.kernel.half
     d = model.card["weights"]["derived_from"]
-    assert d["model_id"] == model.card["metrics_measured_on"] != model.model_id
+    assert d["model_id"] != model.model_id
+    # Its metrics were measured on it, or copied from the parent whose decisions it repeats.
+    assert model.card["metrics_measured_on"] in (d["model_id"], model.model_id)
     # Held as halves where this CPU converts them in hardware: about half the bytes.
     rust = model.stream()._state.rust  # type: ignore[union-attr]
     f32 = tc.TcnStream(model.kernel.w, model.kernel.k, model.kernel.dilations)

@@ -65,7 +65,7 @@ def test_train_writes_weights_and_a_complete_card(trained: dict[str, Path]) -> N
     for key in ("architecture", "feature_spec", "normalization", "calibration", "decision",
                 "estimator", "training", "weights"):
         assert key in card
-    assert card["feature_spec"]["dim"] == 19
+    assert card["feature_spec"]["dim"] == 20  # the paper's 19 and the rise
     assert card["calibration"]["temperature"] > 0
     assert card["estimator"]["tatic_core_version"]
     assert len(card["training"]["history"]) == 2

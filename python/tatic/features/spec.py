@@ -25,6 +25,9 @@ PAPER_BLOCKS = ("kin", "ws", "alg", "ctx", "loc")  # Eq. 17
 # how long the residual had been above a fraction of its value at the detection; an abrupt
 # Stop rises in tens of ms, a gradual Slow in a hundred or more).
 STATELESS_BLOCKS = PAPER_BLOCKS + ("post", "rise")
+# What the shipped model reads and `tatic train` trains by default: the paper's blocks and the
+# rise (docs/results.md, eleventh session: +0.03 on fresh seeds, most of it Slow vs Stop).
+DEFAULT_BLOCKS = PAPER_BLOCKS + ("rise",)
 BLOCKS = STATELESS_BLOCKS + ("acc",)
 
 
@@ -64,7 +67,7 @@ class FeatureSpec:
     """Everything that decides the feature vector x[t] and the window X[t] (Eq. 8)."""
 
     representation: str = "canonical"
-    blocks: tuple[str, ...] = PAPER_BLOCKS  # "acc" is opt-in: see tatic.features.accumulate
+    blocks: tuple[str, ...] = DEFAULT_BLOCKS  # "acc", "post" opt-in; PAPER_BLOCKS: Eq. 17
     semantic_stride: int = 20  # 1 kHz samples per semantic step (one force-fit window): 50 Hz
     window: int = 253  # T: the TCN receptive field (2 convs x k=3 x dilations 1..32), 5.06 s
     n_links: int = N_LINKS

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from tatic.errors import TaticError
-from tatic.features.spec import FeatureSpec
+from tatic.features.spec import PAPER_BLOCKS, FeatureSpec
 from tatic.training.data import load_table
 
 PAPER = {
@@ -88,7 +88,8 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
     clash = set(extras) & {"train", "test", "ood", "persons", "id"}
     if clash:
         raise TaticError(f"--extra-data names {sorted(clash)} are taken by the standard splits")
-    base = train_config if train_config is not None else TrainConfig()
+    # The paper's tables are on the paper's feature vector (Eq. 17), not tatic's default (+ rise).
+    base = train_config if train_config is not None else TrainConfig(blocks=PAPER_BLOCKS)
     if quick and train_config is None:
         base = replace(base, epochs=8, patience=8, max_steps=48)
     tables: dict[str, dict[str, Any]] = {}
@@ -132,7 +133,7 @@ def reproduce(out: Path, id_data: str | None = None, ood_data: str | None = None
         for name, cfg, _ in jobs_list:
             runs.setdefault(name, []).append(done[(name, cfg.seed)])
     # Non-temporal learners on per-episode summaries of the same estimated features.
-    spec = FeatureSpec()
+    spec = FeatureSpec(blocks=tuple(base.blocks))
     tabs = tables["canonical"]
     base_rows: dict[str, list[dict[str, Any]]] = {}
     for kind in ("trees", "mlp", "lin"):

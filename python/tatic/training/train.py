@@ -25,7 +25,7 @@ import numpy as np
 
 from tatic.config import from_dict, load_toml, to_dict
 from tatic.errors import TaticError
-from tatic.features.spec import PAPER_BLOCKS, FeatureSpec
+from tatic.features.spec import DEFAULT_BLOCKS, FeatureSpec
 from tatic.intent.decision import DecisionParams
 from tatic.training.data import Table, contact_sequence, load_table, targets
 
@@ -45,7 +45,7 @@ class ModelSection:
 @dataclass(frozen=True)
 class TrainConfig:
     representation: str = "canonical"
-    blocks: tuple[str, ...] = PAPER_BLOCKS  # add "acc" for the contact-episode block
+    blocks: tuple[str, ...] = DEFAULT_BLOCKS  # add "acc" for the contact-episode block
     augment_se2: bool = False  # world representation only: random yaw + planar shift
     se2_yaw_deg: float = 180.0  # uniform yaw over the full circle
     se2_shift: float = 0.15  # m

@@ -35,7 +35,7 @@ import numpy as np
 
 from tatic.config import from_dict, load_toml, to_dict
 from tatic.errors import TaticError
-from tatic.features.spec import PAPER_BLOCKS, FeatureSpec
+from tatic.features.spec import DEFAULT_BLOCKS, FeatureSpec
 from tatic.intent.decision import DecisionParams
 from tatic.intent.trees import (
     FORMAT,
@@ -56,7 +56,7 @@ MIN_ROWS = 3  # a head with fewer training rows is a constant
 @dataclass(frozen=True)
 class TreesConfig:
     representation: str = "canonical"
-    blocks: tuple[str, ...] = PAPER_BLOCKS
+    blocks: tuple[str, ...] = DEFAULT_BLOCKS
     horizons: tuple[int, int] = (2, 25)  # first and last horizon (steps) trained on
     # (learning rate, max depth; 0 = unlimited): baselines.TREE_GRID
     grid: tuple[tuple[float, int], ...] = ((0.05, 3), (0.1, 3), (0.05, 0))
