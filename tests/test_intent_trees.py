@@ -124,14 +124,15 @@ def test_the_numpy_evaluator_equals_scikit_learn(world: dict[str, Any], fitted: 
 
 
 MISREADS = {
-    "left and right swapped": lambda n: n.update(left=n["right"].copy(), right=n["left"].copy()),
-    "missing_go_to_left inverted": lambda n: n.update(
+    "left and right swapped": lambda n, d: n.update(left=n["right"].copy(),
+                                                    right=n["left"].copy()),
+    "missing_go_to_left inverted": lambda n, d: n.update(
         missing_go_to_left=1 - n["missing_go_to_left"]),
-    "feature index off by one": lambda n: n.update(feature_idx=(n["feature_idx"] + 1) % 96),
-    "bin_threshold read as threshold": lambda n: n.update(
+    "feature index off by one": lambda n, d: n.update(feature_idx=(n["feature_idx"] + 1) % d),
+    "bin_threshold read as threshold": lambda n, d: n.update(
         num_threshold=n["bin_threshold"].astype(float)),
-    "count read as value": lambda n: n.update(value=n["count"].astype(float)),
-    "is_categorical read as is_leaf": lambda n: n.update(is_leaf=n["is_categorical"].copy()),
+    "count read as value": lambda n, d: n.update(value=n["count"].astype(float)),
+    "is_categorical read as is_leaf": lambda n, d: n.update(is_leaf=n["is_categorical"].copy()),
 }
 
 
@@ -147,7 +148,7 @@ def test_a_misread_node_field_breaks_the_equality(world: dict[str, Any], fitted:
     bad = []
     for col, nodes in trees:
         fields = {k: nodes[k].copy() for k in nodes.dtype.names}
-        MISREADS[what](fields)
+        MISREADS[what](fields, X.shape[1])  # d: the summary features the forest reads
         rec = np.zeros(len(nodes), nodes.dtype)
         for k, v in fields.items():
             rec[k] = v

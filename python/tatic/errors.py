@@ -10,8 +10,8 @@ class TaticError(Exception):
 
 
 def run_main(main: Callable[[], int]) -> None:
-    """A module entry (`python -m tatic.training.X`): run `main`, and turn a TaticError into
-    one line on stderr and exit status 2, as the `tatic` CLI does."""
+    """A module entry (tatic.training.half, run as a module): run `main`, and turn a
+    TaticError into one line on stderr and exit status 2, as the `tatic` CLI does."""
     import sys
 
     try:
