@@ -357,3 +357,68 @@ def test_the_daemon_loop_emits_valid_events_with_a_trees_model(world: dict[str, 
     for e in events:
         jsonschema.validate(json.loads(wire.dumps(e)), schema)
         assert e["model_id"] == d.engine.model_id
+
+
+def test_the_rust_evaluator_gives_the_numpy_bits(world: dict[str, Any], fitted: Any) -> None:
+    """`tatic_core.Forest` (the streaming step's fast path) against the numpy reference:
+    the same float64 sums in the same order, so equal bit for bit, NaN rows included."""
+    from tatic.intent import load
+
+    r, clf, reg, _ = fitted
+    X = _test_rows(world, r)
+    for est, cols, n_out in ((clf, list(range(5)), 5), (reg, [0], 1)):
+        f = _forest(est, cols, n_out)
+        assert f.rust is not None
+        assert np.array_equal(f.raw(X, "rust"), f.raw(X, "numpy"))
+        for k in range(0, X.shape[0], 11):
+            assert np.array_equal(f.rust.raw_one(X[k]), f.raw_one(X[k]))
+        assert f.rust.depth == f.depth and f.rust.n_trees == f.n_trees
+    model = load(world["model"])
+    tab, spec = world["tab"], world["spec"]
+    fast, ref = model.stream("rust"), model.stream("numpy")
+    assert (fast.backend, ref.backend) == ("rust", "numpy")
+    from tatic.training.data import contact_sequence
+
+    steps = 0
+    for i in np.flatnonzero(tab.part != "train")[:6]:
+        _, s = contact_sequence(tab, int(i), spec.release_steps)
+        if s is None:
+            continue
+        x = tab.x_all[s.rows][:, np.asarray(spec.columns)]
+        fast.reset()
+        ref.reset()
+        for row in x[:25]:
+            a, b = fast.step(row), ref.step(row)
+            assert np.array_equal(a.probs, b.probs) and a.speed_scale == b.speed_scale
+            assert np.array_equal(a.direction, b.direction)
+            steps += 1
+    assert steps >= 40
+
+
+def test_the_rust_evaluator_refuses_a_damaged_forest(world: dict[str, Any],
+                                                     fitted: Any) -> None:
+    import tatic_core
+    from tatic.training.trees_train import export_hgb, pack
+
+    _, clf, _, _ = fitted
+    base, trees = export_hgb(clf, list(range(5)))
+    good = pack(base, trees)
+    d = clf.n_features_in_
+    assert tatic_core.Forest(good, d).n_trees == len(trees)
+    split = np.flatnonzero(good["nodes.is_leaf"] == 0)[0]
+    damage = {
+        "a child before its parent (a cycle)": ("nodes.left", split, split),
+        "a feature past the row": ("nodes.feature", split, d),
+        "an output column past the baseline": ("trees.output", 0, 5),
+        "a NaN threshold": ("nodes.threshold", split, np.nan),
+    }
+    for what, (key, at, value) in damage.items():
+        w = {k: v.copy() for k, v in good.items()}
+        w[key][at] = value
+        with pytest.raises(ValueError, match="trees"):
+            tatic_core.Forest(w, d)
+            pytest.fail(what)
+    with pytest.raises(ValueError, match="lack"):
+        tatic_core.Forest({k: v for k, v in good.items() if k != "baseline"}, d)
+    with pytest.raises(ValueError, match="shape|expected"):
+        tatic_core.Forest(good, d).raw_one(np.zeros(d + 1))

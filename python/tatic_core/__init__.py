@@ -3,6 +3,7 @@
 from .tatic_core import (  # noqa: F401
     CONFIG_KEYS,
     ContactEstimator,
+    Forest,
     Robot,
     StepResult,
     TcnStream,
@@ -15,6 +16,7 @@ from .tatic_core import (  # noqa: F401
 __all__ = [
     "CONFIG_KEYS",
     "ContactEstimator",
+    "Forest",
     "Robot",
     "StepResult",
     "TcnStream",

@@ -222,6 +222,37 @@ class ContactEstimator:
 
 F32 = npt.NDArray[np.float32]
 
+class Forest:
+    """The trees intent engine's evaluator (tatic.intent.trees): boosted regression trees
+    over one summary row, each adding its leaf to one raw output column.
+
+    `weights`: the trees safetensors' tensors by name (`nodes.feature`, `nodes.threshold`,
+    `nodes.left`, `nodes.right`, `nodes.value`, `nodes.missing_left`, `nodes.is_leaf`,
+    `trees.offset`, `trees.output`, `baseline`); `n_features`: the row length. A damaged
+    forest (a child that is not a later node of its tree, a feature or output column out of
+    range, a NaN threshold, a non-finite leaf) is a ValueError. A split sends x left when
+    x <= threshold and NaN to its `missing_left` side; the sums run in tree order in float64,
+    so the outputs are the numpy reference's bits.
+    """
+
+    def __init__(self, weights: dict[str, npt.NDArray[Any]], n_features: int) -> None: ...
+    def raw_one(self, x: ArrayLike, out: F64 | None = None) -> F64:
+        """Raw scores (n_out,) of one row (n_features,); with `out` (writable contiguous
+        float64 (n_out,)) written there and `out` returned: no allocation."""
+    def raw(self, x: ArrayLike) -> F64:
+        """Raw scores (n, n_out) of the rows of x (n, n_features)."""
+    @property
+    def n_trees(self) -> int: ...
+    @property
+    def n_nodes(self) -> int: ...
+    @property
+    def n_features(self) -> int: ...
+    @property
+    def n_out(self) -> int: ...
+    @property
+    def depth(self) -> int:
+        """Splits on the longest root-to-leaf path."""
+
 class TcnStream:
     """The intent TCN's streaming step (tatic.intent.stream), one call per semantic step.
 

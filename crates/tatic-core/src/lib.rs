@@ -3,7 +3,7 @@
 //! The crate knows nothing of Python; `tatic-py` wraps it. Layout follows Pinocchio: an
 //! immutable [`model::Model`] built from a URDF and a reusable [`dynamics::Data`] workspace.
 //! [`tcn`] is the intent model's streaming step (semantic rate, not 1 kHz): compiled here so
-//! the daemon's per-step inference is one call.
+//! the daemon's per-step inference is one call; [`forest`] is the trees engine's.
 
 // Indexed loops read like the equations they implement; iterator chains would not.
 #![allow(clippy::needless_range_loop)]
@@ -12,6 +12,7 @@ pub mod dynamics;
 pub mod error;
 pub mod estimator;
 pub mod fit;
+pub mod forest;
 pub mod model;
 pub mod robot_file;
 pub mod signal;

@@ -7,6 +7,7 @@ mod config;
 mod convert;
 mod estimator;
 mod fit;
+mod forest;
 mod robot;
 mod signal;
 mod tcn;
@@ -17,6 +18,7 @@ fn tatic_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<estimator::PyContactEstimator>()?;
     m.add_class::<estimator::PyStepResult>()?;
     m.add_class::<tcn::PyTcnStream>()?;
+    m.add_class::<forest::PyForest>()?;
     m.add_function(wrap_pyfunction!(fit::fit_contact, m)?)?;
     m.add_function(wrap_pyfunction!(fit::isolate_contact, m)?)?;
     m.add_function(wrap_pyfunction!(signal::lowpass_first_order, m)?)?;

@@ -6,7 +6,8 @@ mean, std, min, max and last value, plus the step count (as `tatic.training.base
 trees were trained on the summaries of the first h steps for every h in the card's
 `horizons` (`tatic.training.trees_train`), so they can be read at any step since the detected
 onset: `TreesStream.step` updates the summary in O(1) (running mean / variance, min, max,
-last, count) and evaluates every tree once. Its outputs have the TCN's shape: "op" (log
+last, count) and evaluates every tree once, in Rust (`tatic_core.Forest`, the same bits)
+when it is built, else in numpy. Its outputs have the TCN's shape: "op" (log
 posteriors, which the temperature then scales), "tgt" logits, a unit direction, and the three
 scalars in [0, 1].
 
@@ -26,7 +27,7 @@ raw score of target 1, logistic link), dir 6-8, mag 9, spd 10, saf 11 (identity 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -106,10 +107,21 @@ def prefix_summaries(x: np.ndarray, upto: int | None = None) -> F64:
     return out
 
 
+try:
+    from tatic_core import Forest as RustForest
+except ImportError:  # a tatic_core built before the trees kernel: numpy only
+    RustForest = None
+
+Backend = Literal["auto", "rust", "numpy"]
+
+
 class Forest:
     """Flat node arrays of many trees, evaluated together: every split's test in one pass
     over the nodes, then one gather per tree level for every tree at once. Leaves loop to
-    themselves, so `depth` gathers bring every tree to its leaf."""
+    themselves, so `depth` gathers bring every tree to its leaf.
+
+    This is the reference; `rust` (a `tatic_core.Forest` of the same weights, when built) is
+    the fast path with the same outputs bit for bit (tests/test_intent_trees.py)."""
 
     def __init__(self, w: dict[str, np.ndarray], n_features: int, n_out: int) -> None:
         missing = sorted(set(TENSORS) - set(w))
@@ -170,23 +182,41 @@ class Forest:
             kids = np.concatenate([g_left[level], g_right[level]])
             level = kids[split[kids]]
         self.depth = depth
+        self.rust = None
+        if RustForest is not None:
+            try:
+                self.rust = RustForest(w, n_features)
+            except ValueError as exc:  # its checks are these; a difference is still one line
+                raise TaticError(f"trees weights: {exc}") from None
 
-    def raw(self, X: np.ndarray) -> F64:
+    def raw(self, X: np.ndarray, backend: Backend = "auto") -> F64:
         """Raw scores (n, n_out) of the rows of X (n, n_features): baseline + leaf sums.
-        Row by row through `raw_one`, the streaming step: batch equals streaming exactly,
-        and on a busy 2-core box it beat every (rows x nodes) vectorisation tried (their
-        large temporaries cost more in page faults than the per-row Python loop)."""
+        In numpy, row by row through `raw_one`, the streaming step: batch equals streaming
+        exactly, and on a busy 2-core box it beat every (rows x nodes) vectorisation tried
+        (their large temporaries cost more in page faults than the per-row Python loop)."""
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_features:
             raise ValueError(f"X must be (n, {self.n_features}), got {X.shape}")
+        if self._use_rust(backend):
+            return np.asarray(self.rust.raw(np.ascontiguousarray(X)))  # type: ignore[union-attr]
         out = np.empty((X.shape[0], self.n_out))
         for k in range(X.shape[0]):
             out[k] = self.raw_one(X[k])
         return out
 
+    def _use_rust(self, backend: Backend) -> bool:
+        if backend == "numpy":
+            return False
+        if backend == "rust" and self.rust is None:
+            raise RuntimeError("backend='rust': this tatic_core has no Forest (rebuild it)")
+        if backend not in ("auto", "rust"):
+            raise ValueError(f"backend must be 'auto', 'rust' or 'numpy', got {backend!r}")
+        return self.rust is not None
+
     def raw_one(self, x: np.ndarray) -> F64:
-        """`raw` of one row x (n_features,), the streaming step: every split's test at once
-        (one pass over all nodes), then one gather per level over the trees."""
+        """`raw` of one row x (n_features,) in numpy, the reference streaming step: every
+        split's test at once (one pass over all nodes), then one gather per level over the
+        trees."""
         v = x[self.feature]
         go = v > self.threshold
         if np.isnan(x).any():
@@ -218,11 +248,12 @@ def heads(raw: F64) -> dict[str, Any]:
 class TreesStream:
     """Streaming inference: `reset` at each contact onset, one `step` per semantic step."""
 
-    backend = "numpy"
-
-    def __init__(self, model: TreesModel) -> None:
+    def __init__(self, model: TreesModel, backend: Backend = "auto") -> None:
         self.model = model
         self.summary = RunningSummary(model.spec.dim)
+        f = model.forest
+        self.backend = "rust" if f._use_rust(backend) else "numpy"
+        self._raw_one = f.rust.raw_one if self.backend == "rust" else f.raw_one  # type: ignore[union-attr]
 
     @property
     def steps(self) -> int:
@@ -238,7 +269,7 @@ class TreesStream:
             raise ValueError(f"feature vector has shape {xv.shape}, model expects "
                              f"({m.spec.dim},)")
         self.summary.update(xv)
-        return m.output_one(m.forest.raw_one(self.summary.row()))
+        return m.output_one(self._raw_one(self.summary.row()))
 
 
 class TreesModel:
@@ -266,10 +297,10 @@ class TreesModel:
         self.abstain_threshold = self.decision.threshold
         self.model_id = str(card["model_id"])
 
-    def stream(self, backend: str = "auto") -> TreesStream:
-        if backend not in ("auto", "numpy"):
-            raise ValueError(f"a trees model runs in numpy only (backend {backend!r})")
-        return TreesStream(self)
+    def stream(self, backend: Backend = "auto") -> TreesStream:
+        """backend "auto": Rust when `tatic_core.Forest` exists, else numpy; "rust" fails
+        without it."""
+        return TreesStream(self, backend)
 
     def output(self, raw: dict[str, Any]) -> Any:
         from tatic.intent.api import IntentOutput, _softmax
@@ -299,14 +330,14 @@ class TreesModel:
             magnitude=min(max(r[9], 0.0), 1.0), speed_scale=min(max(r[10], 0.0), 1.0),
             safety_margin=min(max(r[11], 0.0), 1.0))
 
-    def raw(self, S: np.ndarray) -> F64:
+    def raw(self, S: np.ndarray, backend: Backend = "auto") -> F64:
         """Raw scores (n, 12) of summaries S (n, 5D+1)."""
-        return self.forest.raw(S)
+        return self.forest.raw(S, backend)
 
-    def forward(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def forward(self, x: np.ndarray, backend: Backend = "auto") -> dict[str, np.ndarray]:
         """Whole contact sequence (N, D) of raw features -> per-step outputs, the output at
         step k read on the summary of steps 0..k (what the stream gives)."""
         x = np.asarray(x, dtype=float)
         if x.shape[0] == 0:
             return heads(np.zeros((0, N_RAW)))
-        return heads(self.forest.raw(prefix_summaries(x)))
+        return heads(self.forest.raw(prefix_summaries(x), backend))
