@@ -393,6 +393,15 @@ def test_the_rust_evaluator_gives_the_numpy_bits(world: dict[str, Any], fitted: 
             assert np.array_equal(a.direction, b.direction)
             steps += 1
     assert steps >= 40
+    # Missing features: NaN in the summary's min, max, mean and std, each split's missing side.
+    holes = X[:30, :spec.dim].copy()
+    holes[np.random.default_rng(1).random(holes.shape) < 0.2] = np.nan
+    fast.reset()
+    ref.reset()
+    for row in holes:
+        a, b = fast.step(row), ref.step(row)
+        assert np.array_equal(a.probs, b.probs) and a.magnitude == b.magnitude
+    assert fast.steps == ref.steps == len(holes)
 
 
 def test_the_rust_evaluator_refuses_a_damaged_forest(world: dict[str, Any],

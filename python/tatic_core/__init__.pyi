@@ -252,6 +252,25 @@ class Forest:
     @property
     def depth(self) -> int:
         """Splits on the longest root-to-leaf path."""
+    def stream(self, dim: int) -> TreesStream:
+        """A streaming state for `dim` features per step (the forest must read their running
+        summary: 5 dim + 1 values, else ValueError)."""
+
+class TreesStream:
+    """A trees engine's streaming state (tatic.intent.trees.TreesStream's Rust path): the
+    running summary of the steps so far (per feature mean, population std, min, max, last,
+    then the count: the numpy `RunningSummary`'s float64 operations, NaN carried by min and
+    max as numpy does) and the forest that reads it."""
+
+    def step(self, x: ArrayLike, out: F64 | None = None) -> F64:
+        """x (dim,) -> the forest's raw scores (n_out,) on the summary including x; with
+        `out` (writable contiguous float64 (n_out,)) written there and `out` returned."""
+    def reset(self) -> None:
+        """Back to no steps (at every contact onset)."""
+    @property
+    def steps(self) -> int: ...
+    @property
+    def dim(self) -> int: ...
 
 class TcnStream:
     """The intent TCN's streaming step (tatic.intent.stream), one call per semantic step.

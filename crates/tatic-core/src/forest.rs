@@ -239,12 +239,20 @@ impl Forest {
             idx[..n].copy_from_slice(roots);
             // Level by level over the group's trees: their loads are independent, so the
             // core overlaps the cache misses that one path at a time would wait for in turn.
+            // A level that moves no tree means every one stands on its leaf: most paths are
+            // far shorter than the group's deepest.
             for _ in 0..depth {
+                let mut moved = 0u32;
                 for i in idx[..n].iter_mut() {
                     let nd = &self.nodes[*i as usize];
                     let v = x[nd.feature as usize];
                     let go_right = if v.is_nan() { nd.flags & MISSING_RIGHT != 0 } else { v > nd.value };
-                    *i += u32::from(if go_right { nd.right } else { nd.left });
+                    let step = u32::from(if go_right { nd.right } else { nd.left });
+                    *i += step;
+                    moved |= step;
+                }
+                if moved == 0 {
+                    break;
                 }
             }
             // In tree order, as the reference sums.
@@ -256,5 +264,139 @@ impl Forest {
             *o += *b;
         }
         Ok(())
+    }
+}
+
+/// The running summary a trees engine reads (`tatic.intent.trees.RunningSummary`): per
+/// feature the mean, population std, min, max and last value of the steps so far, then the
+/// step count. The same float64 operations in the same order as the numpy reference
+/// (Welford's update; NaN propagates through min and max as numpy's do), so the same bits.
+#[derive(Clone, Debug)]
+pub struct RunningSummary {
+    d: usize,
+    n: u64,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+    row: Vec<f64>,
+}
+
+/// numpy's minimum / maximum: NaN if either is NaN.
+fn np_min(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+fn np_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+impl RunningSummary {
+    pub const STATS: usize = 5;
+
+    pub fn new(d: usize) -> Self {
+        let mut s =
+            Self { d, n: 0, mean: vec![0.0; d], m2: vec![0.0; d], row: vec![0.0; Self::STATS * d + 1] };
+        s.reset();
+        s
+    }
+
+    pub fn reset(&mut self) {
+        let d = self.d;
+        self.n = 0;
+        self.mean.fill(0.0);
+        self.m2.fill(0.0);
+        self.row.fill(0.0);
+        self.row[2 * d..3 * d].fill(f64::INFINITY);
+        self.row[3 * d..4 * d].fill(f64::NEG_INFINITY);
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.n
+    }
+
+    /// One step of x (d,); then `row()` is the summary of the steps so far.
+    pub fn update(&mut self, x: &[f64]) -> Result<()> {
+        let d = self.d;
+        if x.len() != d {
+            return Err(Error::Shape { what: "trees features".into(), expected: d, got: x.len() });
+        }
+        self.n += 1;
+        let n = self.n as f64;
+        let (stats, rest) = self.row.split_at_mut(4 * d);
+        let (means, stats) = stats.split_at_mut(d);
+        let (stds, stats) = stats.split_at_mut(d);
+        let (lo, hi) = stats.split_at_mut(d);
+        let last = &mut rest[..d];
+        for j in 0..d {
+            let delta = x[j] - self.mean[j];
+            self.mean[j] += delta / n;
+            self.m2[j] += delta * (x[j] - self.mean[j]);
+            lo[j] = np_min(lo[j], x[j]);
+            hi[j] = np_max(hi[j], x[j]);
+            last[j] = x[j];
+            means[j] = self.mean[j];
+            stds[j] = (np_max(self.m2[j], 0.0) / n).sqrt();
+        }
+        self.row[Self::STATS * d] = n;
+        Ok(())
+    }
+
+    /// [mean, std, min, max, last] per feature, then the count: (5 d + 1,).
+    pub fn row(&self) -> &[f64] {
+        &self.row
+    }
+}
+
+/// A trees engine's streaming state: the running summary and the forest that reads it.
+#[derive(Clone, Debug)]
+pub struct TreesStream {
+    forest: std::sync::Arc<Forest>,
+    summary: RunningSummary,
+}
+
+impl TreesStream {
+    /// `d` features per step; the forest must read their summary (5 d + 1 values).
+    pub fn new(forest: std::sync::Arc<Forest>, d: usize) -> Result<Self> {
+        if forest.n_features() != RunningSummary::STATS * d + 1 {
+            return Err(bad(format!(
+                "the forest reads {} values, the summary of {d} features has {}",
+                forest.n_features(),
+                RunningSummary::STATS * d + 1
+            )));
+        }
+        Ok(Self { forest, summary: RunningSummary::new(d) })
+    }
+
+    pub fn reset(&mut self) {
+        self.summary.reset();
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.summary.steps()
+    }
+
+    pub fn dim(&self) -> usize {
+        self.summary.d
+    }
+
+    pub fn forest(&self) -> &Forest {
+        &self.forest
+    }
+
+    /// One semantic step: the summary takes x (d,), the forest's raw scores go to `out`.
+    pub fn step(&mut self, x: &[f64], out: &mut [f64]) -> Result<()> {
+        self.summary.update(x)?;
+        self.forest.raw_into(self.summary.row(), out)
     }
 }

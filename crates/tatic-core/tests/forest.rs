@@ -185,3 +185,60 @@ fn damaged_forests_are_refused_with_an_error() {
     assert!(f.raw_into(&[0.0], &mut out).is_err(), "accepted a short row");
     assert!(f.raw_into(&[0.0, 0.0], &mut out[..1]).is_err(), "accepted a short output");
 }
+
+#[test]
+fn the_running_summary_is_the_closed_form_of_the_steps_so_far() {
+    use tatic_core::forest::RunningSummary;
+
+    let xs = [[1.0, -2.0], [3.0, 4.0], [2.0, 0.5], [6.0, -1.0]];
+    let mut s = RunningSummary::new(2);
+    for (k, x) in xs.iter().enumerate() {
+        s.update(x).unwrap_or_else(|e| panic!("{e}"));
+        let n = (k + 1) as f64;
+        let row = s.row();
+        for j in 0..2 {
+            let col: Vec<f64> = xs[..=k].iter().map(|r| r[j]).collect();
+            let mean = col.iter().sum::<f64>() / n;
+            let var = col.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+            let lo = col.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = col.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            assert!((row[j] - mean).abs() < 1e-12);
+            assert!((row[2 + j] - var.sqrt()).abs() < 1e-12);
+            assert_eq!((row[4 + j], row[6 + j], row[8 + j]), (lo, hi, x[j]));
+        }
+        assert_eq!(row[10], n);
+    }
+    // NaN reaches min and max as numpy's minimum / maximum carry it; reset forgets it.
+    s.update(&[f64::NAN, 0.0]).unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.row()[4].is_nan() && s.row()[6].is_nan() && s.row()[0].is_nan());
+    assert!(s.update(&[0.0]).is_err());
+    s.reset();
+    s.update(&[5.0, 7.0]).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.row(), &[5.0, 7.0, 0.0, 0.0, 5.0, 7.0, 5.0, 7.0, 5.0, 7.0, 1.0]);
+}
+
+#[test]
+fn a_trees_stream_is_the_forest_on_the_summary_so_far() {
+    use std::sync::Arc;
+    use tatic_core::forest::{RunningSummary, TreesStream};
+
+    // One feature: the forest reads [mean, std, min, max, last, n]; a stump on the max.
+    let mut b = Build::new(&[0.0]);
+    b.stump(0, 3, 2.5, -1.0, 1.0, true);
+    b.stump(0, 5, 1.5, 10.0, 20.0, true); // on the count
+    let f = Arc::new(b.forest(6));
+    assert!(TreesStream::new(Arc::clone(&f), 2).is_err()); // 11 summary values, not 6
+    let mut s = TreesStream::new(Arc::clone(&f), 1).unwrap_or_else(|e| panic!("{e}"));
+    let mut out = [0.0];
+    let mut reference = RunningSummary::new(1);
+    for (x, want) in [(1.0, 9.0), (2.0, 19.0), (3.0, 21.0), (0.0, 21.0)] {
+        s.step(&[x], &mut out).unwrap_or_else(|e| panic!("{e}"));
+        reference.update(&[x]).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(out[0], want, "x = {x}");
+        assert_eq!(out[0], raw(&f, reference.row())[0]);
+    }
+    assert_eq!(s.steps(), 4);
+    s.reset();
+    s.step(&[3.0], &mut out).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out[0], 11.0);
+}

@@ -3,13 +3,20 @@
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use tatic_core::forest::{Forest, ForestArrays};
+use std::sync::Arc;
+
+use tatic_core::forest::{Forest, ForestArrays, TreesStream};
 
 use crate::convert::{err, mat, value_error, with_slice};
 
 #[pyclass(module = "tatic_core", name = "Forest", frozen)]
 pub struct PyForest {
-    inner: Forest,
+    inner: Arc<Forest>,
+}
+
+#[pyclass(module = "tatic_core", name = "TreesStream")]
+pub struct PyTreesStream {
+    inner: TreesStream,
 }
 
 fn get<'py>(w: &Bound<'py, PyDict>, name: &str) -> PyResult<Bound<'py, PyAny>> {
@@ -60,7 +67,7 @@ impl PyForest {
             output: &output,
             baseline: &baseline,
         };
-        Ok(Self { inner: Forest::new(&arrays, n_features).map_err(err)? })
+        Ok(Self { inner: Arc::new(Forest::new(&arrays, n_features).map_err(err)?) })
     }
 
     /// Raw scores (n_out,) of one row x (n_features,). With `out` (a writable contiguous
@@ -114,6 +121,13 @@ impl PyForest {
         mat(py, out, rows, no)
     }
 
+    /// A streaming state over this forest for `dim` features per step (the forest reads
+    /// their running summary, 5 dim + 1 values): `tatic.intent.trees.TreesStream`'s step.
+    fn stream(&self, dim: i64) -> PyResult<PyTreesStream> {
+        let d = usize::try_from(dim).map_err(|_| value_error(format!("dim must be >= 1, got {dim}")))?;
+        Ok(PyTreesStream { inner: TreesStream::new(Arc::clone(&self.inner), d).map_err(err)? })
+    }
+
     #[getter]
     fn n_trees(&self) -> usize {
         self.inner.n_trees()
@@ -149,6 +163,69 @@ impl PyForest {
             f.n_features(),
             f.n_out(),
             f.depth()
+        )
+    }
+}
+
+#[pymethods]
+impl PyTreesStream {
+    /// One semantic step: the running summary takes x (dim,), and the forest's raw scores
+    /// (n_out,) of the summary so far come back (written to `out`, a writable contiguous
+    /// float64 (n_out,) array, and `out` returned, when given).
+    #[pyo3(signature = (x, out=None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        out: Option<Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let inner = &mut self.inner;
+        let no = inner.forest().n_out();
+        match out {
+            None => {
+                let mut buf = vec![0.0; no];
+                with_slice(x, "x", |xs, _| inner.step(xs, &mut buf).map_err(err))?;
+                Ok(PyArray1::from_vec(py, buf).into_any())
+            }
+            Some(o) => {
+                {
+                    let bad = || {
+                        value_error(format!(
+                            "out: expected a writable contiguous float64 array of shape ({no},)"
+                        ))
+                    };
+                    let mut rw = o.extract::<PyReadwriteArray1<'py, f64>>().map_err(|_| bad())?;
+                    let buf = rw.as_slice_mut().map_err(|_| bad())?;
+                    with_slice(x, "x", |xs, _| inner.step(xs, buf).map_err(err))?;
+                }
+                Ok(o)
+            }
+        }
+    }
+
+    /// Back to no steps (call it at every contact onset).
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Steps since construction or the last reset.
+    #[getter]
+    fn steps(&self) -> u64 {
+        self.inner.steps()
+    }
+
+    /// Features per step.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "TreesStream(dim={}, trees={}, steps={})",
+            self.inner.dim(),
+            self.inner.forest().n_trees(),
+            self.inner.steps()
         )
     }
 }

@@ -19,6 +19,7 @@ fn tatic_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<estimator::PyStepResult>()?;
     m.add_class::<tcn::PyTcnStream>()?;
     m.add_class::<forest::PyForest>()?;
+    m.add_class::<forest::PyTreesStream>()?;
     m.add_function(wrap_pyfunction!(fit::fit_contact, m)?)?;
     m.add_function(wrap_pyfunction!(fit::isolate_contact, m)?)?;
     m.add_function(wrap_pyfunction!(signal::lowpass_first_order, m)?)?;

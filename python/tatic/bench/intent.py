@@ -3,14 +3,14 @@
     from tatic.bench import intent as bench
     rows = bench.run()          # list of dicts, one per measurement
 
-Uses the shipped model when present (else the same architecture with fresh weights: the
-cost does not depend on the weight values). Per-call latencies are timed one call at a time
-(perf_counter_ns), so p99 includes the scheduler noise a daemon would see; p50 is the
-typical cost. The numpy and the Rust kernel (when tatic_core has it) are timed alternately
-on the same inputs, so both see the same machine load. Beside the model's own Rust rows, the
-same model with the other convolution storage (float16 <-> float32, `tatic.training.half`) is
-timed in alternation with them: what the storage alone is worth on this machine. Nothing here
-is a test.
+Uses the shipped TCN when present (else the same architecture with fresh weights: the cost
+does not depend on the weight values), and the shipped trees engine beside it. Per-call
+latencies are timed one call at a time (perf_counter_ns), so p99 includes the scheduler
+noise a daemon would see; p50 is the typical cost. The numpy and the Rust kernel (when
+tatic_core has it) are timed alternately on the same inputs, so both see the same machine
+load. Beside the model's own Rust rows, the same model with the other convolution storage
+(float16 <-> float32, `tatic.training.half`) is timed in alternation with them: what the
+storage alone is worth on this machine. Nothing here is a test.
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ _LABEL = {"numpy": "numpy", "rust": "Rust", "rust_f16": "Rust", "rust_f32": "Rus
 
 
 def _kernel_and_dim() -> tuple[Any, int, str]:
-    from tatic.intent.api import load, paths
+    from tatic.intent.api import SHIPPED_TCN, load, shipped_path
 
-    wpath, _ = paths(None)
+    wpath, _ = shipped_path(SHIPPED_TCN)
     if wpath.is_file():
-        m = load()
+        m = load(shipped_path(SHIPPED_TCN)[0])
         return m, m.spec.dim, m.model_id
     import torch
 
@@ -157,6 +157,7 @@ def run(steps: int = 3000, windows: int = 50, seed: int = 0, torch_forward: bool
                  "name": f"intent full-window forward (numpy, T={t_win})",
                  **_stats(ns), "target": "reference", "met": None, "model": mid,
                  "reference": None})
+    rows += trees_rows(steps, seed, like=model)
     if not torch_forward:
         return rows
     try:
@@ -179,6 +180,56 @@ def run(steps: int = 3000, windows: int = 50, seed: int = 0, torch_forward: bool
                          f"{torch.get_num_threads()} threads)",
                  **_stats(ns), "target": "reference", "met": None,
                  "model": "same architecture", "reference": "tcn.window_forward.numpy"})
+    return rows
+
+
+def trees_rows(steps: int = 3000, seed: int = 0, contact_steps: int = 50,
+               like: Any = None) -> list[dict[str, Any]]:
+    """The shipped trees engine's stream step, Rust evaluator and numpy reference timed
+    alternately on the same inputs (none when no trees model ships). The stream is reset
+    every `contact_steps` steps, a contact episode's length at most (the decision's
+    max_steps), so the summaries it reads are those of real episodes' lengths. Inputs: the
+    TCN's normalisation moments (`like`: the same features from the same data) when given,
+    else standard normal."""
+    from tatic.intent.api import SHIPPED_TREES, load, shipped_path
+    from tatic.intent.trees import RustForest
+
+    wpath, _ = shipped_path(SHIPPED_TREES)
+    if not wpath.is_file():
+        return []
+    model = load(wpath)
+    d = model.spec.dim
+    rng = np.random.default_rng(seed)
+    xs = rng.normal(size=(steps, d))
+    if like is not None and list(like.spec.names) == list(model.spec.names):
+        xs = xs * like.std + like.mean
+    backends = ["numpy"] + (["rust"] if RustForest is not None else [])
+    streams = [model.stream(b) for b in backends]
+
+    def stepper(s: Any) -> Callable[[np.ndarray], Any]:
+        def f(x: np.ndarray) -> Any:
+            if s.steps >= contact_steps:
+                s.reset()
+            return s.step(x)
+        return f
+
+    for s in streams:
+        for x in xs[:100]:  # warm-up
+            stepper(s)(x)
+        s.reset()
+    rows = []
+    for b, ns in zip(backends, _interleaved([stepper(s) for s in streams],
+                                            [xs] * len(streams)), strict=True):
+        st = _stats(ns)
+        own = b == backends[-1]
+        f = model.forest
+        rows.append({"id": f"trees.stream_step.{b}",
+                     "name": f"trees engine stream step ({_LABEL[b]} evaluator, {f.n_trees} "
+                             f"trees, batch 1, incl. summary and calibration)",
+                     **st, "target": f"p99 <= {TARGET_P99_MS} ms" if own else "reference",
+                     "met": st["p99_ms"] <= TARGET_P99_MS if own else None,
+                     "model": model.model_id,
+                     "reference": "trees.stream_step.numpy" if b == "rust" else None})
     return rows
 
 

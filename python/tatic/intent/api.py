@@ -34,7 +34,10 @@ if TYPE_CHECKING:
 
 CARD_SCHEMA = "tatic.intent-model/1"
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "models" / "intent"
-SHIPPED_NAME = "tcn"
+SHIPPED_TCN = "tcn"
+SHIPPED_TREES = "trees"
+SHIPPED_NAME = SHIPPED_TCN  # the default engine: what load() and the daemon run
+SHIPPED_NAMES = (SHIPPED_TCN, SHIPPED_TREES)
 
 F64 = NDArray[np.float64]
 
@@ -136,14 +139,26 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def paths(path: str | Path | None) -> tuple[Path, Path]:
-    """(weights .safetensors, card .json) for a model path given either way, or the shipped."""
-    if path is None:
-        base = SHIPPED_DIR / SHIPPED_NAME
-    else:
-        p = Path(path)
-        base = p.with_suffix("") if p.suffix in (".safetensors", ".json") else p
+def shipped_path(name: str = SHIPPED_NAME) -> tuple[Path, Path]:
+    """(weights, card) of a model that ships with tatic: "tcn" or "trees"."""
+    if name not in SHIPPED_NAMES:
+        raise TaticError(f"no shipped intent model {name!r}: tatic ships {list(SHIPPED_NAMES)}")
+    base = SHIPPED_DIR / name
     return base.with_suffix(".safetensors"), base.with_suffix(".json")
+
+
+def paths(path: str | Path | None) -> tuple[Path, Path]:
+    """(weights .safetensors, card .json) for a model path given either way, or the shipped
+    default (None). A bare shipped name ("tcn", "trees") names the shipped model of that
+    kind unless a model of that name lies in the working directory."""
+    if path is None:
+        return shipped_path()
+    p = Path(path)
+    base = p.with_suffix("") if p.suffix in (".safetensors", ".json") else p
+    w, c = base.with_suffix(".safetensors"), base.with_suffix(".json")
+    if str(path) in SHIPPED_NAMES and not (w.is_file() or c.is_file()):
+        return shipped_path(str(path))
+    return w, c
 
 
 def load(path: str | Path | None = None, estimator_config: dict[str, Any] | None = None

@@ -246,21 +246,33 @@ def heads(raw: F64) -> dict[str, Any]:
 
 
 class TreesStream:
-    """Streaming inference: `reset` at each contact onset, one `step` per semantic step."""
+    """Streaming inference: `reset` at each contact onset, one `step` per semantic step.
+
+    backend "rust": summary and forest in one `tatic_core.TreesStream` call (the same float64
+    operations as `RunningSummary` and `Forest.raw_one`, so the same bits); "numpy": those
+    two, the reference."""
 
     def __init__(self, model: TreesModel, backend: Backend = "auto") -> None:
         self.model = model
-        self.summary = RunningSummary(model.spec.dim)
         f = model.forest
         self.backend = "rust" if f._use_rust(backend) else "numpy"
-        self._raw_one = f.rust.raw_one if self.backend == "rust" else f.raw_one  # type: ignore[union-attr]
+        self.summary: RunningSummary | None = None
+        self._rust: Any = None
+        if self.backend == "rust":
+            self._rust = f.rust.stream(model.spec.dim)  # type: ignore[union-attr]
+            self._out = np.empty(N_RAW)
+        else:
+            self.summary = RunningSummary(model.spec.dim)
 
     @property
     def steps(self) -> int:
-        return self.summary.n
+        return int(self._rust.steps) if self._rust is not None else self.summary.n  # type: ignore[union-attr]
 
     def reset(self) -> None:
-        self.summary.reset()
+        if self._rust is not None:
+            self._rust.reset()
+        else:
+            self.summary.reset()  # type: ignore[union-attr]
 
     def step(self, x: np.ndarray) -> Any:
         m = self.model
@@ -268,8 +280,10 @@ class TreesStream:
         if xv.shape != (m.spec.dim,):
             raise ValueError(f"feature vector has shape {xv.shape}, model expects "
                              f"({m.spec.dim},)")
-        self.summary.update(xv)
-        return m.output_one(self._raw_one(self.summary.row()))
+        if self._rust is not None:
+            return m.output_one(self._rust.step(xv, self._out))
+        self.summary.update(xv)  # type: ignore[union-attr]
+        return m.output_one(m.forest.raw_one(self.summary.row()))  # type: ignore[union-attr]
 
 
 class TreesModel:
