@@ -58,7 +58,7 @@ def _float32_parent(tmp_path) -> Path:
 
     from tatic.intent.api import sha256
 
-    wpath, cpath = paths(None)
+    wpath, cpath = paths("tcn")
     w = {k: v.astype(np.float32) for k, v in load_file(str(wpath)).items()}
     rng = np.random.default_rng(0)
     for k in conv_names(w):
@@ -99,7 +99,7 @@ def test_a_converted_model_is_a_new_checked_artifact(tmp_path) -> None:
 
 
 def test_the_shipped_model_runs_half_convolutions_and_says_where_it_came_from() -> None:
-    model = load()
+    model = load("tcn")
     assert model.kernel.half
     d = model.card["weights"]["derived_from"]
     assert d["model_id"] != model.model_id

@@ -87,7 +87,7 @@ def test_rust_equals_numpy_equals_torch_on_random_weights() -> None:
 
 
 def test_rust_equals_numpy_equals_torch_on_the_shipped_model() -> None:
-    model = load()
+    model = load("tcn")
     rng = np.random.default_rng(1)
     raw = rng.normal(size=(300, model.spec.dim)) * model.std * 2 + model.mean
     z = (raw - model.mean) / model.std
@@ -97,7 +97,7 @@ def test_rust_equals_numpy_equals_torch_on_the_shipped_model() -> None:
 
 
 def test_intent_stream_is_the_same_on_both_backends() -> None:
-    model = load()
+    model = load("tcn")
     rust, npy = model.stream(), model.stream(backend="numpy")
     assert (rust.backend, npy.backend) == ("rust", "numpy")
     raw = np.random.default_rng(2).normal(size=(280, model.spec.dim)) * model.std + model.mean
@@ -112,7 +112,7 @@ def test_intent_stream_is_the_same_on_both_backends() -> None:
 
 
 def test_standardisation_is_bit_identical_to_the_numpy_formula() -> None:
-    model = load()
+    model = load("tcn")
     k = model.kernel
     inside = tc.TcnStream(k.w, k.k, k.dilations, model.mean, model.std)
     outside = tc.TcnStream(k.w, k.k, k.dilations)

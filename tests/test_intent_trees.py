@@ -188,7 +188,8 @@ def test_the_stream_at_step_k_equals_the_batch_summary_of_k_steps(world: dict[st
     tab, spec = world["tab"], world["spec"]
     stream = model.stream()
     cols = np.asarray(spec.columns)
-    checked = 0
+    checked = long_ones = 0
+    assert model.hold_after == max(model.horizons) == 25
     for i in np.flatnonzero(tab.part != "train")[:6]:
         _, s = contact_sequence(tab, int(i), spec.release_steps)
         if s is None:
@@ -198,9 +199,15 @@ def test_the_stream_at_step_k_equals_the_batch_summary_of_k_steps(world: dict[st
         stream.reset()
         for k in range(1, min(len(x), 30) + 1):
             out = stream.step(x[k - 1])
-            # The reference summary: baselines' two-pass definition of the first k steps.
+            # The reference summary: baselines' two-pass definition of the first k steps;
+            # past the last trained horizon h the scalars hold at their value at step h.
             ref = model.output({key: v[0] for key, v in heads(model.raw(
                 summaries(tab, np.array([i]), spec, k).X)).items()})
+            if k >= model.hold_after:
+                if k == model.hold_after:
+                    held = (ref.magnitude, ref.speed_scale, ref.safety_margin)
+                ref.magnitude, ref.speed_scale, ref.safety_margin = held
+                long_ones += 1
             for a, b in ((out.probs, ref.probs), (out.target_probs, ref.target_probs),
                          (out.direction, ref.direction)):
                 np.testing.assert_allclose(a, b, atol=1e-9, rtol=0)
@@ -215,7 +222,7 @@ def test_the_stream_at_step_k_equals_the_batch_summary_of_k_steps(world: dict[st
             assert abs(out.speed_scale - b.speed_scale) <= 1e-12
             checked += 1
         assert stream.steps == min(len(x), 30)
-    assert checked >= 60
+    assert checked >= 60 and long_ones >= 3
     assert abs(float(np.linalg.norm(out.direction)) - 1) < 1e-9
     assert out.probs.shape == (5,) and abs(out.probs.sum() - 1) < 1e-12
 

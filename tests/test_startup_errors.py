@@ -19,7 +19,6 @@ from tatic.cli import main
 from tatic.intent import api
 from tatic.protocol.net import endpoint, free_port
 
-SHIPPED = api.SHIPPED_DIR / api.SHIPPED_NAME
 
 
 def _run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
@@ -70,11 +69,12 @@ def test_bad_config_file(case: str, tmp_path: Path, capsys) -> None:
     _one_error_line(code, err, match)
 
 
-def _copy_model(tmp_path: Path, name: str = "m") -> tuple[Path, Path, Path]:
+def _copy_model(tmp_path: Path, name: str = "m", shipped: str = api.SHIPPED_NAME
+                ) -> tuple[Path, Path, Path]:
     base = tmp_path / name
     w, c = api.paths(base)
-    shutil.copy(api.paths(SHIPPED)[0], w)
-    shutil.copy(api.paths(SHIPPED)[1], c)
+    shutil.copy(api.shipped_path(shipped)[0], w)
+    shutil.copy(api.shipped_path(shipped)[1], c)
     return base, w, c
 
 
@@ -96,8 +96,8 @@ MODELS = {
 }
 
 
-def _break(case: str, tmp_path: Path) -> Path:
-    base, w, c = _copy_model(tmp_path)
+def _break(case: str, tmp_path: Path, shipped: str = api.SHIPPED_NAME) -> Path:
+    base, w, c = _copy_model(tmp_path, shipped=shipped)
     if case == "missing":
         w.unlink()
     elif case == "weights flipped byte":
@@ -137,12 +137,13 @@ def _break(case: str, tmp_path: Path) -> Path:
     return base
 
 
+@pytest.mark.parametrize("shipped", api.SHIPPED_NAMES)
 @pytest.mark.parametrize("engine", ["auto", "model"])
 @pytest.mark.parametrize("case", sorted(MODELS))
-def test_a_named_model_that_cannot_load_is_an_error(case: str, engine: str, tmp_path: Path,
-                                                    capsys) -> None:
-    """Never the rule baseline in its place: the user chose this model."""
-    base = _break(case, tmp_path)
+def test_a_named_model_that_cannot_load_is_an_error(case: str, engine: str, shipped: str,
+                                                    tmp_path: Path, capsys) -> None:
+    """Never the rule baseline in its place: the user chose this model (either kind)."""
+    base = _break(case, tmp_path, shipped)
     code, err = _run(capsys, "--engine", engine, "--model", str(base))
     _one_error_line(code, err, MODELS[case])
 

@@ -36,7 +36,7 @@ CARD_SCHEMA = "tatic.intent-model/1"
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "models" / "intent"
 SHIPPED_TCN = "tcn"
 SHIPPED_TREES = "trees"
-SHIPPED_NAME = SHIPPED_TCN  # the default engine: what load() and the daemon run
+SHIPPED_NAME = SHIPPED_TREES  # the default engine: what load() and the daemon run
 SHIPPED_NAMES = (SHIPPED_TCN, SHIPPED_TREES)
 
 F64 = NDArray[np.float64]

@@ -43,6 +43,7 @@ SUMMARY_STATS = ("mean", "std", "min", "max", "last")
 RAW_COLUMNS = {"op": (0, 5), "tgt": (5, 6), "dir": (6, 9), "mag": (9, 10), "spd": (10, 11),
                "saf": (11, 12)}
 N_RAW = 12
+HELD = slice(9, 12)  # mag, spd, saf: what holds past the last trained horizon (TreesModel)
 TENSORS = ("baseline", "nodes.feature", "nodes.is_leaf", "nodes.left", "nodes.missing_left",
            "nodes.right", "nodes.threshold", "nodes.value", "trees.offset", "trees.output")
 
@@ -263,12 +264,16 @@ class TreesStream:
             self._out = np.empty(N_RAW)
         else:
             self.summary = RunningSummary(model.spec.dim)
+        self._n = 0
+        self._held: Any = None
 
     @property
     def steps(self) -> int:
-        return int(self._rust.steps) if self._rust is not None else self.summary.n  # type: ignore[union-attr]
+        return self._n
 
     def reset(self) -> None:
+        self._n = 0
+        self._held = None
         if self._rust is not None:
             self._rust.reset()
         else:
@@ -280,10 +285,18 @@ class TreesStream:
         if xv.shape != (m.spec.dim,):
             raise ValueError(f"feature vector has shape {xv.shape}, model expects "
                              f"({m.spec.dim},)")
+        self._n += 1
         if self._rust is not None:
-            return m.output_one(self._rust.step(xv, self._out))
-        self.summary.update(xv)  # type: ignore[union-attr]
-        return m.output_one(m.forest.raw_one(self.summary.row()))  # type: ignore[union-attr]
+            raw = self._rust.step(xv, self._out)
+        else:
+            self.summary.update(xv)  # type: ignore[union-attr]
+            raw = m.forest.raw_one(self.summary.row())  # type: ignore[union-attr]
+        h = m.hold_after
+        if h is not None and self._n > h:
+            raw[HELD] = self._held
+        elif h is not None and self._n == h:
+            self._held = raw[HELD].copy()
+        return m.output_one(raw)
 
 
 class TreesModel:
@@ -300,9 +313,21 @@ class TreesModel:
             raise TaticError(f"trees card: summary must be {list(SUMMARY_STATS)} of every "
                              "feature plus the step count")
         if list(summ.get("columns", [])) != list(self.spec.names):
-            raise TaticError("trees card: the summary's columns are not the feature spec's")
+            raise TaticError("trees card: the summary's columns are not the feature spec's "
+                             f"{self.spec.dim} features")
         self.forest = Forest(weights, summary_dim(self.spec.dim), N_RAW)
         self.horizons = tuple(int(h) for h in card["horizons"])
+        # Past the longest trained horizon the summary (its count, and the statistics of a
+        # longer push) lies outside what the trees saw, and their scalar heads extrapolate:
+        # on val seed 231 the Slow speed's RMSE at the push's end was 0.19 read on, 0.125
+        # held (Guide magnitude 0.197 / 0.178), while the operator posterior and the Guide
+        # direction read better on (macro-F1 0.878 / 0.875, direction cosine 0.925 / 0.881).
+        # So the scalars (magnitude, speed, margin) hold at that horizon; the rest reads on.
+        # The card's `hold_after` (steps; null: never) overrides it.
+        hold = card.get("hold_after", max(self.horizons))
+        self.hold_after: int | None = None if hold is None else int(hold)
+        if self.hold_after is not None and self.hold_after < 1:
+            raise TaticError("trees card: hold_after must be >= 1 step or null")
         cal = card["calibration"]
         self.temperature = float(cal["temperature"])
         if not (math.isfinite(self.temperature) and self.temperature > 0):
@@ -354,4 +379,8 @@ class TreesModel:
         x = np.asarray(x, dtype=float)
         if x.shape[0] == 0:
             return heads(np.zeros((0, N_RAW)))
-        return heads(self.forest.raw(prefix_summaries(x), backend))
+        raw = self.forest.raw(prefix_summaries(x), backend)
+        h = self.hold_after
+        if h is not None and x.shape[0] > h:  # the scalars hold at the last trained horizon
+            raw[h:, HELD] = raw[h - 1, HELD]
+        return heads(raw)
