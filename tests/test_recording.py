@@ -250,7 +250,10 @@ def test_runtime_profile_replays_in_a_fresh_venv(short_run, tmp_path) -> None:
     model = run("-c", "from tatic.daemon.config import load_config; from tatic.daemon.service "
                 "import Daemon; d = Daemon(load_config(None, {})); "
                 "print(d.engine.model_id, len(d.degraded))")
-    assert model.returncode == 0 and model.stdout.startswith("tcn-"), model.stderr
+    from tatic.intent import load
+
+    assert model.returncode == 0, model.stderr
+    assert model.stdout.split()[0] == load().model_id  # the shipped default engine
     assert model.stdout.split()[1] == "0"  # the shipped model, not degraded to the rule
     rep = run("-m", "tatic", "replay", str(short_run / "demo.mcap"))
     assert rep.returncode == 0 and "identical" in rep.stdout, rep.stdout + rep.stderr

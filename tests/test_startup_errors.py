@@ -20,7 +20,6 @@ from tatic.intent import api
 from tatic.protocol.net import endpoint, free_port
 
 
-
 def _run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
     """`tatic daemon ARGS` in this process; a daemon that started instead of failing is a
     test failure after 60 s, not a hang."""

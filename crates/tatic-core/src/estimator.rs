@@ -937,7 +937,8 @@ impl ContactEstimator {
             sq += w * w;
         }
         let eta = sq.sqrt();
-        self.push_rise_norm();
+        // With bias_detect the detection's norm is the rise's (the same sum over tau_ext).
+        self.push_rise_norm(if self.config.bias_detect { Some(eta) } else { None });
         self.eta_bar =
             if self.k_obs == 0 { eta } else { self.eta_bar + self.config.ewma_alpha * (eta - self.eta_bar) };
         self.k += 1;
@@ -1000,15 +1001,19 @@ impl ContactEstimator {
     }
 
     /// Appends ||W_tau tau_ext|| (bias-compensated, whatever `bias_detect` says: the rise is
-    /// the push's, not the model error's) to the rise ring.
-    fn push_rise_norm(&mut self) {
-        let mut sq = 0.0;
-        for j in 0..self.n {
-            let w = self.config.w_tau[j] * self.tau_ext[j];
-            sq += w * w;
-        }
+    /// the push's, not the model error's) to the rise ring; `known`: that norm, when the
+    /// caller has it already.
+    fn push_rise_norm(&mut self, known: Option<f64>) {
+        let norm = known.unwrap_or_else(|| {
+            let mut sq = 0.0;
+            for j in 0..self.n {
+                let w = self.config.w_tau[j] * self.tau_ext[j];
+                sq += w * w;
+            }
+            sq.sqrt()
+        });
         let m = self.rise_ring.len();
-        self.rise_ring[self.rise_head] = sq.sqrt();
+        self.rise_ring[self.rise_head] = norm;
         self.rise_head = (self.rise_head + 1) % m;
         self.rise_len = (self.rise_len + 1).min(m);
     }

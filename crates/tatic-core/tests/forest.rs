@@ -155,13 +155,15 @@ fn many_trees_of_mixed_depth_sum_per_column_in_tree_order() {
     assert_eq!(raw(&f, &x), expect.to_vec());
 }
 
+type Damage = Box<dyn Fn(&mut Build)>;
+
 #[test]
 fn damaged_forests_are_refused_with_an_error() {
     let mut good = Build::new(&[0.0, 0.0]);
     good.stump(0, 0, 0.0, 1.0, 2.0, true);
     good.stump(1, 1, 0.0, 1.0, 2.0, true);
     assert!(Forest::new(&good.arrays(), 2).is_ok());
-    let cases: Vec<(&str, Box<dyn Fn(&mut Build)>)> = vec![
+    let cases: Vec<(&str, Damage)> = vec![
         ("child before its parent", Box::new(|b| b.left[0] = 0)),
         ("child past its tree", Box::new(|b| b.right[0] = 3)),
         ("feature past the row", Box::new(|b| b.feature[3] = 2)),
