@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 /// arithmetic in that order (Rust never fuses it into FMA), so the result is the same bits
 /// as the same recurrence written in numpy or on Python floats.
 pub fn lowpass_first_order(x: &[f64], cols: usize, alpha: f64, out: &mut [f64]) -> Result<()> {
-    if cols == 0 || x.len() % cols != 0 {
+    if cols == 0 || !x.len().is_multiple_of(cols) {
         return Err(Error::Input(format!("lowpass: {} values are not rows of {cols} columns", x.len())));
     }
     if out.len() != x.len() {

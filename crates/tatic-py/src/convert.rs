@@ -1,6 +1,8 @@
 //! numpy <-> Rust conversion and error mapping; nothing here knows any robotics.
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyReadwriteArray1, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -97,4 +99,32 @@ pub fn tensor3<'py>(
     c: usize,
 ) -> PyResult<Bound<'py, PyAny>> {
     Ok(PyArray1::from_vec(py, data).reshape([a, b, c])?.into_any())
+}
+
+/// A result of `n` numbers that `fill` writes: into `out` (a writable contiguous 1-D array of
+/// `T`, `dtype` by name, of length n), which is then returned, so a caller that passes one
+/// steps without allocating; or into a new array.
+pub fn into_out<'py, T: numpy::Element + Copy + Default>(
+    py: Python<'py>,
+    out: Option<Bound<'py, PyAny>>,
+    n: usize,
+    dtype: &str,
+    fill: impl FnOnce(&mut [T]) -> PyResult<()>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let Some(o) = out else {
+        let mut buf = vec![T::default(); n];
+        fill(&mut buf)?;
+        return Ok(PyArray1::from_vec(py, buf).into_any());
+    };
+    {
+        let bad =
+            || value_error(format!("out: expected a writable contiguous {dtype} array of shape ({n},)"));
+        let mut rw = o.extract::<PyReadwriteArray1<'py, T>>().map_err(|_| bad())?;
+        let buf = rw.as_slice_mut().map_err(|_| bad())?;
+        if buf.len() != n {
+            return Err(bad());
+        }
+        fill(buf)?;
+    }
+    Ok(o)
 }

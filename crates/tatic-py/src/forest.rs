@@ -1,13 +1,13 @@
 //! `tatic_core.Forest`: the trees intent engine's evaluator (tatic_core::forest) for Python.
 
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray1};
+use numpy::{PyArray2, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::Arc;
 
 use tatic_core::forest::{Forest, ForestArrays, TreesStream};
 
-use crate::convert::{err, mat, value_error, with_slice};
+use crate::convert::{err, into_out, mat, value_error, with_slice};
 
 #[pyclass(module = "tatic_core", name = "Forest", frozen)]
 pub struct PyForest {
@@ -80,27 +80,9 @@ impl PyForest {
         out: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let f = &self.inner;
-        match out {
-            None => {
-                let mut buf = vec![0.0; f.n_out()];
-                with_slice(x, "x", |xs, _| f.raw_into(xs, &mut buf).map_err(err))?;
-                Ok(PyArray1::from_vec(py, buf).into_any())
-            }
-            Some(o) => {
-                {
-                    let bad = || {
-                        value_error(format!(
-                            "out: expected a writable contiguous float64 array of shape ({},)",
-                            f.n_out()
-                        ))
-                    };
-                    let mut rw = o.extract::<PyReadwriteArray1<'py, f64>>().map_err(|_| bad())?;
-                    let buf = rw.as_slice_mut().map_err(|_| bad())?;
-                    with_slice(x, "x", |xs, _| f.raw_into(xs, buf).map_err(err))?;
-                }
-                Ok(o)
-            }
-        }
+        into_out(py, out, f.n_out(), "float64", |buf| {
+            with_slice(x, "x", |xs, _| f.raw_into(xs, buf).map_err(err))
+        })
     }
 
     /// Raw scores (n, n_out) of the rows of X (n, n_features).
@@ -181,26 +163,7 @@ impl PyTreesStream {
     ) -> PyResult<Bound<'py, PyAny>> {
         let inner = &mut self.inner;
         let no = inner.forest().n_out();
-        match out {
-            None => {
-                let mut buf = vec![0.0; no];
-                with_slice(x, "x", |xs, _| inner.step(xs, &mut buf).map_err(err))?;
-                Ok(PyArray1::from_vec(py, buf).into_any())
-            }
-            Some(o) => {
-                {
-                    let bad = || {
-                        value_error(format!(
-                            "out: expected a writable contiguous float64 array of shape ({no},)"
-                        ))
-                    };
-                    let mut rw = o.extract::<PyReadwriteArray1<'py, f64>>().map_err(|_| bad())?;
-                    let buf = rw.as_slice_mut().map_err(|_| bad())?;
-                    with_slice(x, "x", |xs, _| inner.step(xs, buf).map_err(err))?;
-                }
-                Ok(o)
-            }
-        }
+        into_out(py, out, no, "float64", |buf| with_slice(x, "x", |xs, _| inner.step(xs, buf).map_err(err)))
     }
 
     /// Back to no steps (call it at every contact onset).

@@ -3,12 +3,12 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use numpy::{PyArray1, PyReadonlyArrayDyn, PyReadwriteArray1, PyUntypedArrayMethods};
+use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use tatic_core::tcn::{TcnStream, TcnWeights, Tensor, OUT_LEN};
 
-use crate::convert::{self, err, value_error, with_slice};
+use crate::convert::{self, err, into_out, value_error, with_slice};
 
 #[pyclass(module = "tatic_core", name = "TcnStream")]
 pub struct PyTcnStream {
@@ -107,35 +107,12 @@ impl PyTcnStream {
         // wait a whole switch interval (5 ms) to get it back from a busy thread.
         let dim = self.inner.weights().dim();
         let inner = &mut self.inner;
-        match out {
-            None => {
-                let mut buf = [0.0f32; OUT_LEN];
-                with_slice(x, "x", |xs, shape| {
-                    check_x(shape, dim)?;
-                    inner.step_f64(xs, &mut buf).map_err(err)
-                })?;
-                Ok(PyArray1::from_slice(py, &buf).into_any())
-            }
-            Some(o) => {
-                {
-                    let bad = || {
-                        value_error(format!(
-                            "out: expected a writable contiguous float32 array of shape ({OUT_LEN},)"
-                        ))
-                    };
-                    let mut rw = o.extract::<PyReadwriteArray1<'py, f32>>().map_err(|_| bad())?;
-                    let buf = rw.as_slice_mut().map_err(|_| bad())?;
-                    if buf.len() != OUT_LEN {
-                        return Err(bad());
-                    }
-                    with_slice(x, "x", |xs, shape| {
-                        check_x(shape, dim)?;
-                        inner.step_f64(xs, buf).map_err(err)
-                    })?;
-                }
-                Ok(o)
-            }
-        }
+        into_out(py, out, OUT_LEN, "float32", |buf| {
+            with_slice(x, "x", |xs, shape| {
+                check_x(shape, dim)?;
+                inner.step_f64(xs, buf).map_err(err)
+            })
+        })
     }
 
     /// Back to the state before the first step (call it at every contact onset).
