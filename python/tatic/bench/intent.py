@@ -185,8 +185,8 @@ def run(steps: int = 3000, windows: int = 50, seed: int = 0, torch_forward: bool
 
 def trees_rows(steps: int = 3000, seed: int = 0, contact_steps: int = 50,
                like: Any = None) -> list[dict[str, Any]]:
-    """The shipped trees engine's stream step, Rust evaluator and numpy reference timed
-    alternately on the same inputs (none when no trees model ships). The stream is reset
+    """The shipped trees engine's stream step, Rust evaluator and numpy reference, one after
+    the other on the same inputs (none when no trees model ships). The stream is reset
     every `contact_steps` steps, a contact episode's length at most (the decision's
     max_steps), so the summaries it reads are those of real episodes' lengths. Inputs: the
     TCN's normalisation moments (`like`: the same features from the same data) when given,
@@ -213,13 +213,16 @@ def trees_rows(steps: int = 3000, seed: int = 0, contact_steps: int = 50,
             return s.step(x)
         return f
 
+    # One after the other, not alternating: the numpy reference reads every node each step
+    # (~5 MB), which would evict the forest the Rust step reads next; a daemon runs one.
+    timed = []
     for s in streams:
         for x in xs[:100]:  # warm-up
             stepper(s)(x)
         s.reset()
+        timed.append(_interleaved([stepper(s)], [xs])[0])
     rows = []
-    for b, ns in zip(backends, _interleaved([stepper(s) for s in streams],
-                                            [xs] * len(streams)), strict=True):
+    for b, ns in zip(backends, timed, strict=True):
         st = _stats(ns)
         own = b == backends[-1]
         f = model.forest
